@@ -1,0 +1,161 @@
+#ifndef OPENMM_SC_SPHEROCYLINDER_FORCE_H_
+#define OPENMM_SC_SPHEROCYLINDER_FORCE_H_
+
+#include "openmm/Context.h"
+#include "openmm/Force.h"
+#include "openmm/Vec3.h"
+#include "internal/windowsExportSpherocylinder.h"
+#include <vector>
+
+namespace OpenMMSC {
+
+/**
+ * A soft, frictionless, harmonic repulsion between spherocylinders (rods with
+ * hemispherical caps), after C. Heussinger, Phys. Rev. E 102, 022903 (2020).
+ *
+ * A rod is the segment (its backbone) between two particles of the System,
+ * the centres of its two caps, together with a diameter. Two rods i and j
+ * overlap when the shortest distance r between their backbones is smaller
+ * than d_ij = (d_i + d_j)/2; the overlap delta = d_ij - r then costs the
+ * energy (k_n/2) delta^2. The force is the exact gradient of that energy; an
+ * optional Cundall-Strack normal damping -c_n v_n, with v_n the normal
+ * relative velocity at the contact, is added to it.
+ *
+ * For nearly parallel backbones (angle below the parallel threshold) the
+ * closest point is ill defined. There the contact location is interpolated
+ * between the true closest point and the centre of the overlap of the two
+ * backbones, with weight lambda = x^2 (3 - 2x), x = sin^2(theta)/sin^2(theta_thres);
+ * the energy is evaluated at that location and the force is its full gradient,
+ * so energy and force are continuous everywhere, the band's edge included.
+ *
+ * The cap centres are usually TwoParticleAverageSite virtual sites of two
+ * constrained real particles (see openmm_sc.add_rods); OpenMM distributes the
+ * forces on them to the real particles.
+ */
+class OPENMM_EXPORT_SC SpherocylinderForce : public OpenMM::Force {
+public:
+    /** Create a SpherocylinderForce with no rods, k_n = 1, c_n = 0 and a parallel threshold of 0.01 rad. */
+    SpherocylinderForce();
+    /** Get the number of rods. */
+    int getNumRods() const {
+        return rods.size();
+    }
+    /**
+     * Add a rod.
+     *
+     * @param end1      index of the particle at the centre of the rod's first cap
+     * @param end2      index of the particle at the centre of the rod's second cap
+     * @param diameter  the rod's diameter d, equal to twice the cap radius (nm)
+     * @return the index of the rod that was added
+     */
+    int addRod(int end1, int end2, double diameter);
+    /**
+     * Get the parameters of a rod.
+     *
+     * @param index          the index of the rod
+     * @param[out] end1      index of the particle at the centre of the first cap
+     * @param[out] end2      index of the particle at the centre of the second cap
+     * @param[out] diameter  the rod's diameter (nm)
+     */
+    void getRodParameters(int index, int& end1, int& end2, double& diameter) const;
+    /**
+     * Set the parameters of a rod.
+     *
+     * @param index     the index of the rod
+     * @param end1      index of the particle at the centre of the first cap
+     * @param end2      index of the particle at the centre of the second cap
+     * @param diameter  the rod's diameter (nm)
+     */
+    void setRodParameters(int index, int end1, int end2, double diameter);
+    /** Get the spring constant k_n of the harmonic repulsion (kJ/mol/nm^2). */
+    double getSpringConstant() const {
+        return springConstant;
+    }
+    /**
+     * Set the spring constant k_n of the harmonic repulsion.
+     *
+     * @param k  the spring constant (kJ/mol/nm^2), positive
+     */
+    void setSpringConstant(double k);
+    /** Get the normal damping coefficient c_n (kJ ps/mol/nm^2). */
+    double getDampingCoefficient() const {
+        return dampingCoefficient;
+    }
+    /**
+     * Set the Cundall-Strack normal damping coefficient c_n. It reads the
+     * velocities of the cap centres; zero (the default) switches damping off.
+     *
+     * @param c  the damping coefficient (kJ ps/mol/nm^2), not negative
+     */
+    void setDampingCoefficient(double c);
+    /** Get the parallel threshold angle theta_thres (radians). */
+    double getParallelThreshold() const {
+        return parallelThreshold;
+    }
+    /**
+     * Set the angle between backbones below which the contact location is
+     * interpolated towards the centre of their overlap.
+     *
+     * @param theta  the threshold angle (radians), in [0, pi/2); 0 disables the band
+     */
+    void setParallelThreshold(double theta);
+    /**
+     * Set whether to apply periodic boundary conditions (rectangular or
+     * triclinic boxes in OpenMM's reduced form).
+     *
+     * @param periodic  true for periodic boundary conditions
+     */
+    void setUsesPeriodicBoundaryConditions(bool periodic) {
+        periodicBoundaries = periodic;
+    }
+    /** Get whether periodic boundary conditions are applied. */
+    bool usesPeriodicBoundaryConditions() const {
+        return periodicBoundaries;
+    }
+    /**
+     * Copy the rod diameters, the spring constant, the damping coefficient and
+     * the parallel threshold to a Context. The rods' end particles must not change.
+     *
+     * @param context  the Context to update
+     */
+    void updateParametersInContext(OpenMM::Context& context);
+    /**
+     * Find all contacts of the rods at given positions, in double precision,
+     * with the same geometry as the Reference kernel. Each contact is one row
+     * of getContactColumns() numbers, in this order: rod i, rod j (i < j),
+     * s_i, s_j (backbone parameters of the contact location from the rod
+     * centres, nm), s*_i, s*_j (true closest point, nm), overlap delta (nm),
+     * energy (kJ/mol), the force on i from j (3 numbers, kJ/mol/nm, damping
+     * excluded), the centre-of-mass separation R_i - R_j (3 numbers, minimum
+     * image, nm), the end flag of i and of j (-1 minus end, +1 plus end, 0 side).
+     *
+     * @param positions    positions of all particles of the System (nm)
+     * @param boxVectors   the three periodic box vectors (nm); ignored when not periodic
+     * @return the contacts, flattened row by row
+     */
+    std::vector<double> findContacts(const std::vector<OpenMM::Vec3>& positions, const std::vector<OpenMM::Vec3>& boxVectors) const;
+    /** The number of numbers per contact returned by findContacts(). */
+    static int getContactColumns() {
+        return 16;
+    }
+protected:
+    OpenMM::ForceImpl* createImpl() const;
+private:
+    class RodInfo;
+    double springConstant, dampingCoefficient, parallelThreshold;
+    bool periodicBoundaries;
+    std::vector<RodInfo> rods;
+};
+
+/** @private */
+class SpherocylinderForce::RodInfo {
+public:
+    int end1, end2;
+    double diameter;
+    RodInfo() : end1(-1), end2(-1), diameter(0.0) {}
+    RodInfo(int end1, int end2, double diameter) : end1(end1), end2(end2), diameter(diameter) {}
+};
+
+} // namespace OpenMMSC
+
+#endif

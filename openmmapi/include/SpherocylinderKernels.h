@@ -1,0 +1,49 @@
+#ifndef OPENMM_SC_SPHEROCYLINDER_KERNELS_H_
+#define OPENMM_SC_SPHEROCYLINDER_KERNELS_H_
+
+#include "SpherocylinderForce.h"
+#include "openmm/KernelImpl.h"
+#include "openmm/Platform.h"
+#include "openmm/System.h"
+#include <string>
+
+namespace OpenMMSC {
+
+/**
+ * The kernel interface that every platform implements for SpherocylinderForce.
+ */
+class CalcSpherocylinderForceKernel : public OpenMM::KernelImpl {
+public:
+    static std::string Name() {
+        return "CalcSpherocylinderForce";
+    }
+    CalcSpherocylinderForceKernel(std::string name, const OpenMM::Platform& platform) : OpenMM::KernelImpl(name, platform) {
+    }
+    /**
+     * Initialize the kernel.
+     *
+     * @param system  the System this kernel will be applied to
+     * @param force   the SpherocylinderForce this kernel will be used for
+     */
+    virtual void initialize(const OpenMM::System& system, const SpherocylinderForce& force) = 0;
+    /**
+     * Execute the kernel to calculate the forces and/or energy.
+     *
+     * @param context         the context in which to execute this kernel
+     * @param includeForces   true if forces should be calculated
+     * @param includeEnergy   true if the energy should be calculated
+     * @return the potential energy due to the force (kJ/mol)
+     */
+    virtual double execute(OpenMM::ContextImpl& context, bool includeForces, bool includeEnergy) = 0;
+    /**
+     * Copy changed parameters over to a context.
+     *
+     * @param context  the context to copy parameters to
+     * @param force    the SpherocylinderForce to copy the parameters from
+     */
+    virtual void copyParametersToContext(OpenMM::ContextImpl& context, const SpherocylinderForce& force) = 0;
+};
+
+} // namespace OpenMMSC
+
+#endif

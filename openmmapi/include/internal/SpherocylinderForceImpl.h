@@ -1,0 +1,70 @@
+#ifndef OPENMM_SC_SPHEROCYLINDER_FORCE_IMPL_H_
+#define OPENMM_SC_SPHEROCYLINDER_FORCE_IMPL_H_
+
+#include "SpherocylinderForce.h"
+#include "openmm/Kernel.h"
+#include "openmm/internal/ForceImpl.h"
+#include <map>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace OpenMMSC {
+
+/**
+ * The internal implementation of SpherocylinderForce. It validates the force
+ * against its System and owns the platform kernel.
+ */
+class OPENMM_EXPORT_SC SpherocylinderForceImpl : public OpenMM::ForceImpl {
+public:
+    SpherocylinderForceImpl(const SpherocylinderForce& owner);
+    ~SpherocylinderForceImpl();
+    void initialize(OpenMM::ContextImpl& context);
+    const SpherocylinderForce& getOwner() const {
+        return owner;
+    }
+    void updateContextState(OpenMM::ContextImpl& context, bool& forcesInvalid) {
+    }
+    double calcForcesAndEnergy(OpenMM::ContextImpl& context, bool includeForces, bool includeEnergy, int groups);
+    std::map<std::string, double> getDefaultParameters() {
+        return std::map<std::string, double>();
+    }
+    std::vector<std::string> getKernelNames();
+    /** Each rod's two ends are bonded, so that OpenMM keeps a rod in one periodic image. */
+    std::vector<std::pair<int, int> > getBondedParticles() const;
+    void updateParametersInContext(OpenMM::ContextImpl& context);
+
+    /**
+     * Check the parameters of every rod and of the force against a System.
+     * Throws an OpenMMException naming the class, the rod and the value.
+     *
+     * @param force         the force to check
+     * @param numParticles  the number of particles in the System
+     */
+    static void validate(const SpherocylinderForce& force, int numParticles);
+    /**
+     * Check one rod's parameters. Throws an OpenMMException naming the rod and the value.
+     *
+     * @param index     the index of the rod
+     * @param end1      index of the first cap-centre particle
+     * @param end2      index of the second cap-centre particle
+     * @param diameter  the rod's diameter (nm)
+     */
+    static void validateRod(int index, int end1, int end2, double diameter);
+    /**
+     * Check that a periodic box keeps the minimum image unique: every contact
+     * has centre separations up to l_max + d_max, which must not exceed half of
+     * the box's smallest width (the distance between opposite faces).
+     *
+     * @param boxVectors  the three box vectors in OpenMM's reduced form (nm)
+     * @param reach       the longest rod length plus the largest diameter (nm)
+     */
+    static void checkPeriodicBox(const OpenMM::Vec3* boxVectors, double reach);
+private:
+    const SpherocylinderForce& owner;
+    OpenMM::Kernel kernel;
+};
+
+} // namespace OpenMMSC
+
+#endif

@@ -1,0 +1,88 @@
+#include "SpherocylinderForce.h"
+#include "internal/SpherocylinderContactFinder.h"
+#include "internal/SpherocylinderForceImpl.h"
+#include "openmm/OpenMMException.h"
+#include "openmm/internal/AssertionUtilities.h"
+#include "openmm/internal/ContextImpl.h"
+#include <cmath>
+#include <sstream>
+
+using namespace OpenMMSC;
+using namespace OpenMM;
+using namespace std;
+
+namespace {
+void throwBadParameter(const char* parameter, double value, const char* requirement) {
+    stringstream msg;
+    msg << "SpherocylinderForce: " << parameter << " = " << value << " is invalid; it must be " << requirement;
+    throw OpenMMException(msg.str());
+}
+}
+
+SpherocylinderForce::SpherocylinderForce() : springConstant(1.0), dampingCoefficient(0.0), parallelThreshold(0.01), periodicBoundaries(false) {
+}
+
+int SpherocylinderForce::addRod(int end1, int end2, double diameter) {
+    SpherocylinderForceImpl::validateRod(rods.size(), end1, end2, diameter);
+    rods.push_back(RodInfo(end1, end2, diameter));
+    return rods.size()-1;
+}
+
+void SpherocylinderForce::getRodParameters(int index, int& end1, int& end2, double& diameter) const {
+    ASSERT_VALID_INDEX(index, rods);
+    end1 = rods[index].end1;
+    end2 = rods[index].end2;
+    diameter = rods[index].diameter;
+}
+
+void SpherocylinderForce::setRodParameters(int index, int end1, int end2, double diameter) {
+    ASSERT_VALID_INDEX(index, rods);
+    SpherocylinderForceImpl::validateRod(index, end1, end2, diameter);
+    rods[index] = RodInfo(end1, end2, diameter);
+}
+
+void SpherocylinderForce::setSpringConstant(double k) {
+    if (!(k > 0.0 && isfinite(k)))
+        throwBadParameter("springConstant", k, "positive and finite");
+    springConstant = k;
+}
+
+void SpherocylinderForce::setDampingCoefficient(double c) {
+    if (!(c >= 0.0 && isfinite(c)))
+        throwBadParameter("dampingCoefficient", c, "zero or positive and finite");
+    dampingCoefficient = c;
+}
+
+void SpherocylinderForce::setParallelThreshold(double theta) {
+    if (!(theta >= 0.0 && theta < 0.5*M_PI))
+        throwBadParameter("parallelThreshold", theta, "in [0, pi/2) radians");
+    parallelThreshold = theta;
+}
+
+void SpherocylinderForce::updateParametersInContext(Context& context) {
+    dynamic_cast<SpherocylinderForceImpl&>(getImplInContext(context)).updateParametersInContext(getContextImpl(context));
+}
+
+vector<double> SpherocylinderForce::findContacts(const vector<Vec3>& positions, const vector<Vec3>& boxVectors) const {
+    int numParticles = positions.size();
+    SpherocylinderForceImpl::validate(*this, numParticles);
+    if (periodicBoundaries && boxVectors.size() != 3)
+        throw OpenMMException("SpherocylinderForce: findContacts needs three box vectors for a periodic force");
+    SpherocylinderContactFinder finder(*this);
+    vector<RodPairContact> contacts;
+    finder.findContacts(positions, periodicBoundaries ? &boxVectors[0] : NULL, contacts);
+    vector<double> rows;
+    rows.reserve(contacts.size()*getContactColumns());
+    for (const RodPairContact& c : contacts) {
+        Vec3 f = c.forceOnI();
+        double row[] = {(double) c.rodI, (double) c.rodJ, c.s, c.t, c.sClosest, c.tClosest, c.overlap, c.energy,
+                        f[0], f[1], f[2], c.separation[0], c.separation[1], c.separation[2],
+                        (double) c.endFlagI, (double) c.endFlagJ};
+        rows.insert(rows.end(), row, row+getContactColumns());
+    }
+    return rows;
+}
+
+ForceImpl* SpherocylinderForce::createImpl() const {
+    return new SpherocylinderForceImpl(*this);
+}

@@ -1,0 +1,97 @@
+#include "internal/SpherocylinderForceImpl.h"
+#include "SpherocylinderKernels.h"
+#include "openmm/OpenMMException.h"
+#include "openmm/internal/ContextImpl.h"
+#include <cmath>
+#include <sstream>
+
+using namespace OpenMMSC;
+using namespace OpenMM;
+using namespace std;
+
+SpherocylinderForceImpl::SpherocylinderForceImpl(const SpherocylinderForce& owner) : owner(owner) {
+}
+
+SpherocylinderForceImpl::~SpherocylinderForceImpl() {
+}
+
+void SpherocylinderForceImpl::validateRod(int index, int end1, int end2, double diameter) {
+    stringstream msg;
+    msg << "SpherocylinderForce: rod " << index << ": ";
+    if (!(diameter > 0.0 && isfinite(diameter))) {
+        msg << "diameter = " << diameter << " is invalid; it must be positive and finite";
+        throw OpenMMException(msg.str());
+    }
+    if (end1 < 0 || end2 < 0) {
+        msg << "end1 = " << end1 << ", end2 = " << end2 << ": particle indices must not be negative";
+        throw OpenMMException(msg.str());
+    }
+    if (end1 == end2) {
+        msg << "end1 = end2 = " << end1 << ": both ends are on the same particle";
+        throw OpenMMException(msg.str());
+    }
+}
+
+void SpherocylinderForceImpl::validate(const SpherocylinderForce& force, int numParticles) {
+    for (int i = 0; i < force.getNumRods(); i++) {
+        int end1, end2;
+        double diameter;
+        force.getRodParameters(i, end1, end2, diameter);
+        validateRod(i, end1, end2, diameter);
+        for (int p : {end1, end2})
+            if (p >= numParticles) {
+                stringstream msg;
+                msg << "SpherocylinderForce: rod " << i << ": particle index " << p << " is out of range (the System has "
+                    << numParticles << " particles)";
+                throw OpenMMException(msg.str());
+            }
+    }
+}
+
+void SpherocylinderForceImpl::checkPeriodicBox(const Vec3* box, double reach) {
+    double volume = box[0][0]*box[1][1]*box[2][2];
+    double width = volume/sqrt(box[1].cross(box[2]).dot(box[1].cross(box[2])));
+    width = min(width, volume/sqrt(box[0].cross(box[2]).dot(box[0].cross(box[2]))));
+    width = min(width, volume/sqrt(box[0].cross(box[1]).dot(box[0].cross(box[1]))));
+    if (!(0.5*width >= reach)) {
+        stringstream msg;
+        msg << "SpherocylinderForce: the periodic box is too small: its smallest width " << width
+            << " nm must be at least twice the longest rod length plus the largest diameter, 2 x " << reach
+            << " nm = " << 2*reach << " nm, for the minimum image to be unique";
+        throw OpenMMException(msg.str());
+    }
+}
+
+void SpherocylinderForceImpl::initialize(ContextImpl& context) {
+    const System& system = context.getSystem();
+    validate(owner, system.getNumParticles());
+    kernel = context.getPlatform().createKernel(CalcSpherocylinderForceKernel::Name(), context);
+    kernel.getAs<CalcSpherocylinderForceKernel>().initialize(system, owner);
+}
+
+double SpherocylinderForceImpl::calcForcesAndEnergy(ContextImpl& context, bool includeForces, bool includeEnergy, int groups) {
+    if ((groups&(1<<owner.getForceGroup())) != 0)
+        return kernel.getAs<CalcSpherocylinderForceKernel>().execute(context, includeForces, includeEnergy);
+    return 0.0;
+}
+
+vector<string> SpherocylinderForceImpl::getKernelNames() {
+    vector<string> names;
+    names.push_back(CalcSpherocylinderForceKernel::Name());
+    return names;
+}
+
+vector<pair<int, int> > SpherocylinderForceImpl::getBondedParticles() const {
+    vector<pair<int, int> > bonds(owner.getNumRods());
+    for (int i = 0; i < owner.getNumRods(); i++) {
+        double diameter;
+        owner.getRodParameters(i, bonds[i].first, bonds[i].second, diameter);
+    }
+    return bonds;
+}
+
+void SpherocylinderForceImpl::updateParametersInContext(ContextImpl& context) {
+    validate(owner, context.getSystem().getNumParticles());
+    kernel.getAs<CalcSpherocylinderForceKernel>().copyParametersToContext(context, owner);
+    context.systemChanged();
+}

@@ -1,0 +1,19 @@
+#ifndef OPENMM_SC_REFERENCE_KERNEL_FACTORY_H_
+#define OPENMM_SC_REFERENCE_KERNEL_FACTORY_H_
+
+#include "openmm/KernelFactory.h"
+
+namespace OpenMMSC {
+
+/**
+ * Creates the Reference kernel for SpherocylinderForce. It is registered on the
+ * Reference platform and on the CPU platform (which shares Reference's data).
+ */
+class ReferenceSpherocylinderKernelFactory : public OpenMM::KernelFactory {
+public:
+    OpenMM::KernelImpl* createKernelImpl(std::string name, const OpenMM::Platform& platform, OpenMM::ContextImpl& context) const;
+};
+
+} // namespace OpenMMSC
+
+#endif

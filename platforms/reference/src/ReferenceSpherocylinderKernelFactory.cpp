@@ -1,0 +1,30 @@
+#include "ReferenceSpherocylinderKernelFactory.h"
+#include "ReferenceSpherocylinderKernels.h"
+#include "openmm/OpenMMException.h"
+#include "openmm/internal/ContextImpl.h"
+#include "openmm/reference/ReferencePlatform.h"
+
+using namespace OpenMMSC;
+using namespace OpenMM;
+
+extern "C" OPENMM_EXPORT void registerPlatforms() {
+}
+
+extern "C" OPENMM_EXPORT void registerKernelFactories() {
+    // The CPU platform derives from ReferencePlatform and keeps Reference's data, so it is served too.
+    for (int i = 0; i < Platform::getNumPlatforms(); i++) {
+        Platform& platform = Platform::getPlatform(i);
+        if (dynamic_cast<ReferencePlatform*>(&platform) != NULL)
+            platform.registerKernelFactory(CalcSpherocylinderForceKernel::Name(), new ReferenceSpherocylinderKernelFactory());
+    }
+}
+
+extern "C" OPENMM_EXPORT void registerSpherocylinderReferenceKernelFactories() {
+    registerKernelFactories();
+}
+
+KernelImpl* ReferenceSpherocylinderKernelFactory::createKernelImpl(std::string name, const Platform& platform, ContextImpl& context) const {
+    if (name == CalcSpherocylinderForceKernel::Name())
+        return new ReferenceCalcSpherocylinderForceKernel(name, platform);
+    throw OpenMMException((std::string("Tried to create kernel with illegal kernel name '")+name+"'").c_str());
+}

@@ -1,0 +1,89 @@
+#include "ReferenceSpherocylinderKernels.h"
+#include "openmm/OpenMMException.h"
+#include "openmm/VirtualSite.h"
+#include "openmm/internal/ContextImpl.h"
+#include "openmm/reference/ReferencePlatform.h"
+#include <sstream>
+
+using namespace OpenMMSC;
+using namespace OpenMM;
+using namespace std;
+
+static ReferencePlatform::PlatformData& platformData(ContextImpl& context) {
+    return *reinterpret_cast<ReferencePlatform::PlatformData*>(context.getPlatformData());
+}
+
+void ReferenceCalcSpherocylinderForceKernel::initialize(const System& system, const SpherocylinderForce& force) {
+    finder.reset(new SpherocylinderContactFinder(force));
+    dampingCoefficient = force.getDampingCoefficient();
+    capVelocities.assign(system.getNumParticles(), CapVelocity());
+    for (int p = 0; p < system.getNumParticles(); p++) {
+        CapVelocity& v = capVelocities[p];
+        v.particle1 = v.particle2 = p;
+        v.weight1 = 1.0;
+        v.weight2 = 0.0;
+        if (!system.isVirtualSite(p))
+            continue;
+        const TwoParticleAverageSite* site = dynamic_cast<const TwoParticleAverageSite*>(&system.getVirtualSite(p));
+        if (site == NULL) {
+            v.particle1 = -1; // velocity unknown: only an error if damping needs it
+            continue;
+        }
+        v.particle1 = site->getParticle(0);
+        v.particle2 = site->getParticle(1);
+        v.weight1 = site->getWeight(0);
+        v.weight2 = site->getWeight(1);
+    }
+}
+
+Vec3 ReferenceCalcSpherocylinderForceKernel::capVelocity(int particle, const vector<Vec3>& velocities) const {
+    const CapVelocity& v = capVelocities[particle];
+    if (v.particle1 < 0) {
+        stringstream msg;
+        msg << "SpherocylinderForce: damping needs the velocity of cap centre " << particle
+            << ", which is a virtual site of a type other than TwoParticleAverageSite";
+        throw OpenMMException(msg.str());
+    }
+    return velocities[v.particle1]*v.weight1 + velocities[v.particle2]*v.weight2;
+}
+
+void ReferenceCalcSpherocylinderForceKernel::applyDamping(const RodPairContact& c, const vector<Vec3>& velocities, Vec3* endForces) const {
+    const vector<int>& end1 = finder->getEnd1();
+    const vector<int>& end2 = finder->getEnd2();
+    Vec3 vi = capVelocity(end1[c.rodI], velocities)*(1.0-c.weightI) + capVelocity(end2[c.rodI], velocities)*c.weightI;
+    Vec3 vj = capVelocity(end1[c.rodJ], velocities)*(1.0-c.weightJ) + capVelocity(end2[c.rodJ], velocities)*c.weightJ;
+    Vec3 f = c.normal*(-dampingCoefficient*(vi-vj).dot(c.normal));
+    endForces[0] += f*(1.0-c.weightI);
+    endForces[1] += f*c.weightI;
+    endForces[2] -= f*(1.0-c.weightJ);
+    endForces[3] -= f*c.weightJ;
+}
+
+double ReferenceCalcSpherocylinderForceKernel::execute(ContextImpl& context, bool includeForces, bool includeEnergy) {
+    ReferencePlatform::PlatformData& data = platformData(context);
+    const vector<Vec3>& positions = *data.positions;
+    const vector<Vec3>& velocities = *data.velocities;
+    vector<Vec3>& forces = *data.forces;
+    finder->findContacts(positions, data.periodicBoxVectors, contacts);
+    const vector<int>& end1 = finder->getEnd1();
+    const vector<int>& end2 = finder->getEnd2();
+    double energy = 0.0;
+    for (const RodPairContact& c : contacts) {
+        energy += c.energy;
+        if (!includeForces)
+            continue;
+        Vec3 f[4] = {c.endForces[0], c.endForces[1], c.endForces[2], c.endForces[3]};
+        if (dampingCoefficient != 0.0)
+            applyDamping(c, velocities, f);
+        forces[end1[c.rodI]] += f[0];
+        forces[end2[c.rodI]] += f[1];
+        forces[end1[c.rodJ]] += f[2];
+        forces[end2[c.rodJ]] += f[3];
+    }
+    return energy;
+}
+
+void ReferenceCalcSpherocylinderForceKernel::copyParametersToContext(ContextImpl& context, const SpherocylinderForce& force) {
+    finder->updateParameters(force);
+    dampingCoefficient = force.getDampingCoefficient();
+}

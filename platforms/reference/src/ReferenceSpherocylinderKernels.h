@@ -1,0 +1,39 @@
+#ifndef OPENMM_SC_REFERENCE_KERNELS_H_
+#define OPENMM_SC_REFERENCE_KERNELS_H_
+
+#include "SpherocylinderKernels.h"
+#include "internal/SpherocylinderContactFinder.h"
+#include <memory>
+#include <vector>
+
+namespace OpenMMSC {
+
+/**
+ * The Reference implementation of SpherocylinderForce: plain double precision,
+ * a cell list over rod centres, and the shared pair geometry. It is the oracle
+ * that the GPU kernels are tested against.
+ */
+class ReferenceCalcSpherocylinderForceKernel : public CalcSpherocylinderForceKernel {
+public:
+    ReferenceCalcSpherocylinderForceKernel(std::string name, const OpenMM::Platform& platform) : CalcSpherocylinderForceKernel(name, platform) {
+    }
+    void initialize(const OpenMM::System& system, const SpherocylinderForce& force);
+    double execute(OpenMM::ContextImpl& context, bool includeForces, bool includeEnergy);
+    void copyParametersToContext(OpenMM::ContextImpl& context, const SpherocylinderForce& force);
+private:
+    /** The velocity of a cap centre: a real particle, or a TwoParticleAverageSite of two. */
+    struct CapVelocity {
+        int particle1, particle2;
+        double weight1, weight2;
+    };
+    OpenMM::Vec3 capVelocity(int particle, const std::vector<OpenMM::Vec3>& velocities) const;
+    void applyDamping(const RodPairContact& c, const std::vector<OpenMM::Vec3>& velocities, OpenMM::Vec3* endForces) const;
+    std::unique_ptr<SpherocylinderContactFinder> finder;
+    std::vector<CapVelocity> capVelocities;
+    std::vector<RodPairContact> contacts;
+    double dampingCoefficient;
+};
+
+} // namespace OpenMMSC
+
+#endif

@@ -1,0 +1,92 @@
+/*
+ * SWIG interface of the openmm-sc plugin: exposes SpherocylinderForce to
+ * Python as openmm_sc.SpherocylinderForce, a subclass of openmm.Force.
+ */
+%module(package="openmm_sc") swig_plugin
+
+%import(module="openmm.openmm") "swig/OpenMMSwigHeaders.i"
+%include "swig/typemaps.i"
+%include "std_vector.i"
+
+namespace std {
+  %template(vectord) vector<double>;
+};
+
+%begin %{
+#define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
+%}
+
+%{
+#include <numpy/arrayobject.h>
+#include "SpherocylinderForce.h"
+#include "OpenMM.h"
+#include "OpenMMAmoeba.h"
+#include "OpenMMDrude.h"
+#include "openmm/RPMDIntegrator.h"
+#include "openmm/RPMDMonteCarloBarostat.h"
+using namespace OpenMM;
+
+/* The typemaps accept numpy arrays of positions when numpy imports. */
+static bool numpyImported = false;
+static bool isNumpyAvailable() {
+    return numpyImported;
+}
+%}
+
+%init %{
+    numpyImported = (_import_array() >= 0);
+    if (!numpyImported)
+        PyErr_Clear();
+%}
+
+/* C++ exceptions become openmm.OpenMMException, as in OpenMM's own wrapper. */
+%exception {
+    try {
+        $action
+    } catch (std::exception &e) {
+        PyObject* mm = PyImport_AddModule("openmm");
+        PyObject* openmmException = (mm != NULL ? PyObject_GetAttrString(mm, "OpenMMException") : NULL);
+        PyErr_SetString(openmmException != NULL ? openmmException : PyExc_Exception, const_cast<char*>(e.what()));
+        Py_XDECREF(openmmException);
+        return NULL;
+    }
+}
+
+namespace OpenMMSC {
+
+class SpherocylinderForce : public OpenMM::Force {
+public:
+    SpherocylinderForce();
+    int getNumRods() const;
+    int addRod(int end1, int end2, double diameter);
+    %apply int& OUTPUT {int& end1};
+    %apply int& OUTPUT {int& end2};
+    %apply double& OUTPUT {double& diameter};
+    void getRodParameters(int index, int& end1, int& end2, double& diameter) const;
+    %clear int& end1;
+    %clear int& end2;
+    %clear double& diameter;
+    void setRodParameters(int index, int end1, int end2, double diameter);
+    double getSpringConstant() const;
+    void setSpringConstant(double k);
+    double getDampingCoefficient() const;
+    void setDampingCoefficient(double c);
+    double getParallelThreshold() const;
+    void setParallelThreshold(double theta);
+    void setUsesPeriodicBoundaryConditions(bool periodic);
+    bool usesPeriodicBoundaryConditions() const;
+    void updateParametersInContext(OpenMM::Context& context);
+    std::vector<double> findContacts(const std::vector<Vec3>& positions, const std::vector<Vec3>& boxVectors) const;
+    static int getContactColumns();
+
+    %extend {
+        static OpenMMSC::SpherocylinderForce& cast(OpenMM::Force& force) {
+            return dynamic_cast<OpenMMSC::SpherocylinderForce&>(force);
+        }
+        static bool isinstance(OpenMM::Force& force) {
+            return (dynamic_cast<OpenMMSC::SpherocylinderForce*>(&force) != NULL);
+        }
+    }
+};
+
+}

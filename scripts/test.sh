@@ -1,0 +1,11 @@
+#!/usr/bin/env bash
+# Set everything up, then run the C++ tests (ctest) and the Python tests (pytest).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+scripts/setup.sh
+echo "== C++ tests"
+(cd build/cmake && ctest --output-on-failure)
+echo "== ruff"
+.venv/bin/ruff check openmm_sc tests benchmarks examples
+echo "== Python tests"
+.venv/bin/python -m pytest "$@"

@@ -1,0 +1,53 @@
+"""Build openmm-sc: CMake compiles the plugin libraries and the SWIG wrapper.
+
+The C++ libraries, the platform plugins and the Python extension are built by
+CMake against the ``openmm`` wheel's ``OpenMM.libs`` and installed into the
+``openmm_sc`` package (``openmm_sc/lib`` for the libraries). The CMake build
+directory is ``build/cmake``, reused between builds and by ``ctest``.
+"""
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
+
+ROOT = Path(__file__).resolve().parent
+
+
+class CMakeBuild(build_ext):
+    """Configure, build and install the CMake project into the package directory."""
+
+    def build_extension(self, ext):
+        """Run CMake for the single placeholder extension ``openmm_sc._swig_plugin``."""
+        package_dir = Path(self.get_ext_fullpath(ext.name)).resolve().parent
+        if self.inplace or getattr(self, "editable_mode", False):
+            package_dir = ROOT / "openmm_sc"
+        build_dir = Path(os.environ.get("OPENMM_SC_BUILD_DIR", ROOT / "build" / "cmake"))
+        build_dir.mkdir(parents=True, exist_ok=True)
+        configure = [
+            "cmake", str(ROOT), f"-DPython3_EXECUTABLE={sys.executable}",
+            f"-DCMAKE_INSTALL_PREFIX={package_dir}", "-DCMAKE_BUILD_TYPE=Release",
+        ]
+        swig = Path(sys.executable).parent / "swig"
+        if swig.exists():
+            configure.append(f"-DSWIG_EXECUTABLE={swig}")
+        configure += os.environ.get("OPENMM_SC_CMAKE_ARGS", "").split()
+        jobs = os.environ.get("OPENMM_SC_BUILD_JOBS", str(os.cpu_count() or 2))
+        subprocess.check_call(configure, cwd=build_dir)
+        subprocess.check_call(["cmake", "--build", ".", "-j", jobs], cwd=build_dir)
+        subprocess.check_call(["cmake", "--install", "."], cwd=build_dir)
+        expected = Path(self.get_ext_fullpath(ext.name)).resolve()
+        built = package_dir / expected.name
+        if expected != built:
+            expected.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(built, expected)
+
+
+setup(
+    ext_modules=[Extension("openmm_sc._swig_plugin", sources=[])],
+    cmdclass={"build_ext": CMakeBuild},
+)

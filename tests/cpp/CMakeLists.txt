@@ -1,0 +1,9 @@
+# C++ tests: one shared header of tests for the force, one driver per platform.
+add_executable(TestReferenceSpherocylinderForce TestReferenceSpherocylinderForce.cpp)
+target_include_directories(TestReferenceSpherocylinderForce PRIVATE "${CMAKE_SOURCE_DIR}/platforms/reference/include")
+target_link_libraries(TestReferenceSpherocylinderForce OpenMMSpherocylinderReference OpenMMSpherocylinder OpenMM)
+add_test(NAME TestReferenceSpherocylinderForce COMMAND TestReferenceSpherocylinderForce)
+
+add_executable(TestSerializeSpherocylinderForce TestSerializeSpherocylinderForce.cpp)
+target_link_libraries(TestSerializeSpherocylinderForce OpenMMSpherocylinder OpenMM)
+add_test(NAME TestSerializeSpherocylinderForce COMMAND TestSerializeSpherocylinderForce)

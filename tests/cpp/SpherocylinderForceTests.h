@@ -1,0 +1,254 @@
+/*
+ * The shared C++ tests of SpherocylinderForce. Each platform's driver defines
+ * `platform` and `tolerance` and calls runSpherocylinderForceTests(); the same
+ * checks then run on every platform and precision.
+ */
+
+#include "SpherocylinderForce.h"
+#include "openmm/Context.h"
+#include "openmm/OpenMMException.h"
+#include "openmm/System.h"
+#include "openmm/VerletIntegrator.h"
+#include "openmm/internal/AssertionUtilities.h"
+#include <cmath>
+#include <cstdlib>
+#include <iostream>
+#include <random>
+#include <string>
+#include <vector>
+
+using namespace OpenMM;
+using namespace OpenMMSC;
+using namespace std;
+
+extern Platform* platform;
+extern map<string, string> platformProperties;
+/** Relative tolerance of comparisons against exact values: about 1e-10 in double, 1e-4 in single. */
+extern double tolerance;
+
+namespace {
+
+/** A small builder: each rod is two real particles at its cap centres. */
+struct RodScene {
+    System system;
+    SpherocylinderForce* force;
+    vector<Vec3> positions;
+    RodScene() : force(new SpherocylinderForce()) {
+        system.addForce(force);
+    }
+    int add(Vec3 centre, Vec3 axis, double length, double diameter) {
+        axis = axis/sqrt(axis.dot(axis));
+        int p1 = system.addParticle(1.0), p2 = system.addParticle(1.0);
+        positions.push_back(centre-axis*(0.5*length));
+        positions.push_back(centre+axis*(0.5*length));
+        return force->addRod(p1, p2, diameter);
+    }
+    void setBox(Vec3 a, Vec3 b, Vec3 c) {
+        system.setDefaultPeriodicBoxVectors(a, b, c);
+        force->setUsesPeriodicBoundaryConditions(true);
+    }
+};
+
+State evaluate(RodScene& scene, const vector<Vec3>& positions) {
+    VerletIntegrator integrator(0.001);
+    Context context(scene.system, integrator, *platform, platformProperties);
+    context.setPositions(positions);
+    return context.getState(State::Energy | State::Forces);
+}
+
+void assertClose(double expected, double found, double scale, const char* what) {
+    if (!(fabs(expected-found) <= tolerance*scale)) {
+        stringstream msg;
+        msg << what << ": expected " << expected << ", found " << found << " (tolerance " << tolerance*scale << ")";
+        throw OpenMMException(msg.str());
+    }
+}
+
+/** Two rods crossed at right angles, axes distance r: E = (k/2)(d - r)^2, force along the common normal. */
+void testPerpendicularCrossing() {
+    RodScene scene;
+    scene.force->setSpringConstant(3.0);
+    scene.add(Vec3(0, 0, 0), Vec3(1, 0, 0), 4.0, 1.0);
+    scene.add(Vec3(0.3, -0.5, 0.8), Vec3(0, 1, 0), 4.0, 1.4);
+    State state = evaluate(scene, scene.positions);
+    double delta = 1.2-0.8;
+    assertClose(0.5*3.0*delta*delta, state.getPotentialEnergy(), 1.0, "crossed rods: energy");
+    vector<Vec3> f = state.getForces();
+    assertClose(-3.0*delta, f[0][2]+f[1][2], 1.0, "crossed rods: force on rod 0");
+    assertClose(0.5*(-3.0*delta)*(1+0.3/2.0), f[1][2], 1.0, "crossed rods: lever rule");
+}
+
+/** Parallel rods side by side: the overlap does not depend on the axial offset while the backbones overlap. */
+void testParallelSideBySide() {
+    for (double offset : {0.0, 0.7, 1.9}) {
+        RodScene scene;
+        scene.add(Vec3(0, 0, 0), Vec3(0, 0, 1), 3.0, 1.0);
+        scene.add(Vec3(0.9, 0, offset), Vec3(0, 0, 1), 3.0, 1.0);
+        State state = evaluate(scene, scene.positions);
+        assertClose(0.5*0.01, state.getPotentialEnergy(), 0.01, "parallel rods: energy");
+        vector<Vec3> f = state.getForces();
+        assertClose(-0.1, f[0][0]+f[1][0], 0.1, "parallel rods: normal force");
+        assertClose(0.0, f[0][2]+f[1][2], 0.1, "parallel rods: no axial force");
+        // The force acts at the centre of the backbones' overlap, so the torque on rod 0 is -0.1*offset/2 about y.
+        double torque = (scene.positions[0][2]*f[0][0]+scene.positions[1][2]*f[1][0]);
+        assertClose(-0.1*0.5*offset, torque, 0.1, "parallel rods: contact at the overlap's centre");
+    }
+}
+
+/** Collinear rods end to end: caps touch like spheres. */
+void testCollinearEndToEnd() {
+    RodScene scene;
+    scene.add(Vec3(0, 0, 0), Vec3(1, 0, 0), 2.0, 1.0);
+    scene.add(Vec3(2.8, 0, 0), Vec3(1, 0, 0), 2.0, 1.0);
+    State state = evaluate(scene, scene.positions);
+    assertClose(0.5*0.04, state.getPotentialEnergy(), 0.04, "collinear rods: energy");
+    vector<Vec3> f = state.getForces();
+    assertClose(-0.2, f[1][0], 0.2, "collinear rods: force at the touching end");
+    assertClose(0.0, f[0][0], 0.2, "collinear rods: nothing at the far end");
+}
+
+/** An end pressed on a side (T shape). */
+void testEndOnSide() {
+    RodScene scene;
+    scene.add(Vec3(0, 0, 0), Vec3(1, 0, 0), 4.0, 1.0);
+    scene.add(Vec3(0.5, 0, 1.5+0.9), Vec3(0, 0, 1), 3.0, 1.0);
+    State state = evaluate(scene, scene.positions);
+    assertClose(0.5*0.01, state.getPotentialEnergy(), 0.01, "T contact: energy");
+    vector<Vec3> f = state.getForces();
+    assertClose(0.1, f[2][2], 0.1, "T contact: force on the stem's end");
+    assertClose(-0.1*(0.5+0.5/4.0), f[1][2], 0.1, "T contact: lever rule on the bar");
+}
+
+/** Zero-length rods are harmonic spheres. */
+void testSpheres() {
+    RodScene scene;
+    scene.add(Vec3(0, 0, 0), Vec3(1, 0, 0), 0.0, 1.0);
+    scene.add(Vec3(0.6, 0.8, 0), Vec3(0, 0, 1), 0.0, 1.4);
+    State state = evaluate(scene, scene.positions);
+    double delta = 1.2-1.0;
+    assertClose(0.5*delta*delta, state.getPotentialEnergy(), 0.04, "spheres: energy");
+    vector<Vec3> f = state.getForces();
+    assertClose(-delta*0.6, f[0][0]+f[1][0], 0.2, "spheres: force x");
+    assertClose(-delta*0.8, f[0][1]+f[1][1], 0.2, "spheres: force y");
+}
+
+/** Rods crossing exactly (distance 0) get a finite force of size k d. */
+void testExactCrossing() {
+    RodScene scene;
+    scene.add(Vec3(0, 0, 0), Vec3(1, 0, 0), 2.0, 1.0);
+    scene.add(Vec3(0, 0, 0), Vec3(0, 1, 0), 2.0, 1.0);
+    State state = evaluate(scene, scene.positions);
+    assertClose(0.5, state.getPotentialEnergy(), 1.0, "crossing rods: energy");
+    vector<Vec3> f = state.getForces();
+    Vec3 net = f[0]+f[1];
+    ASSERT(isfinite(net[0]) && isfinite(net[1]) && isfinite(net[2]));
+    assertClose(1.0, sqrt(net.dot(net)), 1.0, "crossing rods: force magnitude");
+}
+
+/** Random rods: forces agree with the energy's change along them, the net force is zero, no axial torque. */
+void testRandomRods(bool periodic, bool triclinic) {
+    mt19937 random(periodic ? (triclinic ? 3 : 2) : 1);
+    uniform_real_distribution<double> uniform(0.0, 1.0);
+    normal_distribution<double> gauss(0.0, 1.0);
+    RodScene scene;
+    double box = 14.0;
+    if (periodic)
+        scene.setBox(Vec3(box, 0, 0), triclinic ? Vec3(2.0, box, 0) : Vec3(0, box, 0), triclinic ? Vec3(-3.0, 4.0, box) : Vec3(0, 0, box));
+    for (int i = 0; i < 60; i++)
+        scene.add(Vec3(box*uniform(random), box*uniform(random), box*uniform(random)), Vec3(gauss(random), gauss(random), gauss(random)),
+                  0.5+4.5*uniform(random), (i%2 == 0 ? 1.0 : 1.4));
+    State state = evaluate(scene, scene.positions);
+    vector<Vec3> f = state.getForces();
+    double norm = 0.0;
+    Vec3 net;
+    for (int rod = 0; rod < 60; rod++) {
+        Vec3 u = scene.positions[2*rod+1]-scene.positions[2*rod];
+        Vec3 torque = (scene.positions[2*rod]-scene.positions[2*rod+1]).cross(f[2*rod])*0.5
+                    + (scene.positions[2*rod+1]-scene.positions[2*rod]).cross(f[2*rod+1])*0.5;
+        assertClose(0.0, torque.dot(u)/sqrt(u.dot(u)), 1.0, "random rods: torque about a rod's own axis");
+        net += f[2*rod]+f[2*rod+1];
+    }
+    for (const Vec3& fi : f)
+        norm += fi.dot(fi);
+    norm = sqrt(norm);
+    ASSERT(norm > 1.0);
+    for (int k = 0; k < 3; k++)
+        assertClose(0.0, net[k], norm, "random rods: net force");
+    double step = 1e-3/norm;
+    vector<Vec3> plus = scene.positions, minus = scene.positions;
+    for (size_t p = 0; p < f.size(); p++) {
+        plus[p] += f[p]*step;
+        minus[p] -= f[p]*step;
+    }
+    double dE = evaluate(scene, minus).getPotentialEnergy()-evaluate(scene, plus).getPotentialEnergy();
+    assertClose(2*step*norm*norm, dE, 1e3*2*step*norm*norm, "random rods: energy change along the force");
+}
+
+/** Contacts across each face of a triclinic box. */
+void testPeriodicFaces() {
+    Vec3 a(10, 0, 0), b(1.5, 10, 0), c(-2, 3, 10);
+    Vec3 faces[3] = {a, b, c};
+    for (const Vec3& face : faces) {
+        RodScene scene;
+        scene.setBox(a, b, c);
+        Vec3 centre(5, 5, 5);
+        Vec3 normal = face/sqrt(face.dot(face));
+        Vec3 axis = normal.cross(Vec3(0.3, 0.4, 0.5));
+        scene.add(centre-face*0.5+normal*0.45, axis, 2.0, 1.0);
+        scene.add(centre+face*0.5-normal*0.45, axis, 2.0, 1.0);
+        State state = evaluate(scene, scene.positions);
+        assertClose(0.5*0.01, state.getPotentialEnergy(), 0.01, "periodic faces: energy across a face");
+    }
+}
+
+void expectError(RodScene& scene, const string& fragment) {
+    try {
+        evaluate(scene, scene.positions);
+    }
+    catch (const OpenMMException& e) {
+        if (string(e.what()).find(fragment) == string::npos)
+            throw OpenMMException(string("wrong message: ")+e.what());
+        return;
+    }
+    throw OpenMMException("expected an error containing '"+fragment+"'");
+}
+
+void testValidation() {
+    RodScene outOfRange;
+    outOfRange.add(Vec3(0, 0, 0), Vec3(1, 0, 0), 1.0, 1.0);
+    outOfRange.force->addRod(0, 7, 1.0);
+    expectError(outOfRange, "particle index 7 is out of range");
+    RodScene tooSmall;
+    tooSmall.setBox(Vec3(8, 0, 0), Vec3(0, 8, 0), Vec3(0, 0, 8));
+    tooSmall.add(Vec3(1, 1, 1), Vec3(1, 0, 0), 3.5, 1.0);
+    expectError(tooSmall, "periodic box is too small");
+    RodScene notFinite;
+    notFinite.add(Vec3(0, 0, 0), Vec3(1, 0, 0), 1.0, 1.0);
+    notFinite.positions[1][2] = NAN;
+    expectError(notFinite, "is not finite");
+    SpherocylinderForce force;
+    bool thrown = false;
+    try {
+        force.addRod(0, 1, -1.0);
+    }
+    catch (const OpenMMException& e) {
+        thrown = (string(e.what()).find("rod 0: diameter = -1") != string::npos);
+    }
+    ASSERT(thrown);
+}
+
+} // namespace
+
+void runSpherocylinderForceTests() {
+    testPerpendicularCrossing();
+    testParallelSideBySide();
+    testCollinearEndToEnd();
+    testEndOnSide();
+    testSpheres();
+    testExactCrossing();
+    testRandomRods(false, false);
+    testRandomRods(true, false);
+    testRandomRods(true, true);
+    testPeriodicFaces();
+    testValidation();
+}
