@@ -217,3 +217,27 @@ def test_bundle_of_long_near_parallel_rods(rng):
     fd = finite_difference_forces(scene.energy, scene.positions, step=1e-5)
     np.testing.assert_allclose(forces, fd, atol=1e-7 * np.abs(forces).max())
     np.testing.assert_allclose(forces.sum(axis=0), 0, atol=1e-10)
+
+
+@pytest.mark.parametrize("threshold", [0.0, 0.01])
+def test_exactly_parallel_rods_are_finite_with_and_without_band(threshold, rng):
+    """Regression: with threshold 0, parallel axes whose cos rounds above 1 gave NaN (0/0 band)."""
+    found_rounding = False
+    for _ in range(40):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        normal = np.cross(axis, rng.normal(size=3))
+        normal /= np.linalg.norm(normal)
+        gap = rng.choice([0.0, 0.6])
+        scene = RodScene(threshold=threshold)
+        scene.add([0, 0, 0], axis, 1.0, 1.0)
+        scene.add(gap * normal + rng.uniform(-0.5, 0.5) * axis, axis, 1.0, 1.4)
+        p = scene.positions
+        u0 = (p[1] - p[0]) / np.linalg.norm(p[1] - p[0])
+        u1 = (p[3] - p[2]) / np.linalg.norm(p[3] - p[2])
+        found_rounding |= 1 - (u0 @ u1) ** 2 < 0
+        energy, forces = scene.evaluate()
+        assert np.all(np.isfinite(forces)) and np.isfinite(energy)
+        assert energy == pytest.approx(0.5 * (1.2 - gap) ** 2, rel=1e-9)
+        assert np.all(np.isfinite(scene.contacts()))
+    assert found_rounding, "some axes should round to cos > 1"

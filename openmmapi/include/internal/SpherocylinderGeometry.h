@@ -95,7 +95,9 @@ struct PairGeometry {
         s = sClosest;
         t = tClosest;
         bandWeight = T(1.0);
-        inBand = (valueOf(hi) > 0.0 && valueOf(hj) > 0.0 && valueOf(sin2) < sin2Threshold);
+        // sin2 can round to a tiny negative number for parallel axes, so a zero threshold
+        // (band disabled) must be tested explicitly rather than through sin2 < 0.
+        inBand = (sin2Threshold > 0.0 && valueOf(hi) > 0.0 && valueOf(hj) > 0.0 && valueOf(sin2) < sin2Threshold);
         if (inBand) {
             // lambda = smoothstep(sin^2 theta / sin^2 theta_thres): C1 at the band's edge and at theta = 0.
             T x = sin2*(1.0/sin2Threshold);
