@@ -1,0 +1,251 @@
+"""Rod packings: random starts, the OpenMM simulation that holds them, affine deformations.
+
+A :class:`Packing` is plain data (centres, axes, lengths, diameters, box). A
+:class:`RodSimulation` builds the OpenMM System and Context for it, with a
+:class:`~openmm_sc.fire.FIREIntegrator`, and deforms it affinely: centres
+follow the box, rods keep their length and orientation.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import openmm
+
+from openmm_sc.contacts import find_contacts, pressure_tensor
+from openmm_sc.fire import FIREIntegrator
+from openmm_sc.rods import add_rods, axes_to_quaternions, rod_frames, rod_topology, spherocylinder_volume
+
+
+@dataclass
+class Packing:
+    """A configuration of rods in a periodic box.
+
+    Attributes
+    ----------
+    centers : numpy.ndarray, shape (N, 3)
+        Rod centres (nm).
+    axes : numpy.ndarray, shape (N, 3)
+        Unit axes.
+    lengths, diameters : numpy.ndarray, shape (N,)
+        Backbone lengths ``l`` and diameters ``d`` (nm).
+    box : numpy.ndarray, shape (3, 3)
+        Rows are OpenMM's box vectors a, b, c in reduced form (nm).
+    alpha : float
+        Aspect ratio ``l/d``.
+    seed : int or None
+        Seed of the random start.
+    metadata : dict
+        Anything else worth keeping (minimisation result, target pressure ...).
+    """
+
+    centers: np.ndarray
+    axes: np.ndarray
+    lengths: np.ndarray
+    diameters: np.ndarray
+    box: np.ndarray
+    alpha: float
+    seed: int | None = None
+    metadata: dict = field(default_factory=dict)
+
+    @property
+    def n(self):
+        """Number of rods."""
+        return len(self.centers)
+
+    @property
+    def volume(self):
+        """Box volume ``a_x b_y c_z`` (nm^3)."""
+        return float(np.prod(np.diag(self.box)))
+
+    @property
+    def phi(self):
+        """Volume fraction ``sum V_sc / V``."""
+        return float(np.sum(spherocylinder_volume(self.lengths, self.diameters)) / self.volume)
+
+    @property
+    def quaternions(self):
+        """Orientations as unit quaternions ``(w, x, y, z)`` rotating +z onto each axis."""
+        return axes_to_quaternions(self.axes)
+
+
+def _check_state_point(n, alpha, phi):
+    if not (isinstance(n, int | np.integer) and n >= 2):
+        raise ValueError(f"random_rods: n = {n!r} must be an integer of at least 2")
+    if not (np.isfinite(alpha) and alpha >= 0):
+        raise ValueError(f"random_rods: alpha = {alpha!r} must be finite and not negative")
+    if not (0 < phi < 1):
+        raise ValueError(f"random_rods: phi = {phi!r} must lie in (0, 1)")
+
+
+def random_rods(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, allow_small_box=False):
+    """A random start: uniform centres, isotropic axes, bidisperse 50:50 rods.
+
+    Both species have aspect ratio ``alpha`` (``l = alpha d``). The cubic box
+    has volume ``sum V_sc / phi``.
+
+    Parameters
+    ----------
+    n : int
+        Number of rods (at least 2).
+    alpha : float
+        Aspect ratio ``l/d`` (0 gives spheres).
+    phi : float
+        Volume fraction in (0, 1).
+    seed : int
+        Seed of numpy's default generator.
+    diameters : tuple of float
+        The species' diameters (nm); rod ``i`` gets ``diameters[i % len]``.
+    box_lengths : float
+        The box edge must be at least this many of the longest rod lengths.
+    allow_small_box : bool
+        Accept a smaller box as long as the minimum image stays unique
+        (edge at least ``2 (l_max + d_max)``).
+
+    Returns
+    -------
+    Packing
+
+    Raises
+    ------
+    ValueError
+        For a bad state point or a box too small for the rods.
+    """
+    _check_state_point(n, alpha, phi)
+    rng = np.random.default_rng(seed)
+    species = np.asarray(diameters, dtype=float)
+    if not np.all(species > 0):
+        raise ValueError(f"random_rods: diameters = {diameters!r} must be positive")
+    d = species[np.arange(n) % len(species)]
+    lengths = alpha * d
+    edge = (np.sum(spherocylinder_volume(lengths, d)) / phi) ** (1 / 3)
+    reach = lengths.max() + d.max()
+    if edge < 2 * reach:
+        raise ValueError(f"random_rods: the box edge {edge:.4g} for n = {n}, alpha = {alpha}, phi = {phi} is smaller "
+                         f"than 2 (l_max + d_max) = {2 * reach:.4g}, so the minimum image is not unique; use more rods")
+    if edge < box_lengths * lengths.max() and not allow_small_box:
+        raise ValueError(f"random_rods: the box edge {edge:.4g} is smaller than box_lengths = {box_lengths} rod "
+                         f"lengths ({box_lengths * lengths.max():.4g}); use more rods or allow_small_box=True")
+    axes = rng.normal(size=(n, 3))
+    axes /= np.linalg.norm(axes, axis=1)[:, None]
+    centers = rng.uniform(0, edge, size=(n, 3))
+    return Packing(centers, axes, lengths, d, np.diag([edge] * 3), float(alpha), seed,
+                   {"phi_start": float(phi)})
+
+
+class RodSimulation:
+    """An OpenMM System and Context for a packing, minimised with FIRE.
+
+    Parameters
+    ----------
+    packing : Packing
+        The rods and box.
+    platform : str
+        OpenMM platform name (Reference, CPU, OpenCL, CUDA).
+    precision : str, optional
+        ``"single"``, ``"mixed"`` or ``"double"`` for OpenCL and CUDA.
+    spring_constant : float
+        ``k_n`` (kJ/mol/nm^2).
+    parallel_threshold : float
+        ``theta_thres`` (rad).
+    fire_parameters : dict, optional
+        Passed to :class:`FIREIntegrator`.
+    mass : float
+        Rod mass ``m`` (amu).
+    """
+
+    def __init__(self, packing, platform="Reference", precision=None, spring_constant=1.0,
+                 parallel_threshold=0.01, fire_parameters=None, mass=1.0):
+        self.alpha, self.seed, self.metadata = packing.alpha, packing.seed, dict(packing.metadata)
+        self.system = openmm.System()
+        self.system.setDefaultPeriodicBoxVectors(*[openmm.Vec3(*row) for row in packing.box])
+        self.force, positions = add_rods(self.system, packing.centers, packing.axes, packing.lengths,
+                                         packing.diameters, mass)
+        self.force.setUsesPeriodicBoundaryConditions(True)
+        self.force.setSpringConstant(spring_constant)
+        self.force.setParallelThreshold(parallel_threshold)
+        self.topology = rod_topology(self.system, self.force)
+        self.integrator = FIREIntegrator(**(fire_parameters or {}))
+        properties = {}
+        if precision is not None and platform in ("OpenCL", "CUDA", "HIP"):
+            properties["Precision"] = precision
+        self.platform_name, self.precision = platform, precision or "double"
+        self.context = openmm.Context(self.system, self.integrator, openmm.Platform.getPlatformByName(platform),
+                                      properties)
+        self.context.setPositions(positions)
+        self.context.computeVirtualSites()
+
+    def state(self, forces=False, energy=False):
+        """The Context's State with positions (and forces, energy if asked)."""
+        return self.context.getState(getPositions=True, getForces=forces, getEnergy=energy)
+
+    @property
+    def box(self):
+        """Current box vectors as rows (nm)."""
+        vectors = self.context.getState().getPeriodicBoxVectors(asNumpy=True)
+        return np.asarray(vectors.value_in_unit(openmm.unit.nanometer))
+
+    def positions(self):
+        """Positions of all particles (nm)."""
+        return self.state().getPositions(asNumpy=True).value_in_unit(openmm.unit.nanometer)
+
+    def packing(self, **metadata):
+        """The current configuration as a :class:`Packing` (axes and lengths from the cap centres)."""
+        frames = rod_frames(self.system, self.positions(), self.force)
+        return Packing(frames.centers, frames.axes, frames.lengths, frames.diameters, self.box, self.alpha,
+                       self.seed, {**self.metadata, **metadata})
+
+    def contacts(self):
+        """The :class:`~openmm_sc.contacts.ContactTable` of the current configuration."""
+        return find_contacts(self.force, self.positions(), self.box)
+
+    def pressure_tensor(self, mask=None):
+        """The pressure tensor of Eq. (6) at the current configuration (kJ/mol/nm^3)."""
+        contacts = self.contacts()
+        return pressure_tensor(contacts, float(np.prod(np.diag(self.box))), None if mask is None else mask(contacts))
+
+    def pressure(self):
+        """``p = tr P / 3``."""
+        return float(np.trace(self.pressure_tensor()) / 3)
+
+    @property
+    def phi(self):
+        """Current volume fraction."""
+        volume = float(np.prod(np.diag(self.box)))
+        lengths = rod_frames(self.system, self.positions(), self.force).lengths
+        return float(np.sum(spherocylinder_volume(lengths, self.topology.diameters)) / volume)
+
+    def deform(self, new_box):
+        """Change the box and move the rod centres affinely with it.
+
+        ``R' = H' H^-1 R`` with ``H`` the matrix whose columns are the box
+        vectors; every particle of a rod moves by ``R' - R``, so rods keep
+        their length and orientation.
+
+        Parameters
+        ----------
+        new_box : array_like, shape (3, 3)
+            New box vectors as rows, in OpenMM's reduced form (nm).
+        """
+        new_box = np.asarray(new_box, dtype=float)
+        old = self.box
+        x = self.positions()
+        top = self.topology
+        centres = 0.5 * (x[top.cap1] + x[top.cap2])
+        moved = centres @ np.linalg.solve(old, new_box)
+        shift = moved - centres
+        displacement = np.zeros_like(x)
+        for members in (top.real1, top.real2, top.cap1, top.cap2):
+            displacement[members] = shift
+        self.context.setPeriodicBoxVectors(*[openmm.Vec3(*row) for row in new_box])
+        self.context.setPositions(x + displacement)
+        self.context.computeVirtualSites()
+
+    def scale_volume(self, factor):
+        """Scale the volume by ``factor`` (isotropically, centres affine)."""
+        self.deform(self.box * factor ** (1 / 3))
+
+    def shear(self, strain):
+        """Add an affine shear ``x += strain * y`` to the box and centres."""
+        box = self.box.copy()
+        box[:, 0] += strain * box[:, 1]
+        self.deform(box)
