@@ -224,7 +224,7 @@ def test_non_finite_coordinates(bad):
     positions[3, 1] = bad
     with pytest.raises(
         openmm.OpenMMException,
-        match=r"SpherocylinderForce: position of particle 3 \(a cap centre of rod 1\) is not finite",
+        match=r"SpherocylinderForce: position of particle 3 \(a cap centre of rod 1\) is not fin",
     ):
         scene.evaluate(positions)
     with pytest.raises(openmm.OpenMMException, match="particle 3 .*rod 1.* is not finite"):
