@@ -1,0 +1,17 @@
+# Turns every kernels/*.cc file into a static std::string member of a C++ class.
+# Run with cmake -P and the variables KERNEL_DIR, OUTPUT_H, OUTPUT_CPP, CLASS_NAME.
+file(GLOB kernel_files "${KERNEL_DIR}/*.cc")
+list(SORT kernel_files)
+set(header "#ifndef ${CLASS_NAME}_H_\n#define ${CLASS_NAME}_H_\n\n#include <string>\n\nnamespace OpenMMSC {\n\n/** The kernel sources of openmm-sc's common platform (generated from kernels/*.cc). */\nclass ${CLASS_NAME} {\npublic:\n")
+set(source "#include \"${CLASS_NAME}.h\"\n\nusing namespace OpenMMSC;\n\n")
+foreach(file ${kernel_files})
+    get_filename_component(name "${file}" NAME_WE)
+    file(READ "${file}" text)
+    string(APPEND header "    static const std::string ${name};\n")
+    string(APPEND source "const std::string ${CLASS_NAME}::${name} = R\"SCKERNEL(${text})SCKERNEL\";\n\n")
+endforeach()
+string(APPEND header "};\n\n} // namespace OpenMMSC\n\n#endif\n")
+file(WRITE "${OUTPUT_H}.tmp" "${header}")
+file(WRITE "${OUTPUT_CPP}.tmp" "${source}")
+execute_process(COMMAND ${CMAKE_COMMAND} -E copy_if_different "${OUTPUT_H}.tmp" "${OUTPUT_H}")
+execute_process(COMMAND ${CMAKE_COMMAND} -E copy_if_different "${OUTPUT_CPP}.tmp" "${OUTPUT_CPP}")

@@ -1,0 +1,595 @@
+/**
+ * SpherocylinderForce on OpenCL and CUDA (OpenMM's ComputeContext dialect).
+ *
+ * It mirrors openmmapi/include/internal/SpherocylinderGeometry.h and
+ * SpherocylinderContactFinder.cpp operation by operation, so that the energy
+ * and the forces are those of the Reference platform.
+ *
+ * Defines set by CommonCalcSpherocylinderForceKernel (the scene):
+ *   NUM_RODS, SAMPLES_PER_ROD, TABLE_MASK, PADDED_NUM_ATOMS, SPRING_CONSTANT,
+ *   PARALLEL_SIN2, SPHERE_LENGTH2, SKIN, HALF_SKIN2, MAX_HALF_LENGTH,
+ *   USE_PERIODIC, TRICLINIC, USE_BAND (+ SIN2_THRESHOLD), USE_DAMPING (+ DAMPING),
+ *   SINGLE_DIAMETER (+ DIAMETER), USE_SINGLE_GEOMETRY.
+ * OpenMM defines USE_MIXED_PRECISION / USE_DOUBLE_PRECISION, real* and mixed*.
+ *
+ * Geometry type: separations, closest points and forces are evaluated in
+ * `geom`. It is `real` in single and double precision and `mixed` (double) in
+ * mixed precision, where absolute positions are posq + posqCorrection in
+ * double, so that overlaps far below the single-precision resolution of the
+ * absolute coordinates are resolved.
+ */
+
+#if defined(USE_MIXED_PRECISION) && !defined(USE_SINGLE_GEOMETRY)
+typedef mixed geom;
+typedef mixed3 geom3;
+typedef mixed4 geom4;
+#define make_geom3 make_mixed3
+#define make_geom4 make_mixed4
+#else
+typedef real geom;
+typedef real3 geom3;
+typedef real4 geom4;
+#define make_geom3 make_real3
+#define make_geom4 make_real4
+#endif
+
+#ifdef __OPENCL_VERSION__
+#define ATOMIC_EXCH_INT(p, v) atomic_xchg(p, v)
+#define ATOMIC_INC_INT(p) atomic_add(p, 1)
+#else
+#define ATOMIC_EXCH_INT(p, v) atomicExch(p, v)
+#define ATOMIC_INC_INT(p) atomicAdd(p, 1)
+#endif
+
+/** Slots of the flags array shared with the host. */
+#define FLAG_REBUILD 0
+#define FLAG_PAIR_COUNT 1
+#define FLAG_LENGTH_EXCEEDED 2
+#define FLAG_REBUILT 3
+#define FLAG_NOT_FINITE 4
+#define FLAG_BAD_ROD 5
+
+#define BOX_ARGS mixed4 boxSize, mixed4 invBoxSize, mixed4 boxVecX, mixed4 boxVecY, mixed4 boxVecZ
+
+/** The minimum image of a separation in OpenMM's reduced box (as SpherocylinderContactFinder does). */
+DEVICE mixed3 minimumImage(mixed3 d, BOX_ARGS) {
+#ifdef USE_PERIODIC
+#ifdef TRICLINIC
+    mixed scale3 = floor(d.z*invBoxSize.z+0.5f);
+    d.x -= scale3*boxVecZ.x;
+    d.y -= scale3*boxVecZ.y;
+    d.z -= scale3*boxVecZ.z;
+    mixed scale2 = floor(d.y*invBoxSize.y+0.5f);
+    d.x -= scale2*boxVecY.x;
+    d.y -= scale2*boxVecY.y;
+    mixed scale1 = floor(d.x*invBoxSize.x+0.5f);
+    d.x -= scale1*boxVecX.x;
+#else
+    d.x -= floor(d.x*invBoxSize.x+0.5f)*boxSize.x;
+    d.y -= floor(d.y*invBoxSize.y+0.5f)*boxSize.y;
+    d.z -= floor(d.z*invBoxSize.z+0.5f)*boxSize.z;
+#endif
+#endif
+    return d;
+}
+
+DEVICE mixed3 loadPosition(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT posqCorrection, int atom) {
+    real4 p = posq[atom];
+#ifdef USE_MIXED_PRECISION
+    real4 c = posqCorrection[atom];
+    return make_mixed3((mixed) p.x + (mixed) c.x, (mixed) p.y + (mixed) c.y, (mixed) p.z + (mixed) c.z);
+#else
+    return make_mixed3(p.x, p.y, p.z);
+#endif
+}
+
+DEVICE geom clampGeom(geom v, geom lo, geom hi) {
+    if (v < lo)
+        return lo;
+    if (hi < v)
+        return hi;
+    return v;
+}
+
+/**
+ * Per rod: centre (mixed, absolute), unit axis and half length, as
+ * Backbone<double> in SpherocylinderGeometry.h. Flags a rebuild of the
+ * neighbour list when a cap centre has moved more than half the skin since
+ * the last build, and flags rods longer than the planned maximum.
+ */
+KERNEL void prepareRods(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT posqCorrection,
+        GLOBAL const int2* RESTRICT rodEnds, GLOBAL mixed4* RESTRICT rodCentre, GLOBAL geom4* RESTRICT rodAxis,
+        GLOBAL const mixed4* RESTRICT buildPositions, GLOBAL int* RESTRICT flags, int forceRebuild, BOX_ARGS) {
+    if (GLOBAL_ID == 0 && forceRebuild)
+        flags[FLAG_REBUILD] = 1;
+    for (int rod = GLOBAL_ID; rod < NUM_RODS; rod += GLOBAL_SIZE) {
+        int2 ends = rodEnds[rod];
+        mixed3 p = loadPosition(posq, posqCorrection, ends.x);
+        mixed3 q = loadPosition(posq, posqCorrection, ends.y);
+        if (!(isfinite(p.x) && isfinite(p.y) && isfinite(p.z) && isfinite(q.x) && isfinite(q.y) && isfinite(q.z))) {
+            flags[FLAG_NOT_FINITE] = 1;
+            flags[FLAG_BAD_ROD] = rod;
+            p = make_mixed3(0, 0, 0);
+            q = p;
+        }
+        mixed3 e = minimumImage(q-p, boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
+        mixed length2 = dot(e, e);
+        mixed3 centre = p+e*0.5f;
+        geom4 axis;
+        if (length2 > SPHERE_LENGTH2) {
+            mixed length = sqrt(length2);
+            mixed3 u = e*(1/length);
+            axis = make_geom4((geom) u.x, (geom) u.y, (geom) u.z, (geom) (length*0.5f));
+        }
+        else
+            axis = make_geom4(1, 0, 0, 0);
+        rodCentre[rod] = make_mixed4(centre.x, centre.y, centre.z, 0);
+        rodAxis[rod] = axis;
+        if (axis.w > MAX_HALF_LENGTH)
+            flags[FLAG_LENGTH_EXCEEDED] = 1;
+        mixed4 p0 = buildPositions[2*rod], q0 = buildPositions[2*rod+1];
+        mixed3 dp = p-make_mixed3(p0.x, p0.y, p0.z), dq = q-make_mixed3(q0.x, q0.y, q0.z);
+        if (dot(dp, dp) > HALF_SKIN2 || dot(dq, dq) > HALF_SKIN2)
+            flags[FLAG_REBUILD] = 1;
+    }
+}
+
+/*
+ * The neighbour list. Every rod is sampled at SAMPLES_PER_ROD points spread
+ * evenly along its backbone, at most `spacing` apart; the samples are put into
+ * a grid of cells at least CELL_WIDTH = d_max + skin + spacing wide (a hash
+ * table of linked lists). Two backbones within d_ij + skin have samples, the
+ * ones nearest their closest points, in the same or adjacent cells; each pair
+ * is recorded once, from that canonical pair of samples. The work per rebuild
+ * is linear in the number of rods for a uniform packing.
+ */
+
+DEVICE unsigned int hashCell(int x, int y, int z) {
+    return (((unsigned int) x)*73856093u ^ ((unsigned int) y)*19349663u ^ ((unsigned int) z)*83492791u) & TABLE_MASK;
+}
+
+/** Integer cell coordinates of a point (wrapped into the box when periodic). */
+DEVICE int4 cellOf(mixed3 pos, int4 numCells, mixed cellWidth, BOX_ARGS) {
+#ifdef USE_PERIODIC
+    mixed fc = pos.z*invBoxSize.z;
+    mixed fb = (pos.y-fc*boxVecZ.y)*invBoxSize.y;
+    mixed fa = (pos.x-fc*boxVecZ.x-fb*boxVecY.x)*invBoxSize.x;
+    fa -= floor(fa);
+    fb -= floor(fb);
+    fc -= floor(fc);
+    int4 c = make_int4((int) (fa*numCells.x), (int) (fb*numCells.y), (int) (fc*numCells.z), 0);
+    c.x = min(max(c.x, 0), numCells.x-1);
+    c.y = min(max(c.y, 0), numCells.y-1);
+    c.z = min(max(c.z, 0), numCells.z-1);
+    return c;
+#else
+    mixed limit = 1.0e9f;
+    mixed x = floor(pos.x/cellWidth), y = floor(pos.y/cellWidth), z = floor(pos.z/cellWidth);
+    return make_int4((int) min(max(x, -limit), limit), (int) min(max(y, -limit), limit), (int) min(max(z, -limit), limit), 0);
+#endif
+}
+
+DEVICE mixed3 samplePosition(mixed4 centre, geom4 axis, int k) {
+    geom s = (SAMPLES_PER_ROD > 1 ? -axis.w + 2*axis.w*k/(geom) (SAMPLES_PER_ROD > 1 ? SAMPLES_PER_ROD-1 : 1) : 0);
+    return make_mixed3(centre.x + (mixed) (axis.x*s), centre.y + (mixed) (axis.y*s), centre.z + (mixed) (axis.z*s));
+}
+
+KERNEL void clearCells(GLOBAL int* RESTRICT cellHead, GLOBAL int* RESTRICT flags) {
+    if (flags[FLAG_REBUILD] == 0)
+        return;
+    for (int i = GLOBAL_ID; i <= TABLE_MASK; i += GLOBAL_SIZE)
+        cellHead[i] = -1;
+    if (GLOBAL_ID == 0)
+        flags[FLAG_PAIR_COUNT] = 0;
+}
+
+KERNEL void assignSamples(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom4* RESTRICT rodAxis,
+        GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT posqCorrection, GLOBAL const int2* RESTRICT rodEnds,
+        GLOBAL mixed4* RESTRICT buildPositions, GLOBAL int* RESTRICT cellHead, GLOBAL int* RESTRICT sampleNext,
+        GLOBAL int4* RESTRICT sampleCell, GLOBAL const int* RESTRICT flags, int4 numCells, mixed cellWidth, BOX_ARGS) {
+    if (flags[FLAG_REBUILD] == 0)
+        return;
+    for (int sample = GLOBAL_ID; sample < NUM_RODS*SAMPLES_PER_ROD; sample += GLOBAL_SIZE) {
+        int rod = sample/SAMPLES_PER_ROD, k = sample-rod*SAMPLES_PER_ROD;
+        mixed3 pos = samplePosition(rodCentre[rod], rodAxis[rod], k);
+        int4 cell = cellOf(pos, numCells, cellWidth, boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
+        cell.w = rod;
+        sampleCell[sample] = cell;
+        sampleNext[sample] = ATOMIC_EXCH_INT(&cellHead[hashCell(cell.x, cell.y, cell.z)], sample);
+        if (k == 0) {
+            int2 ends = rodEnds[rod];
+            mixed3 p = loadPosition(posq, posqCorrection, ends.x);
+            mixed3 q = loadPosition(posq, posqCorrection, ends.y);
+            buildPositions[2*rod] = make_mixed4(p.x, p.y, p.z, 0);
+            buildPositions[2*rod+1] = make_mixed4(q.x, q.y, q.z, 0);
+        }
+    }
+}
+
+/** The true closest point of two backbones (PairGeometry::closestPoint). */
+DEVICE void closestPoint(geom b, geom c, geom e, geom hi, geom hj, geom sin2, geom* s, geom* t) {
+    if (!(hi > 0)) {
+        *s = 0;
+        *t = clampGeom(e, -hj, hj);
+        return;
+    }
+    if (!(hj > 0)) {
+        *t = 0;
+        *s = clampGeom(-c, -hi, hi);
+        return;
+    }
+    geom sc = (sin2 > PARALLEL_SIN2 ? clampGeom((b*e-c)/sin2, -hi, hi) : 0);
+    geom tc = sc*b+e;
+    if (tc < -hj || hj < tc) {
+        tc = clampGeom(tc, -hj, hj);
+        sc = clampGeom(tc*b-c, -hi, hi);
+    }
+    *s = sc;
+    *t = tc;
+}
+
+#ifdef SINGLE_DIAMETER
+#define CONTACT_DISTANCE(i, j) ((geom) DIAMETER)
+#else
+#define CONTACT_DISTANCE(i, j) ((geom) 0.5f*(rodDiameter[i]+rodDiameter[j]))
+#endif
+
+KERNEL void findPairs(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom4* RESTRICT rodAxis,
+#ifndef SINGLE_DIAMETER
+        GLOBAL const geom* RESTRICT rodDiameter,
+#endif
+        GLOBAL const int* RESTRICT cellHead, GLOBAL const int* RESTRICT sampleNext, GLOBAL const int4* RESTRICT sampleCell,
+        GLOBAL int2* RESTRICT pairs, int maxPairs, GLOBAL int* RESTRICT flags, int4 numCells, mixed cellWidth, mixed prefilter2, BOX_ARGS) {
+    if (flags[FLAG_REBUILD] == 0)
+        return;
+    for (int sample = GLOBAL_ID; sample < NUM_RODS*SAMPLES_PER_ROD; sample += GLOBAL_SIZE) {
+        int4 cell = sampleCell[sample];
+        int i = cell.w, ki = sample-i*SAMPLES_PER_ROD;
+        mixed4 ci = rodCentre[i];
+        geom4 ai = rodAxis[i];
+        mixed3 posI = samplePosition(ci, ai, ki);
+        int lower[3], upper[3];
+#ifdef USE_PERIODIC
+        // With fewer than three cells along a direction, -1 and +1 are the same neighbour.
+        lower[0] = (numCells.x >= 3 ? -1 : 0); upper[0] = (numCells.x >= 2 ? 1 : 0);
+        lower[1] = (numCells.y >= 3 ? -1 : 0); upper[1] = (numCells.y >= 2 ? 1 : 0);
+        lower[2] = (numCells.z >= 3 ? -1 : 0); upper[2] = (numCells.z >= 2 ? 1 : 0);
+#else
+        for (int k = 0; k < 3; k++) {
+            lower[k] = -1;
+            upper[k] = 1;
+        }
+#endif
+        for (int dz = lower[2]; dz <= upper[2]; dz++)
+            for (int dy = lower[1]; dy <= upper[1]; dy++)
+                for (int dx = lower[0]; dx <= upper[0]; dx++) {
+                    int x = cell.x+dx, y = cell.y+dy, z = cell.z+dz;
+#ifdef USE_PERIODIC
+                    x = (x+numCells.x)%numCells.x;
+                    y = (y+numCells.y)%numCells.y;
+                    z = (z+numCells.z)%numCells.z;
+#endif
+                    for (int other = cellHead[hashCell(x, y, z)]; other >= 0; other = sampleNext[other]) {
+                        int4 otherCell = sampleCell[other];
+                        int j = otherCell.w;
+                        if (j <= i || otherCell.x != x || otherCell.y != y || otherCell.z != z)
+                            continue;
+                        int kj = other-j*SAMPLES_PER_ROD;
+                        mixed4 cj = rodCentre[j];
+                        geom4 aj = rodAxis[j];
+                        mixed3 posJ = samplePosition(cj, aj, kj);
+                        mixed3 delta = minimumImage(posI-posJ, boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
+                        if (dot(delta, delta) > prefilter2)
+                            continue;
+                        // The exact test: the true closest approach, in the centres' minimum image.
+                        mixed3 dm = minimumImage(make_mixed3(ci.x-cj.x, ci.y-cj.y, ci.z-cj.z), boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
+                        geom3 D = make_geom3((geom) dm.x, (geom) dm.y, (geom) dm.z);
+                        geom3 ui = make_geom3(ai.x, ai.y, ai.z), uj = make_geom3(aj.x, aj.y, aj.z);
+                        geom b = dot(ui, uj), c = dot(ui, D), e = dot(uj, D);
+                        geom s, t;
+                        closestPoint(b, c, e, ai.w, aj.w, 1-b*b, &s, &t);
+                        geom3 r = D+ui*s-uj*t;
+                        geom reach = CONTACT_DISTANCE(i, j)+(geom) SKIN;
+                        if (dot(r, r) > reach*reach)
+                            continue;
+                        // Record the pair only from the samples nearest its closest point.
+                        int canonicalI = 0, canonicalJ = 0;
+                        if (SAMPLES_PER_ROD > 1 && ai.w > 0)
+                            canonicalI = min(SAMPLES_PER_ROD-1, max(0, (int) floor((s+ai.w)*(SAMPLES_PER_ROD-1)/(2*ai.w)+0.5f)));
+                        if (SAMPLES_PER_ROD > 1 && aj.w > 0)
+                            canonicalJ = min(SAMPLES_PER_ROD-1, max(0, (int) floor((t+aj.w)*(SAMPLES_PER_ROD-1)/(2*aj.w)+0.5f)));
+                        if (canonicalI != ki || canonicalJ != kj)
+                            continue;
+                        int index = ATOMIC_INC_INT(&flags[FLAG_PAIR_COUNT]);
+                        if (index < maxPairs)
+                            pairs[index] = make_int2(i, j);
+                    }
+                }
+    }
+}
+
+KERNEL void finishBuild(GLOBAL int* RESTRICT flags) {
+    if (GLOBAL_ID == 0) {
+        flags[FLAG_REBUILT] = flags[FLAG_REBUILD];
+        flags[FLAG_REBUILD] = 0;
+    }
+}
+
+#ifdef USE_BAND
+/*
+ * Inside the near-parallel band the contact location (s, t) is a function of
+ * the five scalars y = (b, c, e, h_i, h_j); it is evaluated here with forward
+ * derivatives with respect to those five (the same branches as
+ * PairGeometry<ForwardDual<12>>), and the chain rule through y(x) to the 12
+ * cap-centre coordinates is done by hand in pairForce().
+ */
+typedef struct {
+    geom v;
+    geom d[5];
+} Dual5;
+
+DEVICE Dual5 dualConstant(geom v) {
+    Dual5 r;
+    r.v = v;
+    for (int k = 0; k < 5; k++)
+        r.d[k] = 0;
+    return r;
+}
+
+DEVICE Dual5 dualVariable(geom v, int index) {
+    Dual5 r = dualConstant(v);
+    r.d[index] = 1;
+    return r;
+}
+
+DEVICE Dual5 dualAdd(Dual5 a, Dual5 b) {
+    a.v += b.v;
+    for (int k = 0; k < 5; k++)
+        a.d[k] += b.d[k];
+    return a;
+}
+
+DEVICE Dual5 dualSub(Dual5 a, Dual5 b) {
+    a.v -= b.v;
+    for (int k = 0; k < 5; k++)
+        a.d[k] -= b.d[k];
+    return a;
+}
+
+DEVICE Dual5 dualMul(Dual5 a, Dual5 b) {
+    for (int k = 0; k < 5; k++)
+        a.d[k] = a.d[k]*b.v + a.v*b.d[k];
+    a.v *= b.v;
+    return a;
+}
+
+DEVICE Dual5 dualDiv(Dual5 a, Dual5 b) {
+    geom inv = 1/b.v;
+    geom q = a.v*inv;
+    for (int k = 0; k < 5; k++)
+        a.d[k] = (a.d[k]-q*b.d[k])*inv;
+    a.v = q;
+    return a;
+}
+
+DEVICE Dual5 dualScale(Dual5 a, geom c) {
+    a.v *= c;
+    for (int k = 0; k < 5; k++)
+        a.d[k] *= c;
+    return a;
+}
+
+DEVICE Dual5 dualClamp(Dual5 v, Dual5 lo, Dual5 hi) {
+    if (v.v < lo.v)
+        return lo;
+    if (hi.v < v.v)
+        return hi;
+    return v;
+}
+
+DEVICE Dual5 dualMax(Dual5 a, Dual5 b) {
+    return (a.v < b.v ? b : a);
+}
+
+DEVICE Dual5 dualMin(Dual5 a, Dual5 b) {
+    return (b.v < a.v ? b : a);
+}
+
+/** PairGeometry::overlapCentre. */
+DEVICE Dual5 dualOverlapCentre(Dual5 centre, Dual5 extent, Dual5 h) {
+    Dual5 lower = dualMax(dualScale(h, -1), dualSub(centre, extent));
+    Dual5 upper = dualMin(h, dualAdd(centre, extent));
+    return dualClamp(dualScale(dualAdd(lower, upper), 0.5f), dualScale(h, -1), h);
+}
+
+/** The interpolated contact location in the band, with derivatives along (b, c, e, h_i, h_j). */
+DEVICE void bandLocation(geom bv, geom cv, geom ev, geom hiv, geom hjv, Dual5* sOut, Dual5* tOut) {
+    Dual5 b = dualVariable(bv, 0), c = dualVariable(cv, 1), e = dualVariable(ev, 2);
+    Dual5 hi = dualVariable(hiv, 3), hj = dualVariable(hjv, 4);
+    Dual5 one = dualConstant(1);
+    Dual5 sin2 = dualSub(one, dualMul(b, b));
+    Dual5 sc = dualConstant(0);
+    if (sin2.v > PARALLEL_SIN2)
+        sc = dualClamp(dualDiv(dualSub(dualMul(b, e), c), sin2), dualScale(hi, -1), hi);
+    Dual5 tc = dualAdd(dualMul(sc, b), e);
+    if (tc.v < -hj.v || hj.v < tc.v) {
+        tc = dualClamp(tc, dualScale(hj, -1), hj);
+        sc = dualClamp(dualSub(dualMul(tc, b), c), dualScale(hi, -1), hi);
+    }
+    Dual5 x = dualScale(sin2, (geom) (1.0/SIN2_THRESHOLD));
+    Dual5 lambda = dualMul(dualMul(x, x), dualSub(dualConstant(3), dualScale(x, 2)));
+    Dual5 absB = (b.v < 0 ? dualScale(b, -1) : b);
+    Dual5 sCentre = dualOverlapCentre(dualScale(c, -1), dualMul(hj, absB), hi);
+    Dual5 tCentre = dualOverlapCentre(e, dualMul(hi, absB), hj);
+    Dual5 rest = dualSub(one, lambda);
+    *sOut = dualAdd(dualMul(lambda, sc), dualMul(rest, sCentre));
+    *tOut = dualAdd(dualMul(lambda, tc), dualMul(rest, tCentre));
+}
+#endif
+
+/** A unit normal for rods that cross at distance zero (crossingNormal in the contact finder). */
+DEVICE geom3 crossingNormal(geom3 ui, geom3 uj) {
+    geom3 n = cross(ui, uj);
+    geom n2 = dot(n, n);
+    if (n2 > (geom) 1e-20f)
+        return n*(1/sqrt(n2));
+    geom3 trial = (fabs(ui.x) < (geom) 0.9f ? make_geom3(1, 0, 0) : make_geom3(0, 1, 0));
+    n = cross(ui, trial);
+    return n*(1/sqrt(dot(n, n)));
+}
+
+DEVICE void addForce(GLOBAL mm_ulong* RESTRICT forceBuffer, int atom, geom3 f) {
+    ATOMIC_ADD(&forceBuffer[atom], (mm_ulong) ((mm_long) rint(f.x*(geom) 0x100000000)));
+    ATOMIC_ADD(&forceBuffer[atom+PADDED_NUM_ATOMS], (mm_ulong) ((mm_long) rint(f.y*(geom) 0x100000000)));
+    ATOMIC_ADD(&forceBuffer[atom+2*PADDED_NUM_ATOMS], (mm_ulong) ((mm_long) rint(f.z*(geom) 0x100000000)));
+}
+
+/** The component of v normal to the unit vector u. */
+DEVICE geom3 project(geom3 u, geom3 v) {
+    return v-u*dot(u, v);
+}
+
+#ifdef USE_DAMPING
+DEVICE geom3 capVelocity(GLOBAL const mixed4* RESTRICT velm, int particle1, int particle2, geom weight1, geom weight2) {
+    mixed4 v1 = velm[particle1], v2 = velm[particle2];
+    return make_geom3((geom) v1.x*weight1 + (geom) v2.x*weight2, (geom) v1.y*weight1 + (geom) v2.y*weight2,
+                      (geom) v1.z*weight1 + (geom) v2.z*weight2);
+}
+#endif
+
+/**
+ * One pair of rods: returns the energy, adds the forces on the four cap
+ * centres. Outside the band the force is k delta r_hat at the contact, shared
+ * by the lever rule; inside, it is the full gradient of the band's energy.
+ */
+DEVICE geom pairForce(int i, int j, GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom4* RESTRICT rodAxis,
+#ifndef SINGLE_DIAMETER
+        GLOBAL const geom* RESTRICT rodDiameter,
+#endif
+#ifdef USE_DAMPING
+        GLOBAL const mixed4* RESTRICT velm, GLOBAL const int4* RESTRICT velocityAtoms, GLOBAL const geom4* RESTRICT velocityWeights,
+#endif
+        GLOBAL const int2* RESTRICT rodEnds, GLOBAL mm_ulong* RESTRICT forceBuffer, BOX_ARGS) {
+    mixed4 ci = rodCentre[i], cj = rodCentre[j];
+    geom4 ai = rodAxis[i], aj = rodAxis[j];
+    mixed3 dm = minimumImage(make_mixed3(ci.x-cj.x, ci.y-cj.y, ci.z-cj.z), boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
+    geom3 D = make_geom3((geom) dm.x, (geom) dm.y, (geom) dm.z);
+    geom hi = ai.w, hj = aj.w;
+    geom contactDistance = CONTACT_DISTANCE(i, j);
+    geom reach = hi+hj+contactDistance;
+    if (dot(D, D) >= reach*reach)
+        return 0;
+    geom3 ui = make_geom3(ai.x, ai.y, ai.z), uj = make_geom3(aj.x, aj.y, aj.z);
+    geom b = dot(ui, uj), c = dot(ui, D), e = dot(uj, D);
+    geom sin2 = 1-b*b;
+    geom s, t;
+    closestPoint(b, c, e, hi, hj, sin2, &s, &t);
+#ifdef USE_BAND
+    bool inBand = (hi > 0 && hj > 0 && sin2 < (geom) SIN2_THRESHOLD);
+    Dual5 sDual, tDual;
+    if (inBand) {
+        bandLocation(b, c, e, hi, hj, &sDual, &tDual);
+        s = sDual.v;
+        t = tDual.v;
+    }
+#else
+    bool inBand = false;
+#endif
+    geom3 r = D+ui*s-uj*t;
+    geom distance = sqrt(dot(r, r));
+    if (distance >= contactDistance)
+        return 0;
+    geom overlap = contactDistance-distance;
+    geom weightI = (hi > 0 ? 0.5f+0.5f*s/hi : 0.5f);
+    geom weightJ = (hj > 0 ? 0.5f+0.5f*t/hj : 0.5f);
+    geom3 normal = (distance > 0 ? r*(1/distance) : crossingNormal(ui, uj));
+    geom3 fp[4];  // forces on p_i, q_i, p_j, q_j
+    if (!inBand || distance == 0) {
+        geom3 f = normal*((geom) SPRING_CONSTANT*overlap);
+        fp[0] = f*(1-weightI);
+        fp[1] = f*weightI;
+        fp[2] = -f*(1-weightJ);
+        fp[3] = -f*weightJ;
+    }
+#ifdef USE_BAND
+    else {
+        // E = (k/2) delta^2 with r = D + s u_i - t u_j and (s, t) functions of y = (b, c, e, h_i, h_j).
+        // g = dE/dr; dE/dx = g.dr/dx at fixed (s, t) + sum_y A_y dy/dx, A_y = (g.u_i) ds/dy - (g.u_j) dt/dy.
+        geom3 g = normal*(-(geom) SPRING_CONSTANT*overlap);
+        geom alpha = dot(g, ui), beta = dot(g, uj);
+        geom A[5];
+        for (int k = 0; k < 5; k++)
+            A[k] = alpha*sDual.d[k]-beta*tDual.d[k];
+        geom3 vi = project(ui, g*s+uj*A[0]+D*A[1])*(1/(2*hi));
+        geom3 vj = project(uj, g*(-t)+ui*A[0]+D*A[2])*(1/(2*hj));
+        geom3 shift = ui*(0.5f*A[1])+uj*(0.5f*A[2]);
+        geom3 gHalf = g*0.5f;
+        fp[0] = -(gHalf-vi+shift-ui*(0.5f*A[3]));
+        fp[1] = -(gHalf+vi+shift+ui*(0.5f*A[3]));
+        fp[2] = -(-gHalf-vj-shift-uj*(0.5f*A[4]));
+        fp[3] = -(-gHalf+vj-shift+uj*(0.5f*A[4]));
+    }
+#endif
+#ifdef USE_DAMPING
+    {
+        // velocityAtoms[rod] = (end1 particle 1, end1 particle 2, end2 particle 1, end2 particle 2).
+        int4 ai4 = velocityAtoms[i], bi4 = velocityAtoms[j];
+        geom4 wi = velocityWeights[i], wj = velocityWeights[j];
+        geom3 vp = capVelocity(velm, ai4.x, ai4.y, wi.x, wi.y), vq = capVelocity(velm, ai4.z, ai4.w, wi.z, wi.w);
+        geom3 vpj = capVelocity(velm, bi4.x, bi4.y, wj.x, wj.y), vqj = capVelocity(velm, bi4.z, bi4.w, wj.z, wj.w);
+        geom3 vI = vp*(1-weightI)+vq*weightI, vJ = vpj*(1-weightJ)+vqj*weightJ;
+        geom3 f = normal*(-(geom) DAMPING*dot(vI-vJ, normal));
+        fp[0] += f*(1-weightI);
+        fp[1] += f*weightI;
+        fp[2] -= f*(1-weightJ);
+        fp[3] -= f*weightJ;
+    }
+#endif
+    int2 endsI = rodEnds[i], endsJ = rodEnds[j];
+    addForce(forceBuffer, endsI.x, fp[0]);
+    addForce(forceBuffer, endsI.y, fp[1]);
+    addForce(forceBuffer, endsJ.x, fp[2]);
+    addForce(forceBuffer, endsJ.y, fp[3]);
+    return 0.5f*(geom) SPRING_CONSTANT*overlap*overlap;
+}
+
+#ifdef SINGLE_DIAMETER
+#define DIAMETER_ARG
+#define DIAMETER_PASS
+#else
+#define DIAMETER_ARG GLOBAL const geom* RESTRICT rodDiameter,
+#define DIAMETER_PASS rodDiameter,
+#endif
+#ifdef USE_DAMPING
+#define DAMPING_ARG GLOBAL const mixed4* RESTRICT velm, GLOBAL const int4* RESTRICT velocityAtoms, GLOBAL const geom4* RESTRICT velocityWeights,
+#define DAMPING_PASS velm, velocityAtoms, velocityWeights,
+#else
+#define DAMPING_ARG
+#define DAMPING_PASS
+#endif
+
+/** Forces of every listed pair; the energy is not accumulated. */
+KERNEL void computeForces(GLOBAL const int2* RESTRICT pairs, GLOBAL const int* RESTRICT flags, int maxPairs,
+        GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom4* RESTRICT rodAxis, DIAMETER_ARG DAMPING_ARG
+        GLOBAL const int2* RESTRICT rodEnds, GLOBAL mm_ulong* RESTRICT forceBuffer, GLOBAL mixed* RESTRICT energyBuffer, BOX_ARGS) {
+    int numPairs = min(flags[FLAG_PAIR_COUNT], maxPairs);
+    for (int index = GLOBAL_ID; index < numPairs; index += GLOBAL_SIZE) {
+        int2 pair = pairs[index];
+        pairForce(pair.x, pair.y, rodCentre, rodAxis, DIAMETER_PASS DAMPING_PASS rodEnds, forceBuffer,
+                  boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
+    }
+}
+
+/** Forces and energy of every listed pair. */
+KERNEL void computeForcesAndEnergy(GLOBAL const int2* RESTRICT pairs, GLOBAL const int* RESTRICT flags, int maxPairs,
+        GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom4* RESTRICT rodAxis, DIAMETER_ARG DAMPING_ARG
+        GLOBAL const int2* RESTRICT rodEnds, GLOBAL mm_ulong* RESTRICT forceBuffer, GLOBAL mixed* RESTRICT energyBuffer, BOX_ARGS) {
+    int numPairs = min(flags[FLAG_PAIR_COUNT], maxPairs);
+    mixed energy = 0;
+    for (int index = GLOBAL_ID; index < numPairs; index += GLOBAL_SIZE) {
+        int2 pair = pairs[index];
+        energy += pairForce(pair.x, pair.y, rodCentre, rodAxis, DIAMETER_PASS DAMPING_PASS rodEnds, forceBuffer,
+                            boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
+    }
+    energyBuffer[GLOBAL_ID] += energy;
+}
