@@ -26,6 +26,7 @@ from helpers import (
     random_rotation,
     rod_force_torque,
     unit,
+    vec3_list,
 )
 
 import openmm_sc
@@ -389,3 +390,33 @@ def test_periodic_box_of_many_rods_equals_explicit_images(rng):
     total = contacts[central & ~both, ENERGY].sum() / 2 + contacts[both, ENERGY].sum()
     assert total == pytest.approx(energy, rel=1e-12)
     assert both.sum() < central.sum(), "some contacts should cross the box's faces"
+
+
+def test_add_rods_forces_on_real_particles_are_the_gradient(rng):
+    """With virtual-site caps, OpenMM's distributed forces are minus the gradient in the real
+    particles' coordinates (the caps following them)."""
+    n = 10
+    system = openmm.System()
+    lengths = rng.uniform(0.0, 3.0, n)
+    lengths[0] = 0.0  # a sphere: one real particle with a site on it
+    force, positions = openmm_sc.add_rods(
+        system, rng.uniform(0, 4.0, (n, 3)), rng.normal(size=(n, 3)), lengths, 1.2
+    )
+    context = openmm.Context(
+        system, openmm.VerletIntegrator(0.001), openmm.Platform.getPlatformByName("Reference")
+    )
+    real = np.array([p for p in range(system.getNumParticles()) if not system.isVirtualSite(p)])
+
+    def evaluate(x, forces=False):
+        full = positions.copy()
+        full[real] = x
+        context.setPositions(vec3_list(full))
+        context.computeVirtualSites()
+        state = context.getState(getEnergy=True, getForces=forces)
+        energy = state.getPotentialEnergy()._value
+        return (energy, state.getForces(asNumpy=True)._value[real]) if forces else energy
+
+    energy, forces = evaluate(positions[real], forces=True)
+    assert energy > 0.1
+    fd = finite_difference_forces(evaluate, positions[real], step=1e-6)
+    np.testing.assert_allclose(forces, fd, atol=2e-8 * np.abs(forces).max())
