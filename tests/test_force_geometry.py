@@ -420,3 +420,52 @@ def test_add_rods_forces_on_real_particles_are_the_gradient(rng):
     assert energy > 0.1
     fd = finite_difference_forces(evaluate, positions[real], step=1e-6)
     np.testing.assert_allclose(forces, fd, atol=2e-8 * np.abs(forces).max())
+
+
+# --- the cell list against all pairs ---------------------------------------------------------
+
+SKEWED = np.array([[30.0, 0, 0], [14.0, 28.0, 0], [-13.0, 12.0, 26.0]])
+
+
+@pytest.mark.parametrize("kind", ["open", "rectangular", "skewed"])
+def test_cell_list_finds_every_contact(kind, rng):
+    """Many cells: findContacts equals an all-pairs search (each pair evaluated on its own)."""
+    box = {"open": None, "rectangular": np.diag([30.0, 32.0, 34.0]), "skewed": SKEWED}[kind]
+    n = 700
+    scene = RodScene(box=box)
+    for i in range(n):
+        centre = rng.uniform(-15, 15, 3) if box is None else rng.uniform(0, 1, 3) @ box
+        length = rng.choice([0.0, rng.uniform(0.2, 1.5), 3.0], p=[0.1, 0.8, 0.1])
+        scene.add(centre, rng.normal(size=3), length, 1.0 if i % 2 else 1.4)
+    caps = scene.positions.reshape(n, 2, 3)
+    centres = caps.mean(axis=1)
+    half = 0.5 * np.linalg.norm(caps[:, 1] - caps[:, 0], axis=1)
+    diameters = np.array([scene.force.getRodParameters(i)[2] for i in range(n)])
+    separation = centres[:, None, :] - centres[None, :, :]
+    if box is not None:
+        for k in (2, 1, 0):  # minimum image in a reduced box, as OpenMM does it
+            separation -= np.round(separation[..., k] / box[k, k])[..., None] * box[k]
+    reach = half[:, None] + half[None, :] + 0.5 * (diameters[:, None] + diameters[None, :])
+    candidates = np.argwhere(np.triu(np.linalg.norm(separation, axis=2) < reach, 1))
+    expected = {}
+    for i, j in candidates:
+        pair = RodScene(box=box)
+        pair.caps = list(caps[i]) + list(caps[j])
+        pair.system.addParticle(1.0)
+        pair.system.addParticle(1.0)
+        pair.system.addParticle(1.0)
+        pair.system.addParticle(1.0)
+        pair.force.addRod(0, 1, diameters[i])
+        pair.force.addRod(2, 3, diameters[j])
+        rows = pair.contacts()
+        if len(rows):
+            expected[(i, j)] = rows[0, ENERGY]
+    contacts = scene.contacts()
+    found = {(int(c[ROD_I]), int(c[ROD_J])): c[ENERGY] for c in contacts}
+    assert len(found) == len(contacts), "each pair once"
+    assert len(expected) >= 50
+    assert set(found) == set(expected)
+    for key, energy in expected.items():
+        assert found[key] == pytest.approx(energy, rel=1e-12)
+    energy, _ = scene.evaluate()
+    assert energy == pytest.approx(sum(expected.values()), rel=1e-12)
