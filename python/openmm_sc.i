@@ -79,6 +79,11 @@ public:
     std::vector<double> findContacts(const std::vector<Vec3>& positions, const std::vector<Vec3>& boxVectors) const;
     static int getContactColumns();
 
+    /* The cast is a view of the same C++ object: keep the original alive as long as the view. */
+    %pythonappend cast(OpenMM::Force& force) %{
+        val._cast_owner = force
+    %}
+
     %extend {
         static OpenMMSC::SpherocylinderForce& cast(OpenMM::Force& force) {
             return dynamic_cast<OpenMMSC::SpherocylinderForce&>(force);

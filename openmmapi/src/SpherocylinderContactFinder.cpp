@@ -116,6 +116,7 @@ private:
                                volume/sqrt(box[0].cross(box[1]).dot(box[0].cross(box[1])))};
         for (int k = 0; k < 3; k++)
             numCells[k] = max(1, min(1000, (int) floor(faceWidth[k]/width)));
+        limitCellCount(centres.size());
         for (size_t i = 0; i < centres.size(); i++) {
             Vec3 r = centres[i];
             double fc = r[2]/box[2][2];
@@ -135,9 +136,21 @@ private:
         Vec3 extent = upper-lower;
         for (int k = 0; k < 3; k++)
             numCells[k] = max(1, min(1000, (int) floor(extent[k]/width)));
+        limitCellCount(centres.size());
         for (size_t i = 0; i < centres.size(); i++)
             for (int k = 0; k < 3; k++)
                 fractional[i][k] = (extent[k] > 0 ? (centres[i][k]-lower[k])/extent[k] : 0.0);
+    }
+
+    /** Keep at most about 8 cells per rod: wider cells stay correct, and a sparse system stays small. */
+    void limitCellCount(size_t numRods) {
+        double total = (double) numCells[0]*numCells[1]*numCells[2];
+        double allowed = 8.0*numRods+27.0;
+        if (total <= allowed)
+            return;
+        double shrink = cbrt(total/allowed);
+        for (int k = 0; k < 3; k++)
+            numCells[k] = max(1, (int) floor(numCells[k]/shrink));
     }
 
     void neighbourCells(int cell, vector<int>& neighbours) const {
@@ -167,7 +180,8 @@ private:
 
 } // namespace
 
-SpherocylinderContactFinder::SpherocylinderContactFinder(const SpherocylinderForce& force) {
+SpherocylinderContactFinder::SpherocylinderContactFinder(const SpherocylinderForce& force) :
+        skin(0.0), listValid(false), numListBuilds(0) {
     int numRods = force.getNumRods();
     end1.resize(numRods);
     end2.resize(numRods);
@@ -176,6 +190,20 @@ SpherocylinderContactFinder::SpherocylinderContactFinder(const SpherocylinderFor
         force.getRodParameters(i, end1[i], end2[i], diameter[i]);
     periodic = force.usesPeriodicBoundaryConditions();
     updateParameters(force);
+    double largest = 0.0;
+    for (double d : diameter)
+        largest = max(largest, d);
+    setSkin(0.3*largest);
+}
+
+void SpherocylinderContactFinder::setSkin(double newSkin) {
+    if (!(newSkin >= 0.0 && isfinite(newSkin))) {
+        stringstream msg;
+        msg << "SpherocylinderForce: neighbour-list skin = " << newSkin << " is invalid; it must be zero or positive";
+        throw OpenMMException(msg.str());
+    }
+    skin = newSkin;
+    listValid = false;
 }
 
 void SpherocylinderContactFinder::updateParameters(const SpherocylinderForce& force) {
@@ -193,6 +221,7 @@ void SpherocylinderContactFinder::updateParameters(const SpherocylinderForce& fo
     springConstant = force.getSpringConstant();
     double s = sin(force.getParallelThreshold());
     sin2Threshold = s*s;
+    listValid = false;
 }
 
 void SpherocylinderContactFinder::findContacts(const vector<Vec3>& positions, const Vec3* boxVectors, vector<RodPairContact>& contacts) const {
@@ -223,15 +252,60 @@ void SpherocylinderContactFinder::findContacts(const vector<Vec3>& positions, co
     }
     if (box != NULL)
         SpherocylinderForceImpl::checkPeriodicBox(box, maxLength+maxDiameter);
+    if (listIsStale(box))
+        buildNeighbourList(box, maxLength+maxDiameter);
     contacts.clear();
-    CentreCells cells(centre, box, max(maxLength+maxDiameter, 1e-6));
+    for (const pair<int, int>& p : neighbourPairs) {
+        Vec3 separation = centre[p.first]-centre[p.second];
+        if (box != NULL)
+            separation = minimumImage(separation, box);
+        evaluatePair(p.first, p.second, (centre[p.first]-separation)-centre[p.second], contacts);
+    }
+}
+
+bool SpherocylinderContactFinder::listIsStale(const Vec3* box) const {
+    int numRods = end1.size();
+    if (!listValid || skin == 0.0 || (int) listStart.size() != numRods)
+        return true;
+    if (box != NULL)
+        for (int k = 0; k < 3; k++)
+            if (box[k] != listBox[k])
+                return true;
+    double limit = 0.25*skin*skin;
+    for (int i = 0; i < numRods; i++) {
+        Vec3 d1 = capStart[i]-listStart[i], d2 = capEnd[i]-listEnd[i];
+        if (d1.dot(d1) > limit || d2.dot(d2) > limit)
+            return true;
+    }
+    return false;
+}
+
+void SpherocylinderContactFinder::buildNeighbourList(const Vec3* box, double reach) const {
+    neighbourPairs.clear();
+    CentreCells cells(centre, box, max(reach+skin, 1e-6));
     auto visit = [&](int i, int j) {
         Vec3 separation = centre[i]-centre[j];
         if (box != NULL)
             separation = minimumImage(separation, box);
-        evaluatePair(i, j, (centre[i]-separation)-centre[j], contacts);
+        double range = 0.5*(diameter[i]+diameter[j])+skin;
+        double sphere = halfLength[i]+halfLength[j]+range;
+        if (separation.dot(separation) >= sphere*sphere)
+            return;
+        Vec3 shift = (centre[i]-separation)-centre[j];
+        Backbone<double> bi(toVec3T(capStart[i]), toVec3T(capEnd[i]));
+        Backbone<double> bj(toVec3T(capStart[j]+shift), toVec3T(capEnd[j]+shift));
+        PairGeometry<double> g(bi, bj, 0.0);
+        if (g.r.dot(g.r) < range*range)
+            neighbourPairs.push_back(make_pair(i, j));
     };
     cells.forEachPair(visit);
+    listStart = capStart;
+    listEnd = capEnd;
+    if (box != NULL)
+        for (int k = 0; k < 3; k++)
+            listBox[k] = box[k];
+    listValid = true;
+    numListBuilds++;
 }
 
 void SpherocylinderContactFinder::evaluatePair(int i, int j, const Vec3& shift, vector<RodPairContact>& contacts) const {

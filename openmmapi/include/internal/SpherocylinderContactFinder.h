@@ -33,9 +33,12 @@ struct RodPairContact {
 };
 
 /**
- * Finds the overlapping pairs of rods with a cell list over the rod centres
- * (cells at least l_max + d_max wide, a bounding-sphere test first) and
- * evaluates each pair with SpherocylinderGeometry. It is shared by the
+ * Finds the overlapping pairs of rods and evaluates each with
+ * SpherocylinderGeometry. Candidates come from a Verlet list of the pairs
+ * whose backbones lie within d_ij + skin of each other; it is built with a
+ * cell list over the rod centres (cells at least l_max + d_max + skin wide, a
+ * bounding-sphere test first) and rebuilt only when the box changes or some
+ * cap centre has moved more than skin/2 since the last build. It is shared by the
  * Reference kernel and by SpherocylinderForce::findContacts(), so the project
  * has one contact routine.
  */
@@ -47,6 +50,16 @@ public:
      * @param force  the force whose rods and parameters are copied
      */
     explicit SpherocylinderContactFinder(const SpherocylinderForce& force);
+    /**
+     * Set the Verlet skin: the margin beyond d_ij within which pairs are listed.
+     *
+     * @param skin  the skin (nm), not negative; 0 rebuilds the list at every call
+     */
+    void setSkin(double skin);
+    /** The number of times the Verlet list has been built. */
+    long long getNumListBuilds() const {
+        return numListBuilds;
+    }
     /**
      * Find every contact (r < d_ij) at the given positions.
      *
@@ -64,6 +77,8 @@ public:
         return end2;
     }
 private:
+    bool listIsStale(const OpenMM::Vec3* box) const;
+    void buildNeighbourList(const OpenMM::Vec3* box, double reach) const;
     void evaluatePair(int i, int j, const OpenMM::Vec3& shift, std::vector<RodPairContact>& contacts) const;
     std::vector<int> end1, end2;
     std::vector<double> diameter;
@@ -72,6 +87,13 @@ private:
     // Per-call scratch: cap centres with end2 moved to end1's image.
     mutable std::vector<OpenMM::Vec3> capStart, capEnd, centre;
     mutable std::vector<double> halfLength;
+    // The Verlet list and the configuration it was built for.
+    double skin;
+    mutable std::vector<std::pair<int, int> > neighbourPairs;
+    mutable std::vector<OpenMM::Vec3> listStart, listEnd;
+    mutable OpenMM::Vec3 listBox[3];
+    mutable bool listValid;
+    mutable long long numListBuilds;
 };
 
 } // namespace OpenMMSC

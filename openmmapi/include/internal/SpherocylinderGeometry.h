@@ -90,7 +90,9 @@ struct PairGeometry {
         T c = bi.axis.dot(D);
         T e = bj.axis.dot(D);
         T hi = bi.halfLength, hj = bj.halfLength;
-        T sin2 = T(1.0) - b*b;
+        // |u_i x u_j|^2 keeps its digits for nearly parallel axes, where 1 - b^2 cancels.
+        Vec3T<T> normal = bi.axis.cross(bj.axis);
+        T sin2 = normal.dot(normal);
         closestPoint(b, c, e, hi, hj, sin2);
         s = sClosest;
         t = tClosest;

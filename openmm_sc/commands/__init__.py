@@ -1,0 +1,1 @@
+"""Subcommands of the ``openmm-sc`` command line."""

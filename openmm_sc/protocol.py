@@ -1,0 +1,141 @@
+"""Making packings: a random start relaxed to force balance, at a volume fraction or a pressure.
+
+``random_packing(..., pressure=P)`` first relaxes at ``phi``, then rescales
+the box affinely (centres only; rods keep length and orientation) and relaxes
+again until the pressure of Eq. (6) is within ``pressure_tolerance`` of
+``P`` (relative). It brackets ``P`` by growing steps in phi and then narrows
+the bracket by alternating secant and bisection steps. An unjammed packing
+has ``p = 0`` and is treated as below any target.
+"""
+
+import numpy as np
+
+from openmm_sc.minimize import minimize
+from openmm_sc.packing import RodSimulation, random_rods
+
+
+class PressureNotReachedError(RuntimeError):
+    """The pressure protocol ran out of rounds before reaching the target."""
+
+
+def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, allow_small_box=False,
+                   pressure=None, pressure_tolerance=0.05, max_pressure_rounds=40, method="fire",
+                   platform="Reference", precision=None, criteria=None, max_steps=2_000_000, max_time=None,
+                   progress=False, fire_parameters=None):
+    """Make a force-balanced random packing.
+
+    Parameters
+    ----------
+    n, alpha, phi, seed, diameters, box_lengths, allow_small_box
+        The random start, see :func:`openmm_sc.packing.random_rods`.
+    pressure : float, optional
+        Target pressure ``p = tr P / 3`` (units ``k_n / d``); ``phi`` is then
+        only the starting volume fraction.
+    pressure_tolerance : float
+        Relative tolerance on ``p``.
+    max_pressure_rounds : int
+        Most minimisations the pressure protocol may run.
+    method : {"fire", "lbfgs"}
+        Minimiser, see :func:`openmm_sc.minimize.minimize`.
+    platform, precision : str
+        OpenMM platform and precision.
+    criteria : ConvergenceCriteria, optional
+        Convergence tolerances.
+    max_steps : int
+        Step limit of each minimisation.
+    max_time : float, optional
+        Wall-time limit of each minimisation (s).
+    progress : bool
+        Show progress bars.
+    fire_parameters : dict, optional
+        Passed to :class:`openmm_sc.fire.FIREIntegrator`.
+
+    Returns
+    -------
+    Packing
+        With ``metadata`` holding the minimisation result (``converged``,
+        ``stop_reason``, ``steps`` summed over all rounds, ``energy``,
+        ``max_force``, ``max_torque``, ``wall_time``), ``pressure``, ``phi``,
+        ``target_pressure`` and ``pressure_rounds``.
+
+    Raises
+    ------
+    ValueError
+        For a bad state point, see :func:`random_rods`.
+    PressureNotReachedError
+        When the pressure protocol does not reach its target.
+    """
+    start = random_rods(n, alpha, phi, seed, diameters, box_lengths, allow_small_box)
+    sim = RodSimulation(start, platform=platform, precision=precision, fire_parameters=fire_parameters)
+    options = dict(method=method, criteria=criteria, max_steps=max_steps, max_time=max_time, progress=progress)
+    history = [_relax(sim, options)]
+    if pressure is not None:
+        if not pressure > 0:
+            raise ValueError(f"random_packing: pressure = {pressure!r} must be positive")
+        history += _tune_pressure(sim, pressure, pressure_tolerance, max_pressure_rounds, options)
+    final = history[-1]
+    result = final["result"].as_dict()
+    result["steps"] = int(sum(entry["result"].steps for entry in history))
+    result["wall_time"] = float(sum(entry["result"].wall_time for entry in history))
+    metadata = {**result, "pressure": final["pressure"], "phi": final["phi"], "phi_start": float(phi),
+                "target_pressure": np.nan if pressure is None else float(pressure),
+                "pressure_rounds": len(history) - 1, "platform": platform, "precision": sim.precision}
+    return sim.packing(**metadata)
+
+
+def _relax(sim, options):
+    result = minimize(sim.context, **options)
+    return {"result": result, "pressure": sim.pressure(), "phi": sim.phi}
+
+
+def _within(entry, target, tolerance):
+    return abs(entry["pressure"] - target) <= tolerance * target
+
+
+def _move_to_phi(sim, phi):
+    try:
+        sim.scale_volume(sim.phi / phi)
+    except Exception as error:
+        raise PressureNotReachedError(f"random_packing: cannot reach phi = {phi:.6g}: {error}") from error
+
+
+def _tune_pressure(sim, target, tolerance, rounds, options):
+    history = []
+    current = {"pressure": sim.pressure(), "phi": sim.phi}
+    if _within(current, target, tolerance):
+        return history
+    below = current if current["pressure"] < target else None
+    above = None if below is not None else current
+    growth = 0.01
+    while below is None or above is None:
+        if len(history) >= rounds:
+            raise PressureNotReachedError(f"random_packing: no bracket of p = {target} after {rounds} rounds")
+        factor = 1 + growth if above is None else 1 / (1 + growth)
+        _move_to_phi(sim, current["phi"] * factor)
+        current = _relax(sim, options)
+        history.append(current)
+        if _within(current, target, tolerance):
+            return history
+        if current["pressure"] < target:
+            below = current
+        else:
+            above = current
+        growth *= 2
+    while len(history) < rounds:
+        secant = len(history) % 2 == 0 and above["pressure"] > below["pressure"]
+        if secant:
+            weight = (target - below["pressure"]) / (above["pressure"] - below["pressure"])
+            phi = below["phi"] + weight * (above["phi"] - below["phi"])
+        else:
+            phi = 0.5 * (below["phi"] + above["phi"])
+        _move_to_phi(sim, phi)
+        current = _relax(sim, options)
+        history.append(current)
+        if _within(current, target, tolerance):
+            return history
+        if current["pressure"] < target:
+            below = current
+        else:
+            above = current
+    raise PressureNotReachedError(f"random_packing: p = {current['pressure']:.4g} after {rounds} rounds, "
+                                  f"target {target} (bracket phi = {below['phi']:.6g} .. {above['phi']:.6g})")
