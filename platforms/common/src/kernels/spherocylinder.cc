@@ -33,6 +33,10 @@ typedef real4 geom4;
 #define make_geom4 make_real4
 #endif
 
+#if defined(USE_DOUBLE_PRECISION) || (defined(USE_MIXED_PRECISION) && !defined(USE_SINGLE_GEOMETRY))
+#define DOUBLE_GEOMETRY 1
+#endif
+
 #ifdef __OPENCL_VERSION__
 #define ATOMIC_EXCH_INT(p, v) atomic_xchg(p, v)
 #define ATOMIC_INC_INT(p) atomic_add(p, 1)
@@ -206,6 +210,21 @@ KERNEL void assignSamples(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const 
     }
 }
 
+/**
+ * sin^2 of the angle between unit axes with b = u_i.u_j. In double precision
+ * it is 1 - b^2, as in SpherocylinderGeometry.h; in single precision that
+ * difference loses the digits of small angles, so |u_i x u_j|^2 (equal for
+ * unit vectors) is used instead.
+ */
+DEVICE geom sine2(geom3 ui, geom3 uj, geom b) {
+#ifdef DOUBLE_GEOMETRY
+    return 1-b*b;
+#else
+    geom3 n = cross(ui, uj);
+    return dot(n, n);
+#endif
+}
+
 /** The true closest point of two backbones (PairGeometry::closestPoint). */
 DEVICE void closestPoint(geom b, geom c, geom e, geom hi, geom hj, geom sin2, geom* s, geom* t) {
     if (!(hi > 0)) {
@@ -287,7 +306,7 @@ KERNEL void findPairs(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom
                         geom3 ui = make_geom3(ai.x, ai.y, ai.z), uj = make_geom3(aj.x, aj.y, aj.z);
                         geom b = dot(ui, uj), c = dot(ui, D), e = dot(uj, D);
                         geom s, t;
-                        closestPoint(b, c, e, ai.w, aj.w, 1-b*b, &s, &t);
+                        closestPoint(b, c, e, ai.w, aj.w, sine2(ui, uj, b), &s, &t);
                         geom3 r = D+ui*s-uj*t;
                         geom reach = CONTACT_DISTANCE(i, j)+(geom) SKIN;
                         if (dot(r, r) > reach*reach)
@@ -403,11 +422,12 @@ DEVICE Dual5 dualOverlapCentre(Dual5 centre, Dual5 extent, Dual5 h) {
 }
 
 /** The interpolated contact location in the band, with derivatives along (b, c, e, h_i, h_j). */
-DEVICE void bandLocation(geom bv, geom cv, geom ev, geom hiv, geom hjv, Dual5* sOut, Dual5* tOut) {
+DEVICE void bandLocation(geom bv, geom cv, geom ev, geom hiv, geom hjv, geom sin2v, Dual5* sOut, Dual5* tOut) {
     Dual5 b = dualVariable(bv, 0), c = dualVariable(cv, 1), e = dualVariable(ev, 2);
     Dual5 hi = dualVariable(hiv, 3), hj = dualVariable(hjv, 4);
     Dual5 one = dualConstant(1);
     Dual5 sin2 = dualSub(one, dualMul(b, b));
+    sin2.v = sin2v;
     Dual5 sc = dualConstant(0);
     if (sin2.v > PARALLEL_SIN2)
         sc = dualClamp(dualDiv(dualSub(dualMul(b, e), c), sin2), dualScale(hi, -1), hi);
@@ -481,14 +501,14 @@ DEVICE geom pairForce(int i, int j, GLOBAL const mixed4* RESTRICT rodCentre, GLO
         return 0;
     geom3 ui = make_geom3(ai.x, ai.y, ai.z), uj = make_geom3(aj.x, aj.y, aj.z);
     geom b = dot(ui, uj), c = dot(ui, D), e = dot(uj, D);
-    geom sin2 = 1-b*b;
+    geom sin2 = sine2(ui, uj, b);
     geom s, t;
     closestPoint(b, c, e, hi, hj, sin2, &s, &t);
 #ifdef USE_BAND
     bool inBand = (hi > 0 && hj > 0 && sin2 < (geom) SIN2_THRESHOLD);
     Dual5 sDual, tDual;
     if (inBand) {
-        bandLocation(b, c, e, hi, hj, &sDual, &tDual);
+        bandLocation(b, c, e, hi, hj, sin2, &sDual, &tDual);
         s = sDual.v;
         t = tDual.v;
     }

@@ -1,0 +1,270 @@
+"""Reference against the GPU platforms (OpenCL always, on PoCL here; CUDA where a GPU exists).
+
+Every scene is built once per module and evaluated on one Context per
+platform and precision (creating an OpenCL Context on PoCL compiles the
+kernels, which costs seconds); the configurations of a scene are set on the
+same Context with ``setPositions``, which also exercises the device
+neighbour list (reuse, rebuild on large moves).
+
+Tolerances (relative): energy and forces 1e-10 in double, 1e-6 in mixed,
+1e-4 in single. Forces are compared on the real particles of ``add_rods``
+rods, as ``||F_gpu - F_ref|| / ||F_ref||`` over all of them and per particle
+against the largest force. OpenMM accumulates forces in 64-bit fixed point
+with a resolution of 2^-32 = 2.3e-10 kJ/mol/nm, and distributes the forces on
+the cap-centre virtual sites to the real particles in that format too; so a
+force is exact only to an absolute floor of a few 1e-10 (``FIXED_POINT_FLOOR``
+per particle), whatever the precision. In double precision that floor, not
+the kernel's arithmetic (energies agree to 1e-15), is the larger term.
+"""
+
+import numpy as np
+import openmm
+import pytest
+
+import openmm_sc
+from openmm_sc.contacts import find_contacts, pressure_tensor
+
+PRECISIONS = {"double": 1e-10, "mixed": 1e-6, "single": 1e-4}
+FIXED_POINT_FLOOR = 8 * 2.0**-32
+FORCE_UNIT = openmm.unit.kilojoule_per_mole / openmm.unit.nanometer
+
+
+def _platform_available(name):
+    try:
+        openmm.Platform.getPlatformByName(name)
+    except Exception:  # noqa: BLE001 - OpenMM raises a plain Exception for unknown platforms
+        return False
+    return name not in openmm_sc.plugin_load_failures()
+
+
+def _gpu_params():
+    params = []
+    for name in ("OpenCL", "CUDA"):
+        reason = None
+        if not _platform_available(name):
+            reason = openmm_sc.plugin_load_failures().get(name, f"OpenMM has no {name} platform here")
+        elif name == "CUDA":
+            try:
+                _probe_cuda()
+            except Exception as error:  # noqa: BLE001 - no device, no driver
+                reason = f"no usable CUDA device: {error}"
+        for precision in PRECISIONS:
+            marks = [pytest.mark.skip(reason=f"{name}: {reason}")] if reason else []
+            params.append(pytest.param(name, precision, marks=marks, id=f"{name}-{precision}"))
+    return params
+
+
+def _probe_cuda():
+    system = openmm.System()
+    system.addParticle(1.0)
+    context = openmm.Context(system, openmm.VerletIntegrator(0.001), openmm.Platform.getPlatformByName("CUDA"))
+    del context
+
+
+GPU_PARAMS = _gpu_params()
+
+
+class Scene:
+    """A set of add_rods rods with several configurations, and cached Contexts per platform."""
+
+    def __init__(self, centers, axes, lengths, diameters, box=None, damping=0.0, perturbations=2, seed=0):
+        self.system = openmm.System()
+        self.force, positions = openmm_sc.add_rods(self.system, centers, axes, lengths, diameters)
+        self.force.setDampingCoefficient(damping)
+        self.box = None if box is None else np.asarray(box, dtype=float)
+        if self.box is not None:
+            self.system.setDefaultPeriodicBoxVectors(*[openmm.Vec3(*row) for row in self.box])
+            self.force.setUsesPeriodicBoundaryConditions(True)
+        rng = np.random.default_rng(seed)
+        self.real = np.array([i for i in range(self.system.getNumParticles()) if not self.system.isVirtualSite(i)])
+        self.configurations = [positions]
+        # Small moves (neighbour list reused) and one large move (rebuilt): translate rods rigidly.
+        for scale in (0.02, 1.5)[:perturbations]:
+            moved = positions.copy()
+            shift = rng.normal(scale=scale, size=(len(centers), 3))
+            rod_of = self._rod_of_particles()
+            moved += shift[rod_of]
+            self.configurations.append(moved)
+        self.velocities = rng.normal(scale=0.3, size=(self.system.getNumParticles(), 3))
+        self._contexts = {}
+        self._results = {}
+
+    def _rod_of_particles(self):
+        # add_rods gives every rod of non-zero length four particles: two real ones, then two cap sites.
+        n = self.force.getNumRods()
+        assert self.system.getNumParticles() == 4 * n
+        return np.repeat(np.arange(n), 4)
+
+    def results(self, platform, precision=None):
+        """Energies and real-particle forces of every configuration on a platform."""
+        key = (platform, precision)
+        if key not in self._results:
+            properties = {} if precision is None else {"Precision": precision}
+            context = openmm.Context(self.system, openmm.VerletIntegrator(0.001),
+                                     openmm.Platform.getPlatformByName(platform), properties)
+            out = []
+            for positions in self.configurations:
+                context.setPositions(positions)
+                context.setVelocities(self.velocities)
+                state = context.getState(getEnergy=True, getForces=True)
+                energy = state.getPotentialEnergy().value_in_unit(openmm.unit.kilojoule_per_mole)
+                forces = state.getForces(asNumpy=True).value_in_unit(FORCE_UNIT)
+                out.append((energy, np.asarray(forces)[self.real]))
+            self._results[key] = out
+            self._contexts[key] = context
+        return self._results[key]
+
+    def near_crossing_particles(self, positions, distance=0.05):
+        """Real particles of rods in a contact with backbone distance below ``distance`` (but not 0).
+
+        There the normal r/|r| has the condition number 1/|r|: single-precision
+        positions (about 1e-5 absolute at 100 nm) turn its direction by
+        1e-5/|r|, which is the input's resolution, not the kernel's error.
+        """
+        box = self.box if self.box is not None else np.eye(3)
+        contacts = find_contacts(self.force, positions, box)
+        diameters = np.array([self.force.getRodParameters(k)[2] for k in range(self.force.getNumRods())])
+        r = 0.5 * (diameters[contacts.rod_i] + diameters[contacts.rod_j]) - contacts.overlap
+        close = (r < distance) & (r > 0)
+        rods = np.unique(np.concatenate([contacts.rod_i[close], contacts.rod_j[close]]))
+        real_rod = self._rod_of_particles()[self.real]
+        return np.isin(real_rod, rods)
+
+    def compare(self, platform, precision):
+        tolerance = PRECISIONS[precision]
+        reference = self.results("Reference")
+        found = self.results(platform, precision)
+        for positions, (e_ref, f_ref), (e_gpu, f_gpu) in zip(self.configurations, reference, found, strict=True):
+            if precision == "single":
+                keep = ~self.near_crossing_particles(positions)
+                f_ref, f_gpu = f_ref[keep], f_gpu[keep]
+            assert e_ref > 0
+            assert abs(e_gpu - e_ref) <= tolerance * e_ref, (e_gpu, e_ref)
+            floor = FIXED_POINT_FLOOR * np.sqrt(len(f_ref))
+            assert np.linalg.norm(f_gpu - f_ref) <= tolerance * np.linalg.norm(f_ref) + floor
+            worst = np.max(np.linalg.norm(f_gpu - f_ref, axis=1))
+            assert worst <= 10 * tolerance * np.max(np.linalg.norm(f_ref, axis=1)) + FIXED_POINT_FLOOR
+
+
+def _random_rods(rng, n, edge, alpha_range=(1.0, 40.0)):
+    diameters = np.where(np.arange(n) % 2 == 0, 1.0, 1.4)
+    alphas = rng.uniform(*alpha_range, size=n)
+    axes = rng.normal(size=(n, 3))
+    centers = rng.uniform(0, edge, size=(n, 3))
+    return centers, axes, alphas * diameters, diameters
+
+
+def _special_pairs(origin):
+    """Near-parallel pairs inside, at and outside the band (0.01 rad), and rods crossing at distance 0."""
+    centers, axes, lengths, diameters = [], [], [], []
+    for k, angle in enumerate([0.0, 1e-5, 3e-3, 0.0099, 0.0101, 0.05]):
+        base = origin + np.array([0.0, 4.0 * k, 0.0])
+        centers += [base, base + np.array([0.9, 0.3, 0.7])]
+        axes += [[0, 0, 1], [np.sin(angle), 0, np.cos(angle)]]
+        lengths += [10.0, 14.0]
+        diameters += [1.0, 1.4]
+    base = origin + np.array([6.0, 0.0, 0.0])
+    centers += [base, base]
+    axes += [[1, 0, 0], [0, 1, 0]]
+    lengths += [5.0, 5.0]
+    diameters += [1.0, 1.0]
+    return np.array(centers), np.array(axes, dtype=float), np.array(lengths), np.array(diameters)
+
+
+def _merge(*parts):
+    return tuple(np.concatenate([p[k] for p in parts]) for k in range(4))
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    rng = np.random.default_rng(5)
+    edge = 125.0
+    rect = np.diag([edge, edge, edge])
+    tric = np.array([[edge, 0, 0], [15.0, edge, 0], [-20.0, 20.0, edge]])
+    periodic = _merge(_random_rods(rng, 500, edge), _special_pairs(np.array([60.0, 60.0, 60.0])))
+    free = _merge(_random_rods(rng, 150, 30.0, (1.0, 12.0)), _special_pairs(np.array([-20.0, 0.0, 0.0])))
+    return {
+        "open": Scene(*free, seed=1),
+        "rectangular": Scene(*periodic, box=rect, seed=2),
+        "triclinic": Scene(*periodic, box=tric, seed=3),
+        "damped": Scene(*free, damping=0.7, perturbations=1, seed=4),
+    }
+
+
+@pytest.mark.parametrize(("platform", "precision"), GPU_PARAMS)
+@pytest.mark.parametrize("scene", ["open", "rectangular", "triclinic", "damped"])
+def test_energy_and_forces_match_reference(scenes, scene, platform, precision):
+    scenes[scene].compare(platform, precision)
+
+
+@pytest.mark.parametrize(("platform", "precision"), [p for p in GPU_PARAMS if p.values[1] != "single"])
+def test_neighbour_list_overflow_grows(platform, precision):
+    """100 rods crossing near one point: 4950 candidate pairs, beyond the list's first capacity (1024)."""
+    rng = np.random.default_rng(9)
+    n = 100
+    centers = rng.normal(scale=0.2, size=(n, 3))
+    axes = rng.normal(size=(n, 3))
+    scene = Scene(centers, axes, 8.0, 1.0, perturbations=1, seed=9)
+    scene.compare(platform, precision)
+
+
+@pytest.mark.parametrize(("platform", "precision"), [p for p in GPU_PARAMS if p.values[1] != "single"])
+def test_tiny_overlap_far_from_origin(platform, precision):
+    """An overlap of 1e-8 nm between rods near (190, 190, 190) in a periodic box of edge 200.
+
+    Single-precision absolute coordinates there are resolved to about 1e-5;
+    mixed precision keeps OpenMM's position correction and computes the
+    separations from double positions, so the overlap is resolved.
+    """
+    overlap = 1e-8
+    centers = np.array([[190.0, 190.0, 190.0], [190.3, 189.8, 190.0 + 1.0 - overlap]])
+    axes = np.array([[1.0, 0, 0], [0, 1.0, 0]])
+    system = openmm.System()
+    force, positions = openmm_sc.add_rods(system, centers, axes, 4.0, 1.0)
+    force.setUsesPeriodicBoundaryConditions(True)
+    system.setDefaultPeriodicBoxVectors(openmm.Vec3(200, 0, 0), openmm.Vec3(0, 200, 0), openmm.Vec3(0, 0, 200))
+    context = openmm.Context(system, openmm.VerletIntegrator(0.001), openmm.Platform.getPlatformByName(platform),
+                             {"Precision": precision})
+    context.setPositions(positions)
+    state = context.getState(getEnergy=True, getForces=True)
+    energy = state.getPotentialEnergy().value_in_unit(openmm.unit.kilojoule_per_mole)
+    forces = state.getForces(asNumpy=True).value_in_unit(FORCE_UNIT)
+    expected = 0.5 * overlap**2
+    assert energy == pytest.approx(expected, rel=1e-3)
+    # The force on rod 0 is -k delta along z (fixed-point resolution 2.3e-10 per contribution).
+    net_z = np.sum(np.asarray(forces)[[0, 1], 2])
+    assert net_z == pytest.approx(-overlap, rel=0.1)
+
+
+@pytest.mark.parametrize(("platform", "precision"), [p for p in GPU_PARAMS if p.values[1] != "single"])
+def test_fire_packing_matches_reference(platform, precision):
+    """FIRE from the same random start reaches the same contact count and pressure as Reference.
+
+    Short, strongly compressed rods (alpha = 0.5, phi = 0.9, 60 rods) converge in a few thousand
+    steps on both platforms; the trajectories differ by round-off, the packing does not.
+    """
+    from openmm_sc.fire import FIREIntegrator
+    from openmm_sc.minimize import ConvergenceCriteria, minimize
+    from openmm_sc.packing import random_rods
+
+    packing = random_rods(60, 0.5, 0.9, seed=3, allow_small_box=True)
+    results = {}
+    for name, properties in (("Reference", {}), (platform, {"Precision": precision})):
+        system = openmm.System()
+        force, positions = openmm_sc.add_rods(system, packing.centers, packing.axes, packing.lengths,
+                                              packing.diameters)
+        force.setUsesPeriodicBoundaryConditions(True)
+        system.setDefaultPeriodicBoxVectors(*[openmm.Vec3(*row) for row in packing.box])
+        context = openmm.Context(system, FIREIntegrator(), openmm.Platform.getPlatformByName(name), properties)
+        context.setPositions(positions)
+        result = minimize(context, criteria=ConvergenceCriteria(force_tolerance=1e-7, torque_tolerance=1e-7),
+                          max_steps=20000)
+        state = context.getState(getPositions=True)
+        final = state.getPositions(asNumpy=True).value_in_unit(openmm.unit.nanometer)
+        contacts = find_contacts(force, final, packing.box)
+        pressure = np.trace(pressure_tensor(contacts, np.linalg.det(packing.box))) / 3
+        results[name] = (result, len(contacts.rod_i), pressure)
+    (ref, z_ref, p_ref), (gpu, z_gpu, p_gpu) = results["Reference"], results[platform]
+    assert ref.converged and gpu.converged
+    assert z_gpu == z_ref
+    assert p_gpu == pytest.approx(p_ref, rel=1e-6)
