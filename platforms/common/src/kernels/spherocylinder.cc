@@ -33,10 +33,6 @@ typedef real4 geom4;
 #define make_geom4 make_real4
 #endif
 
-#if defined(USE_DOUBLE_PRECISION) || (defined(USE_MIXED_PRECISION) && !defined(USE_SINGLE_GEOMETRY))
-#define DOUBLE_GEOMETRY 1
-#endif
-
 #ifdef __OPENCL_VERSION__
 #define ATOMIC_EXCH_INT(p, v) atomic_xchg(p, v)
 #define ATOMIC_INC_INT(p) atomic_add(p, 1)
@@ -211,18 +207,14 @@ KERNEL void assignSamples(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const 
 }
 
 /**
- * sin^2 of the angle between unit axes with b = u_i.u_j. In double precision
- * it is 1 - b^2, as in SpherocylinderGeometry.h; in single precision that
- * difference loses the digits of small angles, so |u_i x u_j|^2 (equal for
- * unit vectors) is used instead.
+ * sin^2 of the angle between the unit axes, |u_i x u_j|^2 as in
+ * SpherocylinderGeometry.h: it keeps its digits for nearly parallel axes,
+ * where 1 - b^2 cancels. (For unit vectors both have the same gradient, so the
+ * band's chain rule below differentiates it as 1 - b^2.)
  */
 DEVICE geom sine2(geom3 ui, geom3 uj, geom b) {
-#ifdef DOUBLE_GEOMETRY
-    return 1-b*b;
-#else
     geom3 n = cross(ui, uj);
     return dot(n, n);
-#endif
 }
 
 /** The true closest point of two backbones (PairGeometry::closestPoint). */
