@@ -7,6 +7,11 @@ OpenCL and CUDA where those are built and available).
 
 from openmm_sc import _plugin  # noqa: F401  (loads the platform libraries)
 from openmm_sc._plugin import plugin_load_failures
+from openmm_sc.contacts import ContactTable, find_contacts, pressure_tensor
+from openmm_sc.fire import FIREIntegrator
+from openmm_sc.minimize import ConvergenceCriteria, MinimizationError, MinimizationResult, minimize
+from openmm_sc.packing import Packing, RodSimulation, random_rods
+from openmm_sc.protocol import PressureNotReachedError, random_packing
 from openmm_sc.rods import (
     RodFrames,
     add_rods,
@@ -16,11 +21,27 @@ from openmm_sc.rods import (
     spherocylinder_inertia,
     spherocylinder_volume,
 )
+from openmm_sc.store import read_packing, write_packing
 from openmm_sc.swig_plugin import SpherocylinderForce
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "ContactTable",
+    "ConvergenceCriteria",
+    "FIREIntegrator",
+    "MinimizationError",
+    "MinimizationResult",
+    "Packing",
+    "PressureNotReachedError",
+    "RodSimulation",
+    "find_contacts",
+    "minimize",
+    "pressure_tensor",
+    "random_packing",
+    "random_rods",
+    "read_packing",
+    "write_packing",
     "RodFrames",
     "SpherocylinderForce",
     "add_rods",

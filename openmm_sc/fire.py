@@ -17,7 +17,7 @@ before the positions change within a step. One integrator step therefore
 3. ``P = sum f.v``; mixing ``v <- (1-a) v + a |v| F/|F|``, with ``F`` the
    force projected on the constraint manifold (constrained acceleration
    times m); if ``P > 0`` for more than ``N_min`` steps,
-   ``dt <- min(dt f_inc, dt_max)`` and ``a <- a f_a``; if ``P <= 0``,
+   ``dt <- min(dt f_inc, dt_max)`` and ``a <- a f_a``; if ``P < 0``,
    ``dt <- max(dt f_dec, dt_min)``, ``v <- 0``, ``a <- a_start`` (FIRE 2.0
    instead steps back ``x <- x - dt v/2`` and drifts no further this step);
 4. first half kick ``v += dt f/(2m)``, drift ``x += dt v`` and RATTLE.
@@ -142,7 +142,9 @@ class FIREIntegrator(openmm.CustomIntegrator):
         self.addComputeGlobal("a", "a*f_alpha")
         self.endBlock()
         self.endBlock()
-        self.beginIfBlock("power <= 0")
+        # P = 0 (at rest, or no forces) neither accelerates nor resets, so FIRE 2.0's
+        # step back with v = 0 cannot repeat forever.
+        self.beginIfBlock("power < 0")
         if self.variant == "fire2":
             self.addComputePerDof("x", "x - 0.5*dt*v")
             self.addConstrainPositions()

@@ -131,9 +131,10 @@ def _check(context, topology, criteria, previous_energy):
     n = max(topology.n_rods, 1)
     if not (np.isfinite(energy) and np.isfinite(max_force) and np.isfinite(max_torque)):
         return "not_finite", energy, kinetic, max_force, max_torque
-    if max_force < criteria.force_tolerance and max_torque < criteria.torque_tolerance:
-        return "residual", energy, kinetic, max_force, max_torque
-    if criteria.criterion == "paper" and previous_energy is not None:
+    if criteria.criterion == "residual":
+        if max_force < criteria.force_tolerance and max_torque < criteria.torque_tolerance:
+            return "residual", energy, kinetic, max_force, max_torque
+    elif previous_energy is not None:
         change = abs(energy - previous_energy) / max(abs(energy), 1e-300)
         if (change < criteria.energy_tolerance or energy / n < 1e-20) and kinetic / n < criteria.kinetic_tolerance:
             return "paper", energy, kinetic, max_force, max_torque

@@ -1,0 +1,134 @@
+"""FIRE and the minimisation service (issue 3)."""
+
+import numpy as np
+import openmm
+import pytest
+
+import openmm_sc as sc
+from openmm_sc.fire import FIREIntegrator
+from openmm_sc.minimize import ConvergenceCriteria, MinimizationError, minimize, rod_residuals
+from openmm_sc.rods import rod_topology
+
+
+def fixed_rod(system, force, positions, start, end, diameter=1.0):
+    """A rod whose cap centres are massless real particles: it never moves."""
+    first, second = system.addParticle(0.0), system.addParticle(0.0)
+    force.addRod(first, second, diameter)
+    return np.vstack([positions, [start, end]])
+
+
+def caged_rod(tilt_degrees, integrator=None):
+    """A mobile rod tilted between two fixed parallel rods: only a rotation removes both overlaps."""
+    system = openmm.System()
+    angle = np.radians(tilt_degrees)
+    force, positions = sc.add_rods(system, [[0, 0, 0]], [[np.cos(angle), np.sin(angle), 0]], 3.0, 1.0)
+    positions = fixed_rod(system, force, positions, [-6, 1.05, 0], [6, 1.05, 0])
+    positions = fixed_rod(system, force, positions, [-6, -1.05, 0], [6, -1.05, 0])
+    context = openmm.Context(system, integrator or FIREIntegrator(), openmm.Platform.getPlatformByName("Reference"))
+    context.setPositions(positions)
+    context.computeVirtualSites()
+    return system, context
+
+
+def test_caged_pair_relaxes_to_touching_by_rotating():
+    system, context = caged_rod(30.0)
+    start = context.getState(getEnergy=True).getPotentialEnergy()._value
+    assert start > 0.01
+    result = minimize(context, max_steps=20000, check_interval=100)
+    assert result.converged and result.stop_reason == "residual"
+    assert result.energy < 1e-16
+    positions = context.getState(getPositions=True).getPositions(asNumpy=True)._value
+    frames = sc.rod_frames(system, positions)
+    # The mobile rod turned from 30 degrees to within the cage: |tilt| <= asin(0.1/1.5).
+    tilt = np.degrees(np.arcsin(abs(frames.axes[0, 1])))
+    assert tilt < np.degrees(np.arcsin(0.1 / 1.5)) + 1e-6
+    assert frames.lengths[0] == pytest.approx(3.0, abs=1e-10)
+
+
+def test_fire2_variant_relaxes_the_caged_rod():
+    _, context = caged_rod(20.0, FIREIntegrator(variant="fire2"))
+    result = minimize(context, max_steps=20000, check_interval=100)
+    assert result.converged and result.energy < 1e-16
+
+
+def test_free_overlapping_pair_separates_to_exactly_touching():
+    system = openmm.System()
+    _, positions = sc.add_rods(system, [[0, 0, 0], [0.3, 0.2, 0.6]], [[1, 0, 0], [0.2, 1, 0.1]], [3.0, 4.2],
+                               [1.0, 1.4])
+    context = openmm.Context(system, FIREIntegrator(), openmm.Platform.getPlatformByName("Reference"))
+    context.setPositions(positions)
+    result = minimize(context, max_steps=20000)
+    assert result.converged and result.energy < 1e-16
+    contacts = sc.SpherocylinderForce.cast(system.getForce(0)).findContacts(
+        context.getState(getPositions=True).getPositions(asNumpy=True)._value, [])
+    assert len(contacts) == 0
+
+
+def test_step_limit_is_reported_as_not_converged():
+    _, context = caged_rod(30.0)
+    result = minimize(context, max_steps=20, check_interval=10)
+    assert not result.converged
+    assert result.stop_reason == "max_steps" and result.steps == 20
+    with pytest.raises(MinimizationError, match="did not converge"):
+        minimize(context, max_steps=20, check_interval=10, raise_on_failure=True)
+
+
+def test_time_limit_is_reported_as_not_converged():
+    _, context = caged_rod(30.0)
+    result = minimize(context, max_steps=10**6, max_time=0.0, check_interval=10)
+    assert not result.converged and result.stop_reason == "max_time"
+
+
+def test_paper_criterion_stops_on_energy_and_kinetic_energy():
+    _, context = caged_rod(30.0)
+    criteria = ConvergenceCriteria("paper")
+    result = minimize(context, criteria=criteria, max_steps=50000, check_interval=100)
+    assert result.converged and result.stop_reason == "paper"
+
+
+def test_lbfgs_backend_returns_an_honest_result():
+    _, context = caged_rod(30.0, openmm.VerletIntegrator(0.001))
+    result = minimize(context, method="lbfgs", max_steps=2000, check_interval=200)
+    assert result.method == "lbfgs"
+    assert result.energy < 0.05
+    assert result.converged == (result.max_force < 1e-9 and result.max_torque < 1e-9)
+
+
+def test_fire_needs_the_fire_integrator():
+    _, context = caged_rod(30.0, openmm.VerletIntegrator(0.001))
+    with pytest.raises(TypeError, match="FIREIntegrator"):
+        minimize(context)
+
+
+@pytest.mark.parametrize("bad", [dict(dt_start=-1.0), dict(f_dec=1.5), dict(f_alpha=0.0), dict(dt_max=1e-4)])
+def test_fire_parameters_are_validated(bad):
+    with pytest.raises(ValueError, match="FIREIntegrator"):
+        FIREIntegrator(**bad)
+
+
+def test_fire_rejects_unknown_parameters_and_variants():
+    with pytest.raises(TypeError, match="unknown"):
+        FIREIntegrator(dtmax=0.1)
+    with pytest.raises(ValueError, match="variant"):
+        FIREIntegrator(variant="fire3")
+
+
+def test_minimize_validates_its_arguments():
+    _, context = caged_rod(30.0)
+    with pytest.raises(ValueError, match="method"):
+        minimize(context, method="newton")
+    with pytest.raises(ValueError, match="max_steps"):
+        minimize(context, max_steps=0)
+    with pytest.raises(ValueError, match="criterion"):
+        ConvergenceCriteria("strict")
+
+
+def test_residuals_count_each_rod_once_and_exclude_axial_spin():
+    system, context = caged_rod(30.0)
+    state = context.getState(getPositions=True, getForces=True)
+    forces, torques = rod_residuals(state, rod_topology(system))
+    assert forces.shape == (3, 3)
+    # Action and reaction: the fixed rods' net forces balance the mobile one.
+    assert np.allclose(forces.sum(axis=0), 0.0, atol=1e-12)
+    axes = sc.rod_frames(system, state.getPositions(asNumpy=True)._value).axes
+    assert np.allclose(np.einsum("ij,ij->i", torques, axes), 0.0, atol=1e-12)
