@@ -1,0 +1,232 @@
+"""Speed against accuracy of SpherocylinderForce on every available platform and precision.
+
+Measures, for each platform (Reference, CPU, OpenCL, CUDA where present) and
+precision:
+
+- force evaluations per second and FIRE steps per second at N = 1000, 4000
+  and 16000 rods (alpha = 10, phi = 0.3), and at alpha = 10, 20, 40 with
+  phi alpha = 3 fixed (N = 4000);
+- the error of the energy and of the pressure against Reference (double) at
+  a near-jamming packing (a random start relaxed with FIRE);
+- what each compile-time specialisation of the GPU kernel saves
+  (OPENMM_SC_GENERIC switches one off at a time).
+
+Writes JSON (default benchmarks/results/platforms.json) and prints a
+Markdown table. ``--quick`` uses smaller sizes and fewer repetitions.
+"""
+
+import argparse
+import json
+import os
+import platform as host_platform
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import openmm
+
+import openmm_sc
+from openmm_sc.fire import FIREIntegrator
+from openmm_sc.packing import random_rods
+
+PRECISIONS = ("single", "mixed", "double")
+
+
+def available_platforms():
+    """(name, precision) pairs to measure."""
+    names = {openmm.Platform.getPlatform(i).getName() for i in range(openmm.Platform.getNumPlatforms())}
+    failures = openmm_sc.plugin_load_failures()
+    pairs = [("Reference", None)]
+    if "CPU" in names:
+        pairs.append(("CPU", None))
+    for gpu in ("OpenCL", "CUDA"):
+        if gpu in names and gpu not in failures:
+            pairs += [(gpu, p) for p in PRECISIONS]
+    return pairs
+
+
+def device_name(name):
+    """A readable name of the device a platform runs on."""
+    if name == "OpenCL":
+        try:
+            out = subprocess.run(["clinfo", "--list"], capture_output=True, text=True, check=False).stdout
+            return " / ".join(line.strip(" `-") for line in out.splitlines() if line.strip())[:200]
+        except OSError:
+            return "OpenCL device"
+    if name == "CUDA":
+        try:
+            out = subprocess.run(["nvidia-smi", "--query-gpu=name", "--format=csv,noheader"], capture_output=True,
+                                 text=True, check=False).stdout
+            return out.strip() or "CUDA device"
+        except OSError:
+            return "CUDA device"
+    return f"{host_platform.processor() or host_platform.machine()}, {os.cpu_count()} cores"
+
+
+def build(packing, damping=0.0):
+    """System and positions of a periodic packing of add_rods rods."""
+    system = openmm.System()
+    force, positions = openmm_sc.add_rods(system, packing.centers, packing.axes, packing.lengths,
+                                          packing.diameters)
+    force.setUsesPeriodicBoundaryConditions(True)
+    force.setDampingCoefficient(damping)
+    system.setDefaultPeriodicBoxVectors(*[openmm.Vec3(*row) for row in packing.box])
+    return system, force, positions
+
+
+def make_context(system, positions, name, precision, integrator=None):
+    properties = {} if precision is None else {"Precision": precision}
+    integrator = integrator if integrator is not None else openmm.VerletIntegrator(0.001)
+    context = openmm.Context(system, integrator, openmm.Platform.getPlatformByName(name), properties)
+    context.setPositions(positions)
+    return context
+
+
+def rate(function, min_time, max_repeats):
+    """Calls per second of ``function`` (after one warm-up call)."""
+    function()
+    count, start = 0, time.perf_counter()
+    while count < max_repeats and (count == 0 or time.perf_counter() - start < min_time):
+        function()
+        count += 1
+    return count / (time.perf_counter() - start)
+
+
+def speed(packing, name, precision, args):
+    system, _, positions = build(packing)
+    context = make_context(system, positions, name, precision)
+    forces = rate(lambda: context.getState(getForces=True), args.min_time, args.max_repeats)
+    both = rate(lambda: context.getState(getForces=True, getEnergy=True), args.min_time, args.max_repeats)
+    del context
+    fire = FIREIntegrator()
+    context = make_context(system, positions, name, precision, fire)
+    steps = 10
+    fire_rate = rate(lambda: fire.step(steps), args.min_time, max(1, args.max_repeats // steps)) * steps
+    return {"force_evaluations_per_s": forces, "force_energy_evaluations_per_s": both, "fire_steps_per_s": fire_rate}
+
+
+def rod_of_particles(system, force):
+    n = force.getNumRods()
+    assert system.getNumParticles() == 4 * n
+    return np.repeat(np.arange(n), 4)
+
+
+def pressure_by_volume(context, positions, centers_of, box, rel=1e-5):
+    """p = -dE/dV under affine scaling of the rod centres (rods rigid), by central differences."""
+    energies = []
+    for sign in (1, -1):
+        scale = (1 + sign * rel) ** (1 / 3)
+        moved = positions + (scale - 1) * centers_of
+        context.setPeriodicBoxVectors(*[openmm.Vec3(*row) for row in box * scale])
+        context.setPositions(moved)
+        energies.append(context.getState(getEnergy=True).getPotentialEnergy()._value)
+    volume = np.linalg.det(box)
+    context.setPeriodicBoxVectors(*[openmm.Vec3(*row) for row in box])
+    context.setPositions(positions)
+    return -(energies[0] - energies[1]) / (2 * rel * volume)
+
+
+def accuracy(packing, pairs, args):
+    """Energy and pressure errors against Reference (double) at a near-jamming packing."""
+    system, force, positions = build(packing)
+    fire = FIREIntegrator()
+    relax_platform = next(((n, p) for n, p in pairs if n in ("CUDA", "OpenCL") and p == "mixed"), ("Reference", None))
+    context = make_context(system, positions, *relax_platform, fire)
+    fire.step(args.relax_steps)
+    relaxed = context.getState(getPositions=True).getPositions(asNumpy=True)._value
+    del context
+    rods = rod_of_particles(system, force)
+    centres = np.array([relaxed[rods == k][:2].mean(axis=0) for k in range(force.getNumRods())])
+    centers_of = centres[rods]
+    results = {}
+    for name, precision in pairs:
+        context = make_context(system, relaxed, name, precision)
+        energy = context.getState(getEnergy=True).getPotentialEnergy()._value
+        pressure = pressure_by_volume(context, relaxed, centers_of, packing.box)
+        results[f"{name}-{precision or 'double'}"] = {"energy": energy, "pressure": pressure}
+        del context
+    ref = results["Reference-double"]
+    for entry in results.values():
+        entry["energy_error"] = abs(entry["energy"] - ref["energy"]) / abs(ref["energy"])
+        entry["pressure_error"] = abs(entry["pressure"] - ref["pressure"]) / abs(ref["pressure"])
+    return {"relax_steps": args.relax_steps, "relaxed_on": "-".join(str(x) for x in relax_platform),
+            "n": len(packing.lengths), "results": results}
+
+
+def specialisation(packing, pairs, args):
+    """Force-and-energy evaluations per second with one specialisation switched off at a time."""
+    gpu = [(n, p) for n, p in pairs if n in ("CUDA", "OpenCL") and p == "mixed"]
+    if not gpu:
+        return {}
+    name, precision = gpu[-1]
+    mono = random_rods(len(packing.lengths), packing.alpha, 0.3, seed=11, diameters=(1.0,), allow_small_box=True)
+    system, _, positions = build(mono)
+    out = {"platform": f"{name}-{precision}", "n": len(mono.lengths)}
+    for option in ("none", "triclinic", "damping", "diameter", "energy", "all"):
+        os.environ["OPENMM_SC_GENERIC"] = "" if option == "none" else option
+        context = make_context(system, positions, name, precision)
+        out[option] = rate(lambda c=context: c.getState(getForces=True), args.min_time, args.max_repeats)
+        del context
+    os.environ.pop("OPENMM_SC_GENERIC", None)
+    return out
+
+
+def table(report):
+    lines = ["| platform | precision | N | alpha | force evals/s | FIRE steps/s |", "|---|---|---|---|---|---|"]
+    for row in report["speed"]:
+        lines.append(f"| {row['platform']} | {row['precision'] or 'double'} | {row['n']} | {row['alpha']} | "
+                     f"{row['force_evaluations_per_s']:.3g} | {row['fire_steps_per_s']:.3g} |")
+    lines += ["", "| platform | energy error | pressure error |", "|---|---|---|"]
+    for key, entry in report["accuracy"]["results"].items():
+        lines.append(f"| {key} | {entry['energy_error']:.2g} | {entry['pressure_error']:.2g} |")
+    spec = report.get("specialisation", {})
+    if spec:
+        base = spec["none"]
+        lines += ["", f"Specialisation ({spec['platform']}, N = {spec['n']}): evaluations/s with one switched off",
+                  "", "| generic | evals/s | cost |", "|---|---|---|"]
+        for option in ("none", "triclinic", "damping", "diameter", "energy", "all"):
+            lines.append(f"| {option} | {spec[option]:.3g} | {base / spec[option] - 1:+.1%} |")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--output", default=str(Path(__file__).parent / "results" / "platforms.json"))
+    parser.add_argument("--quick", action="store_true", help="small sizes, for a smoke test")
+    parser.add_argument("--sizes", type=int, nargs="*", default=None)
+    parser.add_argument("--min-time", dest="min_time", type=float, default=2.0)
+    parser.add_argument("--max-repeats", dest="max_repeats", type=int, default=200)
+    parser.add_argument("--relax-steps", dest="relax_steps", type=int, default=2000)
+    parser.add_argument("--skip-reference-above", type=int, default=4000,
+                        help="measure Reference and CPU only up to this N (they are slow)")
+    args = parser.parse_args(argv)
+    sizes = args.sizes or ([1000] if args.quick else [1000, 4000, 16000])
+    alpha_n = 2000 if args.quick else 4000
+    if args.quick:
+        args.min_time, args.max_repeats, args.relax_steps = 0.3, 20, 200
+    pairs = available_platforms()
+    report = {"devices": {name: device_name(name) for name, _ in pairs}, "speed": [], "sizes": sizes}
+    points = [(n, 10.0, 0.3) for n in sizes] + [(alpha_n, a, 3.0 / a) for a in (20.0, 40.0)]
+    for n, alpha, phi in points:
+        packing = random_rods(n, alpha, phi, seed=1, allow_small_box=True)
+        for name, precision in pairs:
+            if name in ("Reference", "CPU") and n > args.skip_reference_above:
+                continue
+            row = {"platform": name, "precision": precision, "n": n, "alpha": alpha, "phi": phi}
+            row.update(speed(packing, name, precision, args))
+            print(row, flush=True)
+            report["speed"].append(row)
+    jam = random_rods(sizes[0], 10.0, 0.3, seed=2, allow_small_box=True)
+    report["accuracy"] = accuracy(jam, pairs, args)
+    report["specialisation"] = specialisation(random_rods(alpha_n, 10.0, 0.3, seed=3, allow_small_box=True),
+                                              pairs, args)
+    output = Path(args.output)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    output.write_text(json.dumps(report, indent=2))
+    print(table(report))
+    print(f"wrote {output}")
+
+
+if __name__ == "__main__":
+    main()
