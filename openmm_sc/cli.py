@@ -8,7 +8,7 @@ import argparse
 import importlib
 import sys
 
-COMMAND_MODULES = ["pack"]
+COMMAND_MODULES = ["pack", "analyze", "moduli"]
 
 
 def build_parser():

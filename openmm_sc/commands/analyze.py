@@ -1,0 +1,37 @@
+"""``openmm-sc analyze``: contact observables of stored packings, written back to the file."""
+
+from openmm_sc.analysis import analyze_packing, write_analysis
+from openmm_sc.store import packing_names, read_packing
+
+NAME = "analyze"
+HELP = "compute z, z_e/z, N_r, N_ec, f, z_c, dz, p, p_s, <delta^2>, S of packings and write /packings/<name>/analysis"
+
+
+def add_arguments(parser):
+    """Options of ``analyze``."""
+    parser.add_argument("file", help="HDF5 file of packings (written by 'openmm-sc pack')")
+    parser.add_argument("--name", action="append",
+                        help="packing to analyse (repeatable; all packings of the file by default)")
+    parser.add_argument("--spring-constant", type=float, default=1.0, help="k_n (default 1)")
+
+
+def run(args):
+    """Analyse, store and print one summary line per packing; exit status 0."""
+    names = args.name or packing_names(args.file)
+    if not names:
+        raise KeyError(f"{args.file} holds no packings")
+    available = set(packing_names(args.file))
+    missing = [name for name in names if name not in available]
+    if missing:
+        raise KeyError(f"{args.file} has no packing {missing} (it has {sorted(available)})")
+    header = (f"{'name':<32} {'N':>6} {'phi':>8} {'z':>7} {'z_c':>7} {'dz':>8} {'ze/z':>6} {'N_r':>4} "
+              f"{'f':>6} {'p':>10} {'p_s':>10} {'<d^2>':>10} {'S':>6}")
+    print(header)
+    for name in names:
+        packing = read_packing(args.file, name)
+        result = analyze_packing(packing, spring_constant=args.spring_constant)
+        write_analysis(args.file, name, result)
+        print(f"{name:<32} {result.n:>6d} {result.phi:>8.5f} {result.z:>7.3f} {result.z_c:>7.3f} {result.dz:>8.4f} "
+              f"{result.z_end_fraction:>6.3f} {result.n_rattlers:>4d} {result.f:>6.3f} {result.p:>10.4e} "
+              f"{result.p_side:>10.4e} {result.mean_square_overlap:>10.4e} {result.nematic_order:>6.3f}")
+    return 0

@@ -1,0 +1,353 @@
+"""Elastic moduli of a force-balanced packing by quasi-static strain steps (science.md, Observables).
+
+Protocol (the same for both moduli): build a
+:class:`~openmm_sc.packing.RodSimulation` of the packing, minimise it (a
+converged packing passes the first check at once), record the stress, then
+``steps`` times apply one affine strain step (box and centres; rods keep
+length and orientation) and minimise again with
+:func:`openmm_sc.minimize.minimize`, recording the stress after each step.
+The unstrained start is the first of the ``steps + 1`` points. A least-squares
+line ``stress = stress_0 + M gamma`` through them gives the modulus ``M``.
+
+- **Bulk modulus** ``K``: compression steps ``d gamma = -dV/V``, i.e.
+  ``V_k = V_0 exp(-gamma_k)`` with ``gamma_k = k * strain_step``; the stress
+  is ``p = tr P / 3`` of Eq. (6), so ``p = p_0 + K gamma`` and
+  ``K = -V dp/dV``. For relaxed states ``dE/d gamma = p V`` and
+  ``d^2E/d gamma^2 = V (K - p)``.
+- **Shear modulus** ``mu``: steps of the affine shear ``x += gamma y`` (the
+  Lees-Edwards box: ``b_x += gamma L_y``; see
+  :meth:`~openmm_sc.packing.RodSimulation.shear`). With ``P_ab = (1/V) sum
+  f^a R^b`` one has ``P_xy = -(1/V) dE/d gamma``, so the shear *stress* is
+  ``sigma = -P_xy = (1/V) dE/d gamma`` and ``mu = d sigma / d gamma >= 0``
+  for a stable packing. (science.md writes ``sigma = P_xy``; with this
+  sign convention for ``P`` that would give ``mu <= 0``.)
+
+The side-contact parts (``K_s``, ``mu_s``) are the slopes of the same sums
+over side contacts only; the end part is the slope of the rest. Least
+squares is linear in the data, so ``K_s + K_end = K`` (and the same for
+``mu``) by construction.
+
+Honest reporting: ``converged`` is False if any minimisation failed (each
+:class:`~openmm_sc.minimize.MinimizationResult` is kept);
+``contacts_changed`` is True if the set of contacting pairs at any step
+differs from the start's; ``linear`` is False if either holds or the fit's
+relative residual exceeds ``linearity_tolerance``. Units: stresses and moduli
+in ``k_n / d`` (``k_n = 1``, ``d_small = 1``).
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from openmm_sc.analysis import analyze_simulation
+from openmm_sc.minimize import minimize
+from openmm_sc.packing import RodSimulation
+from openmm_sc.store import atomic_update, software_version
+
+LINEARITY_TOLERANCE = 1e-2
+
+
+@dataclass(frozen=True)
+class LinearFit:
+    """A least-squares line ``y = intercept + slope x``.
+
+    Attributes
+    ----------
+    slope, intercept : float
+        The fitted coefficients.
+    slope_error : float
+        Standard error of the slope, ``sqrt(sum r^2 / (n - 2) / sum (x - <x>)^2)`` (NaN for ``n <= 2``).
+    residual : float
+        Root-mean-square residual ``sqrt(sum r^2 / n)``.
+    n_points : int
+        Number of points ``n``.
+    """
+
+    slope: float
+    intercept: float
+    slope_error: float
+    residual: float
+    n_points: int
+
+
+def linear_fit(x, y):
+    """Fit ``y = intercept + slope x`` by least squares.
+
+    Parameters
+    ----------
+    x, y : array_like, shape (n,)
+        At least two points with distinct ``x``.
+
+    Returns
+    -------
+    LinearFit
+    """
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if len(x) < 2 or len(x) != len(y):
+        raise ValueError(f"linear_fit: need at least two (x, y) points of equal number, got {len(x)} and {len(y)}")
+    xc = x - x.mean()
+    spread = float(np.sum(xc**2))
+    if not spread > 0:
+        raise ValueError("linear_fit: all x are equal")
+    slope = float(np.sum(xc * (y - y.mean())) / spread)
+    intercept = float(y.mean() - slope * x.mean())
+    r = y - (intercept + slope * x)
+    ss = float(np.sum(r**2))
+    error = float(np.sqrt(ss / (len(x) - 2) / spread)) if len(x) > 2 else float("nan")
+    return LinearFit(slope, intercept, error, float(np.sqrt(ss / len(x))), len(x))
+
+
+@dataclass(frozen=True)
+class ModulusResult:
+    """The result of a strain-step protocol (see the module docstring).
+
+    Attributes
+    ----------
+    kind : str
+        ``"bulk"`` or ``"shear"``.
+    modulus : float
+        ``K`` or ``mu``, the fitted slope of the stress against the strain (k_n/d).
+    modulus_side, modulus_end : float
+        Slopes of the side-contact and end-contact parts; their sum is ``modulus``.
+    modulus_error : float
+        Standard error of the slope (k_n/d).
+    intercept : float
+        Fitted stress at zero strain, ``p_0`` or ``sigma_0`` (k_n/d).
+    fit_residual : float
+        Root-mean-square deviation of the stresses from the line (k_n/d).
+    relative_residual : float
+        ``fit_residual`` over the range of the stresses, ``max - min``.
+    n_points : int
+        Points of the fit (``steps + 1``).
+    strain : numpy.ndarray
+        ``gamma_k``: ``-ln(V_k/V_0)`` (bulk) or the cumulative shear (shear).
+    stress : numpy.ndarray
+        ``p_k = tr P / 3`` (bulk) or ``sigma_k = -P_xy`` (shear) (k_n/d).
+    stress_side : numpy.ndarray
+        The same over side contacts (k_n/d).
+    energy : numpy.ndarray
+        Relaxed energy ``E_k`` (k_n d^2).
+    volume : numpy.ndarray
+        Box volume ``V_k`` (d^3).
+    n_contacts : numpy.ndarray of int
+        Contacts at each point.
+    contacts_changed : bool
+        Whether the set of contacting pairs ever differed from the start's.
+    contacts_gained, contacts_lost : int
+        Pairs that touched at some point but not at the start, and the reverse.
+    converged : bool
+        Whether every minimisation converged.
+    linear : bool
+        ``converged`` and not ``contacts_changed`` and ``relative_residual <= linearity_tolerance``.
+    strain_step : float
+        The step ``d gamma``.
+    minimizations : tuple of MinimizationResult
+        One per point (the first relaxes the start).
+    """
+
+    kind: str
+    modulus: float
+    modulus_side: float
+    modulus_end: float
+    modulus_error: float
+    intercept: float
+    fit_residual: float
+    relative_residual: float
+    n_points: int
+    strain: np.ndarray
+    stress: np.ndarray
+    stress_side: np.ndarray
+    energy: np.ndarray
+    volume: np.ndarray
+    n_contacts: np.ndarray
+    contacts_changed: bool
+    contacts_gained: int
+    contacts_lost: int
+    converged: bool
+    linear: bool
+    strain_step: float
+    minimizations: tuple = field(default=(), repr=False)
+
+    @property
+    def max_force(self):
+        """Largest residual net force on a rod over all minimisations (k_n d)."""
+        return max((m.max_force for m in self.minimizations), default=float("nan"))
+
+    @property
+    def max_torque(self):
+        """Largest residual torque on a rod over all minimisations (k_n d^2)."""
+        return max((m.max_torque for m in self.minimizations), default=float("nan"))
+
+
+def _check_protocol(strain_step, steps):
+    if not (np.isfinite(strain_step) and strain_step != 0):
+        raise ValueError(f"moduli: strain_step = {strain_step!r} must be finite and non-zero")
+    if not (isinstance(steps, int | np.integer) and steps >= 1):
+        raise ValueError(f"moduli: steps = {steps!r} must be a positive integer")
+
+
+def _protocol(kind, packing, strain_step, steps, platform, precision, criteria, method, max_steps, max_time,
+              spring_constant, parallel_threshold, fire_parameters, linearity_tolerance):
+    _check_protocol(strain_step, steps)
+    sim = RodSimulation(packing, platform=platform, precision=precision, spring_constant=spring_constant,
+                        parallel_threshold=parallel_threshold, fire_parameters=fire_parameters)
+    options = dict(method=method, criteria=criteria, max_steps=max_steps, max_time=max_time)
+    box0 = sim.box
+    volume0 = float(np.prod(np.diag(box0)))
+    records, minimizations, pairs = [], [], []
+    for k in range(steps + 1):
+        if k > 0:
+            if kind == "bulk":
+                sim.scale_volume(np.exp(-strain_step))
+            else:
+                sim.shear(strain_step)
+        minimizations.append(minimize(sim.context, **options))
+        analysis = analyze_simulation(sim, spring_constant)
+        box = sim.box
+        volume = float(np.prod(np.diag(box)))
+        if kind == "bulk":
+            strain = -np.log(volume / volume0)
+            stress, side = analysis.p, analysis.p_side
+        else:
+            strain = (box[1, 0] - box0[1, 0]) / box[1, 1]
+            stress, side = -analysis.pressure_tensor[0, 1], -analysis.pressure_tensor_side[0, 1]
+        records.append((strain, stress, side, analysis.energy, volume, analysis.n_contacts))
+        pairs.append(set(zip(analysis.contacts.rod_i.tolist(), analysis.contacts.rod_j.tolist(), strict=True)))
+    strain, stress, side, energy, volume, n_contacts = (np.array(column) for column in zip(*records, strict=True))
+    total = linear_fit(strain, stress)
+    side_fit = linear_fit(strain, side)
+    end_fit = linear_fit(strain, stress - side)
+    start = pairs[0]
+    touched = set().union(*pairs)
+    kept = set.intersection(*pairs)
+    changed = any(p != start for p in pairs)
+    span = float(np.ptp(stress))
+    relative = total.residual / span if span > 0 else float("inf")
+    converged = all(m.converged for m in minimizations)
+    return ModulusResult(
+        kind=kind, modulus=total.slope, modulus_side=side_fit.slope, modulus_end=end_fit.slope,
+        modulus_error=total.slope_error, intercept=total.intercept, fit_residual=total.residual,
+        relative_residual=relative, n_points=total.n_points, strain=strain, stress=stress, stress_side=side,
+        energy=energy, volume=volume, n_contacts=n_contacts.astype(np.int64), contacts_changed=changed,
+        contacts_gained=len(touched - start), contacts_lost=len(start - kept), converged=converged,
+        linear=bool(converged and not changed and relative <= linearity_tolerance), strain_step=float(strain_step),
+        minimizations=tuple(minimizations))
+
+
+_PROTOCOL_PARAMETERS = """
+    Parameters
+    ----------
+    packing : Packing
+        A force-balanced packing (it is minimised first anyway).
+    strain_step : float
+        ``d gamma`` per step (about 1e-5; negative to {negative}).
+    steps : int
+        Number of steps; the fit uses ``steps + 1`` points.
+    platform, precision : str
+        OpenMM platform and GPU precision.
+    criteria : ConvergenceCriteria, optional
+        Convergence criteria of every minimisation (residual force and torque
+        below 1e-9 by default).
+    method : {{"fire", "lbfgs"}}
+        Minimiser.
+    max_steps : int
+        Step limit of each minimisation.
+    max_time : float, optional
+        Wall-time limit of each minimisation (s).
+    spring_constant : float
+        ``k_n``.
+    parallel_threshold : float
+        ``theta_thres`` (rad).
+    fire_parameters : dict, optional
+        Passed to the FIRE integrator.
+    linearity_tolerance : float
+        Largest ``relative_residual`` still called linear.
+
+    Returns
+    -------
+    ModulusResult
+"""
+
+
+def bulk_modulus(packing, strain_step=1e-5, steps=8, platform="Reference", criteria=None, max_steps=500_000,
+                 method="fire", precision=None, max_time=None, spring_constant=1.0, parallel_threshold=0.01,
+                 fire_parameters=None, linearity_tolerance=LINEARITY_TOLERANCE):
+    """Bulk modulus ``K`` from compression steps ``d gamma = -dV/V``: fit ``p = p_0 + K gamma``.
+
+    ``V_k = V_0 exp(-k strain_step)``, centres scaled affinely, rods rigid;
+    ``p = tr P / 3`` of Eq. (6) after each minimisation; ``K_s`` from the
+    side contacts, ``K_end = K - K_s``. Units ``k_n / d``.
+    """
+    return _protocol("bulk", packing, strain_step, steps, platform, precision, criteria, method, max_steps, max_time,
+                     spring_constant, parallel_threshold, fire_parameters, linearity_tolerance)
+
+
+def shear_modulus(packing, strain_step=1e-5, steps=8, platform="Reference", criteria=None, max_steps=500_000,
+                  method="fire", precision=None, max_time=None, spring_constant=1.0, parallel_threshold=0.01,
+                  fire_parameters=None, linearity_tolerance=LINEARITY_TOLERANCE):
+    """Shear modulus ``mu`` from steps of the affine shear ``x += gamma y``: fit ``sigma = sigma_0 + mu gamma``.
+
+    The stress is ``sigma = -P_xy = (1/V) dE/d gamma`` (note the sign: ``P``
+    of Eq. (6) is a pressure, minus the stress), so ``mu >= 0`` for a stable
+    packing; ``mu_s`` from the side contacts, ``mu_end = mu - mu_s``. Units
+    ``k_n / d``.
+    """
+    return _protocol("shear", packing, strain_step, steps, platform, precision, criteria, method, max_steps,
+                     max_time, spring_constant, parallel_threshold, fire_parameters, linearity_tolerance)
+
+
+bulk_modulus.__doc__ += _PROTOCOL_PARAMETERS.format(negative="expand")
+shear_modulus.__doc__ += _PROTOCOL_PARAMETERS.format(negative="shear the other way")
+
+
+def _write_modulus(h5, group_path, result, stress_name, modulus_name):
+    if group_path in h5:
+        del h5[group_path]
+    group = h5.create_group(group_path)
+    datasets = {"strain": result.strain, stress_name: result.stress, f"{stress_name}_side": result.stress_side,
+                "energy": result.energy, "volume": result.volume, "n_contacts": result.n_contacts,
+                "minimization_converged": np.array([m.converged for m in result.minimizations], dtype=bool),
+                "minimization_steps": np.array([m.steps for m in result.minimizations], dtype=np.int64),
+                "max_force": np.array([m.max_force for m in result.minimizations], dtype=float),
+                "max_torque": np.array([m.max_torque for m in result.minimizations], dtype=float)}
+    for key, value in datasets.items():
+        group.create_dataset(key, data=value)
+    attributes = {modulus_name: result.modulus, f"{modulus_name}_side": result.modulus_side,
+                  f"{modulus_name}_end": result.modulus_end, f"{modulus_name}_error": result.modulus_error,
+                  "intercept": result.intercept, "fit_residual": result.fit_residual,
+                  "relative_residual": result.relative_residual, "n_points": result.n_points,
+                  "strain_step": result.strain_step, "contacts_changed": bool(result.contacts_changed),
+                  "contacts_gained": result.contacts_gained, "contacts_lost": result.contacts_lost,
+                  "converged": bool(result.converged), "linear": bool(result.linear), "version": software_version()}
+    for key, value in attributes.items():
+        group.attrs[key] = value
+
+
+def write_moduli(path, name, bulk=None, shear=None):
+    """Write modulus results under ``/packings/<name>/moduli`` (crash-safe, one atomic update).
+
+    ``moduli/bulk``: datasets ``strain``, ``pressure``, ``pressure_side``,
+    ``energy``, ``volume``, ``n_contacts`` and per-minimisation
+    ``minimization_converged``, ``minimization_steps``, ``max_force``,
+    ``max_torque``; attributes ``K``, ``K_side``, ``K_end``, ``K_error``,
+    ``intercept``, ``fit_residual``, ``relative_residual``, ``n_points``,
+    ``strain_step``, ``contacts_changed``, ``contacts_gained``,
+    ``contacts_lost``, ``converged``, ``linear``. ``moduli/shear``: the same
+    with ``stress``, ``stress_side`` and ``mu``, ``mu_side`` ... A group that
+    is not given is left as it is.
+
+    Parameters
+    ----------
+    path : str or Path
+        The HDF5 file.
+    name : str
+        The packing.
+    bulk, shear : ModulusResult, optional
+        The results to write.
+    """
+    with atomic_update(path) as h5:
+        if bulk is not None:
+            _write_modulus(h5, f"packings/{name}/moduli/bulk", bulk, "pressure", "K")
+        if shear is not None:
+            _write_modulus(h5, f"packings/{name}/moduli/shear", shear, "stress", "mu")
