@@ -147,6 +147,8 @@ def accuracy(packing, pairs, args):
         results[f"{name}-{precision or 'double'}"] = {"energy": energy, "pressure": pressure}
         del context
     ref = results["Reference-double"]
+    if not (ref["energy"] > 0 and ref["pressure"] != 0):
+        raise RuntimeError("bench_platforms: the relaxed packing has no overlaps; use a denser packing")
     for entry in results.values():
         entry["energy_error"] = abs(entry["energy"] - ref["energy"]) / abs(ref["energy"])
         entry["pressure_error"] = abs(entry["pressure"] - ref["pressure"]) / abs(ref["pressure"])
@@ -198,6 +200,10 @@ def main(argv=None):
     parser.add_argument("--min-time", dest="min_time", type=float, default=2.0)
     parser.add_argument("--max-repeats", dest="max_repeats", type=int, default=200)
     parser.add_argument("--relax-steps", dest="relax_steps", type=int, default=2000)
+    parser.add_argument("--sections", nargs="*", default=["speed", "accuracy", "specialisation"],
+                        help="what to measure; the others are kept from an existing --output file")
+    parser.add_argument("--jamming-phi", dest="jamming_phi", type=float, default=0.45,
+                        help="phi of the packing for the accuracy test (alpha = 10; jammed after relaxation)")
     parser.add_argument("--skip-reference-above", type=int, default=4000,
                         help="measure Reference and CPU only up to this N (they are slow)")
     args = parser.parse_args(argv)
@@ -206,24 +212,36 @@ def main(argv=None):
     if args.quick:
         args.min_time, args.max_repeats, args.relax_steps = 0.3, 20, 200
     pairs = available_platforms()
-    report = {"devices": {name: device_name(name) for name, _ in pairs}, "speed": [], "sizes": sizes}
-    points = [(n, 10.0, 0.3) for n in sizes] + [(alpha_n, a, 3.0 / a) for a in (20.0, 40.0)]
-    for n, alpha, phi in points:
-        packing = random_rods(n, alpha, phi, seed=1, allow_small_box=True)
-        for name, precision in pairs:
-            if name in ("Reference", "CPU") and n > args.skip_reference_above:
-                continue
-            row = {"platform": name, "precision": precision, "n": n, "alpha": alpha, "phi": phi}
-            row.update(speed(packing, name, precision, args))
-            print(row, flush=True)
-            report["speed"].append(row)
-    jam = random_rods(sizes[0], 10.0, 0.3, seed=2, allow_small_box=True)
-    report["accuracy"] = accuracy(jam, pairs, args)
-    report["specialisation"] = specialisation(random_rods(alpha_n, 10.0, 0.3, seed=3, allow_small_box=True),
-                                              pairs, args)
     output = Path(args.output)
-    output.parent.mkdir(parents=True, exist_ok=True)
-    output.write_text(json.dumps(report, indent=2))
+    report = json.loads(output.read_text()) if output.exists() else {}
+    report["devices"] = {name: device_name(name) for name, _ in pairs}
+
+    def save():
+        output.parent.mkdir(parents=True, exist_ok=True)
+        output.write_text(json.dumps(report, indent=2))
+
+    if "speed" in args.sections:
+        report["speed"], report["sizes"] = [], sizes
+        points = [(n, 10.0, 0.3) for n in sizes] + [(alpha_n, a, 3.0 / a) for a in (20.0, 40.0)]
+        for n, alpha, phi in points:
+            packing = random_rods(n, alpha, phi, seed=1, allow_small_box=True)
+            for name, precision in pairs:
+                if name in ("Reference", "CPU") and n > args.skip_reference_above:
+                    continue
+                row = {"platform": name, "precision": precision, "n": n, "alpha": alpha, "phi": phi}
+                row.update(speed(packing, name, precision, args))
+                print(row, flush=True)
+                report["speed"].append(row)
+                save()
+    if "accuracy" in args.sections:
+        jam = random_rods(sizes[0], 10.0, args.jamming_phi, seed=2, allow_small_box=True)
+        report["accuracy"] = accuracy(jam, pairs, args)
+        report["accuracy"]["phi"] = args.jamming_phi
+        save()
+    if "specialisation" in args.sections:
+        report["specialisation"] = specialisation(random_rods(alpha_n, 10.0, 0.3, seed=3, allow_small_box=True),
+                                                  pairs, args)
+        save()
     print(table(report))
     print(f"wrote {output}")
 
