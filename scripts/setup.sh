@@ -23,7 +23,8 @@ if [ ! -x .venv/bin/python ]; then
     "$PYTHON" -m venv .venv
 fi
 echo "== installing Python requirements"
-.venv/bin/pip install -q --disable-pip-version-check -r requirements.txt -r requirements-test.txt ${OPENMM_SC_EXTRA_REQUIREMENTS:-}
+.venv/bin/pip install -q --disable-pip-version-check -r requirements.txt -r requirements-test.txt \
+    -r requirements-ensembles.txt ${OPENMM_SC_EXTRA_REQUIREMENTS:-}
 if command -v nvcc >/dev/null 2>&1 && [ -f requirements-cuda.txt ]; then
     .venv/bin/pip install -q --disable-pip-version-check -r requirements-cuda.txt
 fi
