@@ -2,6 +2,7 @@
 add_executable(TestReferenceSpherocylinderForce TestReferenceSpherocylinderForce.cpp)
 target_include_directories(TestReferenceSpherocylinderForce PRIVATE "${CMAKE_SOURCE_DIR}/platforms/reference/include")
 target_link_libraries(TestReferenceSpherocylinderForce OpenMMSpherocylinderReference OpenMMSpherocylinder OpenMM)
+target_compile_definitions(TestReferenceSpherocylinderForce PRIVATE "OPENMM_PLUGIN_DIR=\"${OPENMM_DIR}/lib/plugins\"")
 add_test(NAME TestReferenceSpherocylinderForce COMMAND TestReferenceSpherocylinderForce)
 
 add_executable(TestSerializeSpherocylinderForce TestSerializeSpherocylinderForce.cpp)

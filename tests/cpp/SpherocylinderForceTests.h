@@ -201,12 +201,15 @@ void testPeriodicFaces() {
     }
 }
 
-void expectError(RodScene& scene, const string& fragment) {
+void expectError(RodScene& scene, const string& fragment, const string& alternative = "") {
     try {
         evaluate(scene, scene.positions);
     }
     catch (const OpenMMException& e) {
-        if (string(e.what()).find(fragment) == string::npos)
+        string message = e.what();
+        bool matches = (message.find(fragment) != string::npos);
+        matches |= (!alternative.empty() && message.find(alternative) != string::npos);
+        if (!matches)
             throw OpenMMException(string("wrong message: ")+e.what());
         return;
     }
@@ -225,7 +228,8 @@ void testValidation() {
     RodScene notFinite;
     notFinite.add(Vec3(0, 0, 0), Vec3(1, 0, 0), 1.0, 1.0);
     notFinite.positions[1][2] = NAN;
-    expectError(notFinite, "is not finite");
+    // The CPU platform rejects NaN coordinates itself, before any force runs.
+    expectError(notFinite, "is not finite", "Particle coordinate is NaN");
     SpherocylinderForce force;
     bool thrown = false;
     try {

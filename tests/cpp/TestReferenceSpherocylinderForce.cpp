@@ -1,4 +1,4 @@
-/* Runs the shared SpherocylinderForce tests on the Reference and CPU platforms. */
+/* Runs the shared SpherocylinderForce tests on the Reference platform and on the CPU platform, which the Reference kernel serves. */
 #include "SpherocylinderForceTests.h"
 #include "openmm/Platform.h"
 
@@ -10,9 +10,16 @@ double tolerance = 1e-10;
 
 int main() {
     try {
+        Platform::loadPluginsFromDirectory(OPENMM_PLUGIN_DIR);
         registerSpherocylinderReferenceKernelFactories();
-        for (string name : {"Reference"}) {
-            platform = &Platform::getPlatformByName(name);
+        for (string name : {"Reference", "CPU"}) {
+            try {
+                platform = &Platform::getPlatformByName(name);
+            }
+            catch (const exception& e) {
+                cout << name << ": SKIPPED, OpenMM has no such platform here" << endl;
+                continue;
+            }
             runSpherocylinderForceTests();
             cout << name << ": all tests passed" << endl;
         }
