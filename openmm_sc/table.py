@@ -1,0 +1,229 @@
+"""Read a whole store into one table: state points and observables, with mean and error per state point.
+
+:func:`read_store` scans every ``*.h5`` file of a store directory (or one
+file) and makes one row per packing: the state point, the packing's
+attributes (``n``, ``alpha``, ``phi``, ``seed``, ``converged``, ``pressure``,
+``energy``, ``steps`` ...), the analysis (``z``, ``z_side``,
+``z_end_fraction``, ``n_rattlers``, ``n_ec``, ``f``, ``z_c``, ``dz``, ``p``,
+``p_side``, ``mean_square_overlap``, ``nematic_order`` ...; an analysis
+attribute whose name the packing already uses gets the prefix
+``analysis_``), and the moduli (``K``, ``K_side``, ``K_end``, ``K_error``,
+``mu``, ``mu_side`` ..., the other attributes of ``moduli/bulk`` and
+``moduli/shear`` with the prefixes ``bulk_`` and ``shear_``). The state point
+columns are ``alpha``, ``n``, ``target_phi`` (NaN under the pressure
+protocol) and ``target_pressure`` (NaN at fixed phi); ``file`` and ``name``
+say where the row came from and ``status`` what the task file says.
+
+Files that cannot be read, and tasks that are unfinished or failed, are not
+fatal: they are left out of the table and listed in ``problems`` (and warned
+about). :func:`summarize` groups the rows by state point and gives, for every
+numeric observable ``x``, its mean ``x`` and standard error ``x_err``
+(``std / sqrt(count)``, NaN for a single packing), plus ``count``.
+"""
+
+import json
+import math
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+STATE_POINT = ("alpha", "n", "target_phi", "target_pressure")
+_NOT_OBSERVABLES = {"seed", "point_seed", "version"}
+
+
+@dataclass
+class StoreTable:
+    """A store read into tables.
+
+    Attributes
+    ----------
+    packings : pandas.DataFrame
+        One row per packing.
+    summary : pandas.DataFrame
+        One row per state point: means, ``<x>_err`` and ``count``.
+    problems : list of (str, str)
+        Files or packings left out, and why.
+    """
+
+    packings: object
+    summary: object
+    problems: list = field(default_factory=list)
+
+
+def _plain(value):
+    if isinstance(value, bytes):
+        return value.decode()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return None
+    return value
+
+
+def _attributes(group, skip=("version",)):
+    return {key: value for key, value in ((k, _plain(v)) for k, v in group.attrs.items())
+            if key not in skip and value is not None}
+
+
+def _packing_rows(path):
+    rows = []
+    with h5py.File(path, "r") as h5:
+        root = _attributes(h5)
+        status = root.get("task_status", "complete")
+        if "task_status" in root and status != "complete":
+            reason = root.get("task_error", "") if status == "failed" else "unfinished (rerun the sweep)"
+            return [], f"task {status}: {reason}" if reason else f"task {status}"
+        if "packings" not in h5 or not len(h5["packings"]):
+            return [], "no packings"
+        parameters = json.loads(root["task_parameters"]) if "task_parameters" in root else {}
+        for name, group in h5["packings"].items():
+            row = {"file": str(path), "name": name, "status": status, "version": _plain(group.attrs.get("version"))}
+            row.update(_attributes(group))
+            if "analysis" in group:
+                for key, value in _attributes(group["analysis"]).items():
+                    row[f"analysis_{key}" if key in row else key] = value
+            for kind, main in (("bulk", "K"), ("shear", "mu")):
+                path_kind = f"moduli/{kind}"
+                if path_kind in group:
+                    for key, value in _attributes(group[path_kind]).items():
+                        row[key if key.startswith(main) else f"{kind}_{key}"] = value
+            row["alpha"] = float(root.get("point_alpha", row.get("alpha", math.nan)))
+            row["n"] = int(root.get("point_n", row.get("n", 0)))
+            target_pressure = float(root.get("point_pressure", row.get("target_pressure", math.nan)))
+            if "point_phi" in root:
+                target_phi = float(root["point_phi"])
+            else:
+                target_phi = float(row.get("phi_start", math.nan)) if math.isnan(target_pressure) else math.nan
+            row["target_phi"], row["target_pressure"] = target_phi, target_pressure
+            if parameters:
+                row["platform"] = parameters.get("platform", row.get("platform"))
+            rows.append(row)
+    return rows, ""
+
+
+def read_store(store, warn=True):
+    """One row per packing of a store (see the module docstring).
+
+    Parameters
+    ----------
+    store : str or Path
+        A store directory (every ``*.h5`` in it) or one HDF5 file.
+    warn : bool
+        Warn about each file or task left out.
+
+    Returns
+    -------
+    packings : pandas.DataFrame
+        One row per readable, finished packing, sorted by state point and seed.
+    problems : list of (str, str)
+        ``(file, reason)`` for everything left out.
+    """
+    import pandas as pd
+
+    store = Path(store)
+    files = [store] if store.is_file() else sorted(store.glob("*.h5"))
+    rows, problems = [], []
+    for path in files:
+        try:
+            found, reason = _packing_rows(path)
+        except Exception as error:  # truncated or damaged files raise OSError, KeyError, ValueError ...
+            found, reason = [], f"unreadable: {type(error).__name__}: {error}"
+        if reason:
+            problems.append((str(path), reason))
+            if warn:
+                warnings.warn(f"read_store: skipping {path}: {reason}", stacklevel=2)
+        rows.extend(found)
+    frame = pd.DataFrame(rows)
+    if len(frame):
+        frame = frame.sort_values([*STATE_POINT, "seed"], na_position="first").reset_index(drop=True)
+    return frame, problems
+
+
+def _numeric(frame):
+    columns = []
+    for column in frame.columns:
+        if column in STATE_POINT or column in _NOT_OBSERVABLES:
+            continue
+        kind = frame[column].dtype.kind
+        if kind in "biuf":
+            columns.append(column)
+    return columns
+
+
+def summarize(packings, converged_only=True):
+    """Mean and standard error of every numeric observable per state point.
+
+    Parameters
+    ----------
+    packings : pandas.DataFrame
+        From :func:`read_store`.
+    converged_only : bool
+        Leave out packings whose minimisation did not converge.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``alpha``, ``n``, ``target_phi``, ``target_pressure``,
+        ``count``, and for every observable ``x`` its mean ``x`` and ``x_err``.
+    """
+    import pandas as pd
+
+    if not len(packings):
+        return pd.DataFrame(columns=[*STATE_POINT, "count"])
+    frame = packings
+    if converged_only and "converged" in frame:
+        frame = frame[frame["converged"].astype(bool)]
+    columns = _numeric(frame)
+    values = pd.DataFrame({c: frame[c].astype(float) if c in columns else frame[c] for c in [*STATE_POINT, *columns]})
+    grouped = values.groupby(list(STATE_POINT), dropna=False, sort=True)
+    mean = grouped[columns].mean()
+    error = grouped[columns].std(ddof=1) / np.sqrt(grouped[columns].count())
+    result = {}
+    for column in columns:
+        result[column] = mean[column]
+        result[f"{column}_err"] = error[column]
+    result["count"] = grouped.size()
+    return pd.DataFrame(result).reset_index()
+
+
+def load_store(store, converged_only=True, warn=True):
+    """Read a store and summarise it.
+
+    Parameters
+    ----------
+    store : str or Path
+        A store directory or one HDF5 file.
+    converged_only : bool
+        Leave unconverged packings out of the summary (they stay in ``packings``).
+    warn : bool
+        Warn about files left out.
+
+    Returns
+    -------
+    StoreTable
+    """
+    packings, problems = read_store(store, warn=warn)
+    return StoreTable(packings, summarize(packings, converged_only), problems)
+
+
+def to_records(frame):
+    """A DataFrame as a numpy structured array (strings as Unicode, everything else as stored).
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        E.g. the ``summary`` or ``packings`` of a :class:`StoreTable`.
+
+    Returns
+    -------
+    numpy.ndarray
+        A structured array, one field per column.
+    """
+    converted = frame.copy()
+    for column in converted.columns:
+        if converted[column].dtype.kind not in "biufc":
+            converted[column] = converted[column].astype(str)
+    return converted.to_records(index=False)
