@@ -8,7 +8,7 @@ import argparse
 import importlib
 import sys
 
-COMMAND_MODULES = ["pack", "analyze", "moduli"]
+COMMAND_MODULES = ["pack", "analyze", "moduli", "sweep", "plot"]
 
 
 def build_parser():

@@ -1,0 +1,30 @@
+"""``openmm-sc plot``: the paper's figures (Figs. 1-6) from a store."""
+
+from openmm_sc.plots import FIGURES, plot_store
+
+NAME = "plot"
+HELP = ("draw the paper's figures from a store: state points (Fig. 1), z_e/z (Fig. 2), p and f against dz "
+        "(Fig. 3), <delta^2> (Fig. 4), K and K_s (Fig. 5), mu (Fig. 6)")
+
+
+def add_arguments(parser):
+    """Options of ``plot``."""
+    parser.add_argument("store", help="store directory (or one HDF5 file)")
+    parser.add_argument("--out", required=True, help="output directory")
+    parser.add_argument("--figure", action="append", choices=sorted(FIGURES), help="figure (repeatable; all)")
+    parser.add_argument("--format", action="append", help="file format (repeatable; png by default)")
+    parser.add_argument("--dpi", type=int, default=110, help="resolution of raster formats")
+    parser.add_argument("--include-unconverged", action="store_true", help="average unconverged packings too")
+
+
+def run(args):
+    """Draw and list the figures; exit status 1 if none could be drawn."""
+    report = plot_store(args.store, args.out, figures=args.figure, formats=tuple(args.format or ["png"]),
+                        dpi=args.dpi, converged_only=not args.include_unconverged)
+    for name, paths in report.written.items():
+        print(f"{name}: {', '.join(paths)}")
+    for name, reason in report.skipped.items():
+        print(f"{name}: skipped ({reason})")
+    for path, reason in report.problems:
+        print(f"left out {path}: {reason}")
+    return 0 if report.written else 1

@@ -1,0 +1,66 @@
+"""``openmm-sc sweep``: packings over state points on Dask, one resumable task per packing, into a store."""
+
+from openmm_sc.sweep import TaskSettings, run_sweep, state_points
+
+NAME = "sweep"
+HELP = ("make, minimise and analyse (and optionally strain) one packing per (alpha, phi or p, seed) on Dask "
+        "(an embedded LocalCluster or a scheduler); reruns skip finished packings and redo the rest")
+
+
+def add_arguments(parser):
+    """Options of ``sweep``."""
+    parser.add_argument("--alpha", type=float, nargs="+", required=True, help="aspect ratios")
+    points = parser.add_mutually_exclusive_group(required=True)
+    points.add_argument("--phi", type=float, nargs="+", help="volume fractions (fixed-phi protocol)")
+    points.add_argument("--pressure", type=float, nargs="+", help="target pressures p (pressure protocol)")
+    parser.add_argument("--phi-start", type=float, help="start of the pressure protocol (default: random-contact phi "
+                        "at z = 8, at most 0.64)")
+    parser.add_argument("--n", type=int, required=True, help="rods per packing")
+    parser.add_argument("--seeds", type=int, default=4, help="packings per state point (seeds 0 .. seeds-1)")
+    parser.add_argument("--seed-start", type=int, default=0, help="first seed")
+    parser.add_argument("--store", required=True, help="store directory (one HDF5 file per packing + index.json)")
+    parser.add_argument("--moduli", action="store_true", help="also measure K and mu")
+    parser.add_argument("--strain-step", type=float, default=1e-5, help="strain per step of the moduli")
+    parser.add_argument("--moduli-steps", type=int, default=8, help="strain steps per modulus")
+    parser.add_argument("--scheduler", help="address of a Dask scheduler (default: an embedded LocalCluster)")
+    parser.add_argument("--workers", type=int, help="workers of the embedded LocalCluster (default: Dask's choice)")
+    parser.add_argument("--threads", action="store_true", help="LocalCluster workers as threads, not processes")
+    parser.add_argument("--pressure-tolerance", type=float, default=0.05, help="relative tolerance on p")
+    parser.add_argument("--platform", default="Reference", help="OpenMM platform")
+    parser.add_argument("--precision", choices=["single", "mixed", "double"], help="GPU precision")
+    parser.add_argument("--method", choices=["fire", "lbfgs"], default="fire")
+    parser.add_argument("--criterion", choices=["residual", "paper"], default="residual")
+    parser.add_argument("--force-tolerance", type=float, default=1e-9, help="max net force per rod (k_n d)")
+    parser.add_argument("--torque-tolerance", type=float, default=1e-9, help="max torque per rod (k_n d^2)")
+    parser.add_argument("--max-steps", type=int, default=2_000_000, help="step limit per minimisation")
+    parser.add_argument("--max-time", type=float, help="wall-time limit per minimisation (s)")
+    parser.add_argument("--box-lengths", type=float, default=3.0, help="minimum box edge in rod lengths")
+    parser.add_argument("--allow-small-box", action="store_true", help="relax the box rule to 2 (l + d)")
+    parser.add_argument("--overwrite", action="store_true", help="redo finished packings and conflicting files")
+    parser.add_argument("--no-retry", action="store_true", help="do not retry tasks that failed before")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def settings_from(args):
+    """The :class:`~openmm_sc.sweep.TaskSettings` of the parsed options."""
+    return TaskSettings(box_lengths=args.box_lengths, allow_small_box=args.allow_small_box,
+                        pressure_tolerance=args.pressure_tolerance, method=args.method, platform=args.platform,
+                        precision=args.precision, criterion=args.criterion, force_tolerance=args.force_tolerance,
+                        torque_tolerance=args.torque_tolerance, max_steps=args.max_steps, max_time=args.max_time,
+                        moduli=args.moduli, strain_step=args.strain_step, moduli_steps=args.moduli_steps)
+
+
+def run(args):
+    """Run the sweep; exit status 3 if any task failed."""
+    points = state_points(args.alpha, args.n, args.seeds, phis=args.phi, pressures=args.pressure,
+                          seed_start=args.seed_start, phi_start=args.phi_start)
+    report = run_sweep(points, args.store, settings_from(args), scheduler=args.scheduler, n_workers=args.workers,
+                       processes=not args.threads, progress=not args.no_progress, overwrite=args.overwrite,
+                       retry_failed=not args.no_retry)
+    print(report.summary())
+    for task in report.failed:
+        print(f"  FAILED {task.name}: {task.error}")
+    unconverged = [t.name for t in report.tasks if t.status == "complete" and t.converged is False]
+    if unconverged:
+        print(f"  not converged (kept, flagged converged = False): {', '.join(unconverged)}")
+    return 0 if report.ok else 3

@@ -1,0 +1,592 @@
+"""The paper's figures from a store (matplotlib, no display needed).
+
+Every figure function takes the per-state-point summary of
+:func:`openmm_sc.table.summarize` (means ``x`` and standard errors
+``x_err``) and returns a ``matplotlib.figure.Figure``; it raises
+:class:`NoDataError` when the summary lacks what the figure needs. Colours mark
+alpha throughout. Power laws are fitted by least squares in log-log space
+and their exponents are printed on the plots.
+
+- Fig. 1 :func:`figure_state_points`: the state points in ``(phi, alpha)``
+  coloured by ``z``, with the random-contact lines of Eq. (9) for ``z = 8``
+  and ``z = 10``.
+- Fig. 2 :func:`figure_end_fraction`: ``z_e/z`` against alpha, with the
+  random-placement line (the fraction of the excluded volume, Eq. (8), in
+  which a contact touches a rod end, ``1 - (pi/2) alpha^2 / (V_excl/d^3)``,
+  about ``4/alpha`` for long rods).
+- Fig. 3 :func:`figure_pressure`: ``p`` against ``z``; ``p`` against ``dz``
+  with ``p ~ dz^t`` per alpha; ``f`` against ``dz`` with ``f_0(alpha)``, the
+  intercept of a straight line through each alpha's points; ``f_0`` against
+  alpha with its power law.
+- Fig. 4 :func:`figure_overlap`: ``<delta^2>`` against ``dz``, and the
+  collapse ``alpha^3 <delta^2>`` against ``dz alpha^3``.
+- Fig. 5 :func:`figure_bulk_modulus`: ``K`` and ``K_s`` against ``dz`` with
+  ``K ~ dz^b``, and ``alpha^3 K`` against ``dz alpha^3`` (the plateau
+  ``K_0 ~ alpha^-3``).
+- Fig. 6 :func:`figure_shear_modulus`: ``mu`` against ``dz``, the collapse
+  ``alpha^2 mu`` against ``dz``, and ``mu/K`` against ``dz``.
+"""
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+class NoDataError(ValueError):
+    """The summary lacks what a figure needs."""
+
+
+@dataclass(frozen=True)
+class PowerFit:
+    """A least-squares line in log-log space, ``y = prefactor x^exponent``.
+
+    Attributes
+    ----------
+    exponent, prefactor : float
+        The fit.
+    exponent_error : float
+        Standard error of the exponent (NaN for two points).
+    n_points : int
+        Points used.
+    """
+
+    exponent: float
+    prefactor: float
+    exponent_error: float
+    n_points: int
+
+    def __call__(self, x):
+        """The fitted power law at ``x``."""
+        return self.prefactor * np.asarray(x, dtype=float) ** self.exponent
+
+
+def power_law_fit(x, y):
+    """Fit ``y = c x^a`` through the points with positive, finite ``x`` and ``y``.
+
+    Parameters
+    ----------
+    x, y : array_like
+        The data.
+
+    Returns
+    -------
+    PowerFit or None
+        None with fewer than two usable points or a single ``x``.
+    """
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    keep = np.isfinite(x) & np.isfinite(y) & (x > 0) & (y > 0)
+    if np.count_nonzero(keep) < 2 or np.ptp(np.log(x[keep])) == 0:
+        return None
+    lx, ly = np.log(x[keep]), np.log(y[keep])
+    (slope, intercept), residuals, *_ = np.polyfit(lx, ly, 1, full=True)
+    n = len(lx)
+    error = float("nan")
+    if n > 2:
+        variance = float(np.sum((ly - (slope * lx + intercept)) ** 2)) / (n - 2)
+        error = float(np.sqrt(variance / np.sum((lx - lx.mean()) ** 2)))
+    return PowerFit(float(slope), float(np.exp(intercept)), error, n)
+
+
+def random_placement_end_fraction(alpha):
+    """``z_e/z`` if contacts were placed at random over the excluded volume, Eq. (8).
+
+    Parameters
+    ----------
+    alpha : float or array_like
+        Aspect ratio.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        ``(2 pi alpha + (4/3) pi) / ((pi/2) alpha^2 + 2 pi alpha + (4/3) pi)``.
+    """
+    alpha = np.asarray(alpha, dtype=float)
+    side = np.pi / 2 * alpha**2
+    return (2 * np.pi * alpha + 4 / 3 * np.pi) / (side + 2 * np.pi * alpha + 4 / 3 * np.pi)
+
+
+def _figure(width=6.4, height=4.8):
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=(width, height), layout="constrained")
+
+
+def _require(summary, *columns):
+    missing = [c for c in columns if c not in summary.columns]
+    if missing:
+        raise NoDataError(f"the store has no {', '.join(missing)} (run the sweep with the stage that makes them)")
+    finite = np.ones(len(summary), dtype=bool)
+    for column in columns:
+        finite &= np.isfinite(summary[column].to_numpy(dtype=float))
+    if not finite.any():
+        raise NoDataError(f"no state point has finite {', '.join(columns)}")
+
+
+def _column(frame, name):
+    if name not in frame.columns:
+        return np.full(len(frame), np.nan)
+    return frame[name].to_numpy(dtype=float)
+
+
+def _error(frame, name):
+    values = _column(frame, f"{name}_err")
+    return np.where(np.isfinite(values), values, 0.0)
+
+
+def _alphas(summary):
+    return np.unique(_column(summary, "alpha"))
+
+
+def _colours(alphas):
+    from matplotlib import colormaps
+
+    cmap = colormaps["viridis"]
+    if len(alphas) == 1:
+        return {alphas[0]: cmap(0.3)}
+    return {a: cmap(0.9 * k / (len(alphas) - 1)) for k, a in enumerate(alphas)}
+
+
+def _positive(*arrays):
+    keep = np.ones(len(arrays[0]), dtype=bool)
+    for array in arrays:
+        keep &= np.isfinite(array) & (array > 0)
+    return keep
+
+
+def _fit_text(fit, name, variable):
+    if fit is None:
+        return None
+    error = "" if not np.isfinite(fit.exponent_error) else f" ± {fit.exponent_error:.2f}"
+    return f"{name} ∝ {variable}$^{{{fit.exponent:.2f}{error}}}$"
+
+
+def _draw_fit(ax, fit, x, colour, label):
+    if fit is None:
+        return
+    grid = np.geomspace(np.min(x), np.max(x), 50)
+    ax.plot(grid, fit(grid), "--", color=colour, lw=1, label=label)
+
+
+def _per_alpha(ax, summary, x_name, y_name, x_scale=None, y_scale=None, fit=False, fit_name="", fit_variable="",
+               marker="o", label_suffix="", positive=True):
+    colours = _colours(_alphas(summary))
+    fits, drawn = {}, 0
+    for alpha in _alphas(summary):
+        rows = summary[_column(summary, "alpha") == alpha]
+        x, y = _column(rows, x_name), _column(rows, y_name)
+        x_err, y_err = _error(rows, x_name), _error(rows, y_name)
+        if x_scale is not None:
+            x, x_err = x * x_scale(alpha), x_err * x_scale(alpha)
+        if y_scale is not None:
+            y, y_err = y * y_scale(alpha), y_err * y_scale(alpha)
+        keep = _positive(x, y) if positive else np.isfinite(x) & np.isfinite(y)
+        if not keep.any():
+            continue
+        order = np.argsort(x[keep])
+        ax.errorbar(x[keep][order], y[keep][order], xerr=x_err[keep][order], yerr=y_err[keep][order], fmt=marker,
+                    ms=5, capsize=2, color=colours[alpha], label=f"α = {alpha:g}{label_suffix}",
+                    mfc="none" if marker != "o" else colours[alpha])
+        drawn += int(np.count_nonzero(keep))
+        if fit:
+            result = power_law_fit(x[keep], y[keep])
+            fits[alpha] = result
+            _draw_fit(ax, result, x[keep], colours[alpha], _fit_text(result, fit_name, fit_variable))
+    return fits, drawn
+
+
+def figure_state_points(summary):
+    """Fig. 1: state points in ``(phi, alpha)`` coloured by ``z``, with the random-contact lines.
+
+    Parameters
+    ----------
+    summary : pandas.DataFrame
+        From :func:`openmm_sc.table.summarize`.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from openmm_sc.analysis import random_contact_phi
+
+    _require(summary, "phi", "z")
+    phi, alpha, z = _column(summary, "phi"), _column(summary, "alpha"), _column(summary, "z")
+    keep = np.isfinite(phi) & np.isfinite(z)
+    fig = _figure()
+    ax = fig.add_subplot()
+    points = ax.scatter(phi[keep], alpha[keep], c=z[keep], cmap="plasma", s=45, edgecolors="k", linewidths=0.5,
+                        zorder=3)
+    fig.colorbar(points, ax=ax, label="z")
+    grid = np.geomspace(max(0.5, alpha[keep].min() / 1.5), alpha[keep].max() * 1.5, 200)
+    for value, style in ((8, "-"), (10, "--")):
+        ax.plot(random_contact_phi(value, grid), grid, style, color="0.3", lw=1,
+                label=f"random contact, z = {value} (Eq. 9)")
+    low, high = np.nanmin(phi[keep]), np.nanmax(phi[keep])
+    pad = 0.1 * max(high - low, 0.05)
+    ax.set_xlim(max(0.0, low - pad), min(1.0, high + pad))
+    ax.set_ylim(grid[0], grid[-1])
+    if alpha[keep].max() / alpha[keep].min() > 3:
+        ax.set_yscale("log")
+    ax.set_xlabel("volume fraction φ")
+    ax.set_ylabel("aspect ratio α")
+    ax.set_title("State points (colour: z)")
+    ax.legend(fontsize=8, loc="best")
+    return fig
+
+
+def figure_end_fraction(summary):
+    """Fig. 2: ``z_e/z`` against alpha with the random-placement line and a power-law fit.
+
+    Only jammed state points (``z > 0``) enter; their mean per alpha is fitted.
+
+    Parameters
+    ----------
+    summary : pandas.DataFrame
+        From :func:`openmm_sc.table.summarize`.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    _require(summary, "z_end_fraction")
+    alpha, ze, z = _column(summary, "alpha"), _column(summary, "z_end_fraction"), _column(summary, "z")
+    keep = np.isfinite(ze) & (ze > 0) & (np.nan_to_num(z) > 0)
+    if not keep.any():
+        raise NoDataError("no jammed state point (z > 0) with z_e/z")
+    fig = _figure()
+    ax = fig.add_subplot()
+    ax.errorbar(alpha[keep], ze[keep], yerr=_error(summary, "z_end_fraction")[keep], fmt="o", ms=4, color="0.55",
+                capsize=2, label="state points")
+    alphas = np.unique(alpha[keep])
+    means = np.array([ze[keep][alpha[keep] == a].mean() for a in alphas])
+    ax.plot(alphas, means, "s", color="C0", ms=7, label="mean per α")
+    grid = np.geomspace(alphas.min() / 1.3, alphas.max() * 1.3, 100)
+    ax.plot(grid, random_placement_end_fraction(grid), "-", color="C3", lw=1,
+            label="random placement (→ 4/α)")
+    fit = power_law_fit(alphas, means)
+    _draw_fit(ax, fit, grid, "C0", _fit_text(fit, "$z_e/z$", "α"))
+    ax.plot([], [], " ", label="paper: $z_e/z$ ∝ α$^{-2}$")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("aspect ratio α")
+    ax.set_ylabel("$z_e/z$")
+    ax.set_title("Fraction of end contacts")
+    ax.legend(fontsize=8)
+    return fig
+
+
+def f0_by_alpha(summary):
+    """``f_0(alpha)``: the intercept at ``dz = 0`` of a straight line ``f(dz)`` through each alpha's points.
+
+    Parameters
+    ----------
+    summary : pandas.DataFrame
+        From :func:`openmm_sc.table.summarize`.
+
+    Returns
+    -------
+    dict
+        ``{alpha: f_0}`` for every alpha with a finite ``f`` (one point: its ``f``).
+    """
+    result = {}
+    for alpha in _alphas(summary):
+        rows = summary[_column(summary, "alpha") == alpha]
+        dz, f = _column(rows, "dz"), _column(rows, "f")
+        keep = np.isfinite(dz) & np.isfinite(f) & (np.nan_to_num(_column(rows, "z")) > 0)
+        if np.count_nonzero(keep) >= 2 and np.ptp(dz[keep]) > 0:
+            slope, intercept = np.polyfit(dz[keep], f[keep], 1)
+            result[float(alpha)] = float(intercept)
+        elif keep.any():
+            result[float(alpha)] = float(f[keep][0])
+    return result
+
+
+def figure_pressure(summary):
+    """Fig. 3: ``p`` against ``z``, ``p`` against ``dz``, ``f`` against ``dz`` with ``f_0``, ``f_0(alpha)``.
+
+    Parameters
+    ----------
+    summary : pandas.DataFrame
+        From :func:`openmm_sc.table.summarize`.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    _require(summary, "p", "z", "dz", "f")
+    fig = _figure(10, 8)
+    (a, b), (c, d) = fig.subplots(2, 2)
+    drawn = _per_alpha(a, summary, "z", "p")[1]
+    if not drawn:
+        raise NoDataError("no jammed state point (p > 0)")
+    a.set_yscale("log")
+    a.set_xlabel("z")
+    a.set_ylabel("p")
+    a.set_title("(a) pressure against z")
+    a.legend(fontsize=7)
+    _per_alpha(b, summary, "dz", "p", fit=True, fit_name="p", fit_variable="δz")
+    b.set_xscale("log")
+    b.set_yscale("log")
+    b.set_xlabel("δz = z − z_c")
+    b.set_ylabel("p")
+    b.set_title("(b) pressure against δz")
+    b.legend(fontsize=7)
+    _per_alpha(c, summary, "dz", "f", positive=False)
+    f0 = f0_by_alpha(summary)
+    colours = _colours(_alphas(summary))
+    for alpha, value in f0.items():
+        c.axhline(value, ls=":", color=colours.get(alpha, "0.5"), lw=1)
+    c.plot([], [], ":", color="0.5", label="$f_0$(α) (δz → 0)")
+    c.set_xlabel("δz")
+    c.set_ylabel("f = N_ec / (N − N_r)")
+    c.set_title("(c) end-constrained fraction f against δz")
+    c.legend(fontsize=7)
+    alphas = np.array(sorted(f0))
+    values = np.array([f0[x] for x in alphas])
+    d.plot(alphas, values, "o", color="C0", label="$f_0$")
+    fit = power_law_fit(alphas, values)
+    if fit is not None:
+        _draw_fit(d, fit, alphas, "C0", _fit_text(fit, "$f_0$", "α"))
+    d.plot([], [], " ", label="paper: $f_0$ ∝ α$^{-2}$")
+    if len(alphas) and (values > 0).all():
+        d.set_xscale("log")
+        d.set_yscale("log")
+    d.set_xlabel("α")
+    d.set_ylabel("$f_0$")
+    d.set_title("(d) $f_0$(α)")
+    d.legend(fontsize=7)
+    return fig
+
+
+def figure_overlap(summary):
+    """Fig. 4: ``<delta^2>`` against ``dz``, and the collapse ``alpha^3 <delta^2>`` against ``dz alpha^3``.
+
+    Parameters
+    ----------
+    summary : pandas.DataFrame
+        From :func:`openmm_sc.table.summarize`.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    _require(summary, "mean_square_overlap", "dz")
+    fig = _figure(10, 4.5)
+    a, b = fig.subplots(1, 2)
+    drawn = _per_alpha(a, summary, "dz", "mean_square_overlap", fit=True, fit_name="⟨δ²⟩", fit_variable="δz")[1]
+    if not drawn:
+        raise NoDataError("no state point with dz > 0 and overlaps")
+    a.set_xscale("log")
+    a.set_yscale("log")
+    a.set_xlabel("δz")
+    a.set_ylabel("⟨δ²⟩")
+    a.set_title("(a) mean-square overlap")
+    a.legend(fontsize=7)
+    cube = lambda alpha: alpha**3  # noqa: E731
+    _per_alpha(b, summary, "dz", "mean_square_overlap", x_scale=cube, y_scale=cube)
+    x = _column(summary, "dz") * _column(summary, "alpha") ** 3
+    y = _column(summary, "mean_square_overlap") * _column(summary, "alpha") ** 3
+    keep = _positive(x, y)
+    upper = keep & (x >= np.median(x[keep]))
+    fit = power_law_fit(x[upper], y[upper])
+    if fit is not None:
+        _draw_fit(b, fit, x[upper], "k", _fit_text(fit, "α³⟨δ²⟩", "(δz α³)") + " (upper half)")
+    b.plot([], [], " ", label="paper: ⟨δ²⟩ ∝ δz at large δz")
+    b.set_xscale("log")
+    b.set_yscale("log")
+    b.set_xlabel("δz α³")
+    b.set_ylabel("α³ ⟨δ²⟩")
+    b.set_title("(b) collapse α⁻³ F(δz α³)")
+    b.legend(fontsize=7)
+    return fig
+
+
+def figure_bulk_modulus(summary):
+    """Fig. 5: ``K`` and ``K_s`` against ``dz`` (power law printed), and ``alpha^3 K`` against ``dz alpha^3``.
+
+    Parameters
+    ----------
+    summary : pandas.DataFrame
+        From :func:`openmm_sc.table.summarize`.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    _require(summary, "K", "dz")
+    fig = _figure(10, 4.5)
+    a, b = fig.subplots(1, 2)
+    drawn = _per_alpha(a, summary, "dz", "K", label_suffix=" (K)")[1]
+    if not drawn:
+        raise NoDataError("no state point with dz > 0 and K > 0")
+    if "K_side" in summary.columns:
+        _per_alpha(a, summary, "dz", "K_side", marker="^", label_suffix=" ($K_s$)")
+    x, y = _column(summary, "dz"), _column(summary, "K")
+    keep = _positive(x, y)
+    fit = power_law_fit(x[keep], y[keep])
+    if fit is not None:
+        _draw_fit(a, fit, x[keep], "k", _fit_text(fit, "K", "δz") + " (all α)")
+    a.plot([], [], " ", label="paper: K ≈ 0.0015 δz at large δz")
+    a.set_xscale("log")
+    a.set_yscale("log")
+    a.set_xlabel("δz")
+    a.set_ylabel("K, $K_s$")
+    a.set_title("(a) bulk modulus")
+    a.legend(fontsize=7)
+    cube = lambda alpha: alpha**3  # noqa: E731
+    _per_alpha(b, summary, "dz", "K", x_scale=cube, y_scale=cube)
+    b.plot([], [], " ", label="paper: plateau $K_0$ ∝ α$^{-3}$")
+    b.set_xscale("log")
+    b.set_yscale("log")
+    b.set_xlabel("δz α³")
+    b.set_ylabel("α³ K")
+    b.set_title("(b) plateau collapse")
+    b.legend(fontsize=7)
+    return fig
+
+
+def figure_shear_modulus(summary):
+    """Fig. 6: ``mu`` against ``dz``, ``alpha^2 mu`` against ``dz`` (fit printed), and ``mu/K``.
+
+    Parameters
+    ----------
+    summary : pandas.DataFrame
+        From :func:`openmm_sc.table.summarize`.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    _require(summary, "mu", "dz")
+    fig = _figure(14, 4.5)
+    a, b, c = fig.subplots(1, 3)
+    drawn = _per_alpha(a, summary, "dz", "mu")[1]
+    if not drawn:
+        raise NoDataError("no state point with dz > 0 and mu > 0")
+    a.set_xscale("log")
+    a.set_yscale("log")
+    a.set_xlabel("δz")
+    a.set_ylabel("μ")
+    a.set_title("(a) shear modulus")
+    a.legend(fontsize=7)
+    square = lambda alpha: alpha**2  # noqa: E731
+    _per_alpha(b, summary, "dz", "mu", y_scale=square)
+    x, y = _column(summary, "dz"), _column(summary, "mu") * _column(summary, "alpha") ** 2
+    keep = _positive(x, y)
+    fit = power_law_fit(x[keep], y[keep])
+    if fit is not None:
+        _draw_fit(b, fit, x[keep], "k", _fit_text(fit, "α²μ", "δz"))
+    b.plot([], [], " ", label="paper: μ = α$^{-2}$ δz")
+    b.set_xscale("log")
+    b.set_yscale("log")
+    b.set_xlabel("δz")
+    b.set_ylabel("α² μ")
+    b.set_title("(b) collapse")
+    b.legend(fontsize=7)
+    if "K" in summary.columns:
+        ratio = summary.assign(mu_over_k=_column(summary, "mu") / _column(summary, "K"))
+        _per_alpha(c, ratio, "dz", "mu_over_k")
+        c.set_xscale("log")
+        c.set_yscale("log")
+    c.set_xlabel("δz")
+    c.set_ylabel("μ / K")
+    c.set_title("(c) μ/K → 0 at jamming")
+    c.legend(fontsize=7)
+    return fig
+
+
+FIGURES = {
+    "fig1_state_points": figure_state_points,
+    "fig2_end_fraction": figure_end_fraction,
+    "fig3_pressure": figure_pressure,
+    "fig4_overlap": figure_overlap,
+    "fig5_bulk_modulus": figure_bulk_modulus,
+    "fig6_shear_modulus": figure_shear_modulus,
+}
+
+
+@dataclass
+class PlotReport:
+    """What :func:`plot_store` drew.
+
+    Attributes
+    ----------
+    written : dict
+        ``{figure: [paths]}``.
+    skipped : dict
+        ``{figure: reason}`` for figures without data.
+    problems : list of (str, str)
+        Files of the store that were left out, and why.
+    """
+
+    written: dict = field(default_factory=dict)
+    skipped: dict = field(default_factory=dict)
+    problems: list = field(default_factory=list)
+
+
+def plot_summary(summary, out, figures=None, formats=("png",), dpi=110):
+    """Draw figures from a summary table into ``out``.
+
+    Parameters
+    ----------
+    summary : pandas.DataFrame
+        From :func:`openmm_sc.table.summarize`.
+    out : str or Path
+        Output directory (created).
+    figures : sequence of str, optional
+        Names from :data:`FIGURES`; all by default.
+    formats : sequence of str
+        File formats (``png``, ``pdf``, ``svg`` ...).
+    dpi : int
+        Resolution of raster formats.
+
+    Returns
+    -------
+    PlotReport
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    report = PlotReport()
+    for name in figures or FIGURES:
+        if name not in FIGURES:
+            raise ValueError(f"plot_summary: unknown figure {name!r}; choose from {sorted(FIGURES)}")
+        try:
+            fig = FIGURES[name](summary)
+        except NoDataError as reason:
+            report.skipped[name] = str(reason)
+            continue
+        paths = []
+        for extension in formats:
+            path = out / f"{name}.{extension}"
+            fig.savefig(path, dpi=dpi)
+            paths.append(str(path))
+        report.written[name] = paths
+    return report
+
+
+def plot_store(store, out, figures=None, formats=("png",), dpi=110, converged_only=True):
+    """Read a store (:func:`openmm_sc.table.load_store`) and draw its figures into ``out``.
+
+    Parameters
+    ----------
+    store : str or Path
+        Store directory or one HDF5 file.
+    out : str or Path
+        Output directory.
+    figures, formats, dpi
+        See :func:`plot_summary`.
+    converged_only : bool
+        Leave unconverged packings out of the means.
+
+    Returns
+    -------
+    PlotReport
+    """
+    from openmm_sc.table import load_store
+
+    table = load_store(store, converged_only=converged_only, warn=False)
+    if not len(table.summary):
+        raise ValueError(f"plot_store: {store} holds no finished packings ({len(table.problems)} files left out)")
+    report = plot_summary(table.summary, out, figures, formats, dpi)
+    report.problems = table.problems
+    return report
