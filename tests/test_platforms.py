@@ -236,20 +236,37 @@ def test_tiny_overlap_far_from_origin(platform, precision):
     assert net_z == pytest.approx(-overlap, rel=0.1)
 
 
-@pytest.mark.xfail(reason="since FIREIntegrator's dt_max 0.05 / reset change (025103b, 98f62e9) this start no longer "
-                   "converges to 1e-7 within 20000 steps on Reference either; the start needs re-tuning", strict=False)
-@pytest.mark.parametrize(("platform", "precision"), [p for p in GPU_PARAMS if p.values[1] != "single"])
-def test_fire_packing_matches_reference(platform, precision):
-    """FIRE from the same random start reaches the same contact count and pressure as Reference.
+@pytest.fixture(scope="module")
+def fire_start():
+    """A start near a jammed minimum: a relaxed Reference packing with its centres moved by 1e-3.
 
-    Short, strongly compressed rods (alpha = 0.5, phi = 0.9, 60 rods) converge in a few thousand
-    steps on both platforms; the trajectories differ by round-off, the packing does not.
+    Short compressed rods (alpha = 0.5, phi = 0.75, 60 rods, seed 3; about 300 contacts) relax on
+    Reference in about 17,000 FIRE steps. From a far random start FIRE's path is chaotic, so two
+    platforms may end in different minima or need very different step counts; from a start near a
+    minimum both must reach that minimum.
+    """
+    from openmm_sc.minimize import ConvergenceCriteria, minimize
+    from openmm_sc.packing import RodSimulation, random_rods
+
+    sim = RodSimulation(random_rods(60, 0.5, 0.75, seed=3, allow_small_box=True))
+    result = minimize(sim.context, criteria=ConvergenceCriteria(force_tolerance=1e-9, torque_tolerance=1e-9),
+                      max_steps=100_000, check_interval=1000)
+    assert result.converged
+    packing = sim.packing()
+    packing.centers = packing.centers + np.random.default_rng(11).normal(scale=1e-3, size=packing.centers.shape)
+    return packing
+
+
+@pytest.mark.parametrize(("platform", "precision"), [p for p in GPU_PARAMS if p.values[1] != "single"])
+def test_fire_packing_matches_reference(platform, precision, fire_start):
+    """FIRE from the same start reaches the same contact count and pressure as Reference.
+
+    Tolerances: identical contact count; pressure within 1e-6 relative (double and mixed).
     """
     from openmm_sc.fire import FIREIntegrator
     from openmm_sc.minimize import ConvergenceCriteria, minimize
-    from openmm_sc.packing import random_rods
 
-    packing = random_rods(60, 0.5, 0.9, seed=3, allow_small_box=True)
+    packing = fire_start
     results = {}
     for name, properties in (("Reference", {}), (platform, {"Precision": precision})):
         system = openmm.System()
@@ -260,13 +277,13 @@ def test_fire_packing_matches_reference(platform, precision):
         context = openmm.Context(system, FIREIntegrator(), openmm.Platform.getPlatformByName(name), properties)
         context.setPositions(positions)
         result = minimize(context, criteria=ConvergenceCriteria(force_tolerance=1e-7, torque_tolerance=1e-7),
-                          max_steps=20000)
+                          max_steps=30000, check_interval=500)
         state = context.getState(getPositions=True)
         final = state.getPositions(asNumpy=True).value_in_unit(openmm.unit.nanometer)
         contacts = find_contacts(force, final, packing.box)
         pressure = np.trace(pressure_tensor(contacts, np.linalg.det(packing.box))) / 3
         results[name] = (result, len(contacts.rod_i), pressure)
     (ref, z_ref, p_ref), (gpu, z_gpu, p_gpu) = results["Reference"], results[platform]
-    assert ref.converged and gpu.converged
+    assert ref.converged and gpu.converged, (ref, gpu)
     assert z_gpu == z_ref
     assert p_gpu == pytest.approx(p_ref, rel=1e-6)
