@@ -721,7 +721,7 @@ def run_sweep(points, store, settings=None, scheduler=None, client=None, n_worke
             bar = tqdm(total=len(points), initial=len(points) - len(todo), unit="packing", desc="sweep")
             if log is print:
                 log = tqdm.write
-        for future in as_completed(futures):
+        for future in as_completed(futures) if futures else ():
             point = futures[future]
             try:
                 report = future.result()
