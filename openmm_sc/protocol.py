@@ -99,43 +99,35 @@ def _move_to_phi(sim, phi):
         raise PressureNotReachedError(f"random_packing: cannot reach phi = {phi:.6g}: {error}") from error
 
 
+def _next_phi(current, bracket, target, growth, round_index):
+    """The next volume fraction: grow until P is bracketed, then alternate secant and bisection."""
+    below, above = bracket
+    if above is None:
+        return current["phi"] * (1 + growth)
+    if below is None:
+        return current["phi"] / (1 + growth)
+    if round_index % 2 == 0 and above["pressure"] > below["pressure"]:
+        weight = (target - below["pressure"]) / (above["pressure"] - below["pressure"])
+        return below["phi"] + weight * (above["phi"] - below["phi"])
+    return 0.5 * (below["phi"] + above["phi"])
+
+
 def _tune_pressure(sim, target, tolerance, rounds, options):
+    """Relax at new volume fractions until p is within tolerance of the target; the relaxations run."""
     history = []
     current = {"pressure": sim.pressure(), "phi": sim.phi}
-    if _within(current, target, tolerance):
-        return history
-    below = current if current["pressure"] < target else None
-    above = None if below is not None else current
+    bracket = [None, None]  # the latest entries with p below and above the target
     growth = 0.01
-    while below is None or above is None:
+    while not _within(current, target, tolerance):
         if len(history) >= rounds:
-            raise PressureNotReachedError(f"random_packing: no bracket of p = {target} after {rounds} rounds")
-        factor = 1 + growth if above is None else 1 / (1 + growth)
-        _move_to_phi(sim, current["phi"] * factor)
+            raise PressureNotReachedError(
+                f"random_packing: p = {current['pressure']:.4g} after {rounds} rounds, target {target} "
+                f"(phi below {bracket[0] and bracket[0]['phi']}, above {bracket[1] and bracket[1]['phi']})")
+        bracket[0 if current["pressure"] < target else 1] = current
+        bracketed = None not in bracket
+        _move_to_phi(sim, _next_phi(current, bracket, target, growth, len(history)))
         current = _relax(sim, options)
         history.append(current)
-        if _within(current, target, tolerance):
-            return history
-        if current["pressure"] < target:
-            below = current
-        else:
-            above = current
-        growth *= 2
-    while len(history) < rounds:
-        secant = len(history) % 2 == 0 and above["pressure"] > below["pressure"]
-        if secant:
-            weight = (target - below["pressure"]) / (above["pressure"] - below["pressure"])
-            phi = below["phi"] + weight * (above["phi"] - below["phi"])
-        else:
-            phi = 0.5 * (below["phi"] + above["phi"])
-        _move_to_phi(sim, phi)
-        current = _relax(sim, options)
-        history.append(current)
-        if _within(current, target, tolerance):
-            return history
-        if current["pressure"] < target:
-            below = current
-        else:
-            above = current
-    raise PressureNotReachedError(f"random_packing: p = {current['pressure']:.4g} after {rounds} rounds, "
-                                  f"target {target} (bracket phi = {below['phi']:.6g} .. {above['phi']:.6g})")
+        if not bracketed:
+            growth *= 2
+    return history
