@@ -448,6 +448,10 @@ def figure_bulk_modulus(summary):
 def figure_shear_modulus(summary):
     """Fig. 6: ``mu`` against ``dz``, ``alpha^2 mu`` against ``dz`` (fit printed), and ``mu/K``.
 
+    Panel (a) has a linear ``mu`` axis, so that a negative ``mu`` (an
+    unstable or pre-stressed small packing) shows as what it is; the log-log
+    panels use the state points with ``mu > 0``.
+
     Parameters
     ----------
     summary : pandas.DataFrame
@@ -460,34 +464,36 @@ def figure_shear_modulus(summary):
     _require(summary, "mu", "dz")
     fig = _figure(14, 4.5)
     a, b, c = fig.subplots(1, 3)
-    drawn = _per_alpha(a, summary, "dz", "mu")[1]
+    drawn = _per_alpha(a, summary, "dz", "mu", positive=False)[1]
     if not drawn:
-        raise NoDataError("no state point with dz > 0 and mu > 0")
-    a.set_xscale("log")
-    a.set_yscale("log")
+        raise NoDataError("no state point with finite dz and mu")
+    a.axhline(0, color="0.6", lw=0.8)
     a.set_xlabel("δz")
     a.set_ylabel("μ")
     a.set_title("(a) shear modulus")
     a.legend(fontsize=7)
     square = lambda alpha: alpha**2  # noqa: E731
-    _per_alpha(b, summary, "dz", "mu", y_scale=square)
+    positive = _per_alpha(b, summary, "dz", "mu", y_scale=square)[1]
     x, y = _column(summary, "dz"), _column(summary, "mu") * _column(summary, "alpha") ** 2
     keep = _positive(x, y)
     fit = power_law_fit(x[keep], y[keep])
     if fit is not None:
         _draw_fit(b, fit, x[keep], "k", _fit_text(fit, "α²μ", "δz"))
     b.plot([], [], " ", label="paper: μ = α$^{-2}$ δz")
-    b.set_xscale("log")
-    b.set_yscale("log")
+    if positive:
+        b.set_xscale("log")
+        b.set_yscale("log")
+    else:
+        b.text(0.5, 0.5, "no state point with μ > 0", transform=b.transAxes, ha="center")
     b.set_xlabel("δz")
     b.set_ylabel("α² μ")
     b.set_title("(b) collapse")
     b.legend(fontsize=7)
     if "K" in summary.columns:
-        ratio = summary.assign(mu_over_k=_column(summary, "mu") / _column(summary, "K"))
-        _per_alpha(c, ratio, "dz", "mu_over_k")
-        c.set_xscale("log")
-        c.set_yscale("log")
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = summary.assign(mu_over_k=_column(summary, "mu") / _column(summary, "K"))
+        _per_alpha(c, ratio, "dz", "mu_over_k", positive=False)
+        c.axhline(0, color="0.6", lw=0.8)
     c.set_xlabel("δz")
     c.set_ylabel("μ / K")
     c.set_title("(c) μ/K → 0 at jamming")
