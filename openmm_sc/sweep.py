@@ -19,7 +19,8 @@ as attributes of the root group:
 A task is *complete* when ``task_status == "complete"`` and every stage it
 was asked for is present. Every write goes through
 :func:`openmm_sc.store.atomic_update`, so a task killed at any point leaves
-its file as it was after the last finished stage (or no file at all). A rerun
+its file as it was after the last finished stage (or no file at all), and at
+worst a stray ``<name>.h5.*.partial``, which the rerun of that task removes. A rerun
 skips complete tasks, resumes an unfinished one from its last finished stage
 (a packing already written is not made again), retries failed ones (unless
 told not to), and moves a corrupt file aside to ``<name>.h5.corrupt`` before
@@ -413,6 +414,10 @@ def run_task(store, point, settings=None, overwrite=False, retry_failed=True):
     report = TaskReport(point.name, str(path), "failed", asdict(point))
     try:
         state, detail, stages = task_state(path, point, settings)
+        if state != "complete" or overwrite:
+            for stray in path.parent.glob(f"{path.name}.*.partial"):  # left by a run killed mid-write
+                stray.unlink(missing_ok=True)
+                report.notes.append(f"removed {stray.name}, left by an interrupted write")
         if state == "complete" and not overwrite:
             report.status = "skipped"
             return report

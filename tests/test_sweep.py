@@ -129,6 +129,8 @@ def test_corrupt_and_truncated_files_are_reported_and_skipped(tmp_path):
     data = task_path(tmp_path, good[0]).read_bytes()
     task_path(tmp_path, truncated).write_bytes(data[: len(data) // 2])
     (tmp_path / "garbage.h5").write_bytes(b"this is not an HDF5 file" * 10)
+    stray = tmp_path / f"{truncated.name}.h5.x1y2.partial"  # as a write killed mid-way leaves it
+    stray.write_bytes(data[:100])
     with h5py.File(tmp_path / "empty.h5", "w"):
         pass
 
@@ -150,6 +152,7 @@ def test_corrupt_and_truncated_files_are_reported_and_skipped(tmp_path):
     assert statuses == {good[0].name: "skipped", good[1].name: "skipped", truncated.name: "complete"}
     assert any("corrupt" in note for note in report.tasks[2].notes)
     assert (tmp_path / f"{truncated.name}.h5.corrupt").exists()
+    assert not stray.exists()
     assert _snapshot(task_path(tmp_path, p) for p in good) == before
     frame, _ = read_store(tmp_path, warn=False)
     assert len(frame) == 3
