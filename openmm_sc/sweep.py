@@ -713,7 +713,7 @@ def run_sweep(points, store, settings=None, scheduler=None, client=None, n_worke
                 import logging
 
                 cluster = LocalCluster(n_workers=n_workers, threads_per_worker=threads_per_worker,
-                                       processes=processes, dashboard_address=None, silence_logs=logging.WARNING)
+                                       processes=processes, dashboard_address=":0", silence_logs=logging.WARNING)
                 own_client = client = Client(cluster)
             else:
                 own_client = client = Client(scheduler)
