@@ -106,7 +106,8 @@ def test_bulk_modulus_from_expansion_and_compression_central_difference(referenc
 
 def test_large_strain_steps_are_flagged(reference, bulk):
     # Steps of 1e-3 (100 times the protocol's) open and close contacts and bend p(gamma): both are reported.
-    # (Steps of 1e-2 are flagged too but each relaxation then takes minutes: a plastic rearrangement.)
+    # (Steps of 1e-2 are too slow for a test: the relaxation after the first one had not converged after about
+    # 2 minutes of CPU, i.e. well over 100,000 FIRE steps, against 2,400 steps for a 1e-3 step.)
     large = bulk_modulus(reference, strain_step=1e-3, steps=3)
     assert large.converged
     assert large.contacts_changed and large.contacts_gained > 0 and large.contacts_lost > 0
