@@ -8,11 +8,12 @@ script and finished packings are skipped.
 
     alpha  N    phi
     1.0    60   0.68 0.72 0.76 0.80
-    1.5    80   0.66 0.70 0.74 0.78
-    2.0    110  0.64 0.68 0.72 0.76
+    1.5    90   0.66 0.70 0.74 0.78
+    2.0    120  0.64 0.67 0.70 0.73
 
-N is the smallest round number for which the box keeps a unique minimum image
-(edge at least 2 (l + d) of the large rods, ``allow_small_box``), so these
+N is a round number just above the smallest for which the box keeps a unique
+minimum image at the highest phi (edge at least 2 (l + d) of the large rods,
+``allow_small_box``), so these
 packings are far smaller than the paper's (N = 3072 to 6144) and the short
 rods (alpha <= 2) are not in the paper's long-rod regime; expect the trends,
 not the numbers. Minimisation stops with the paper's criterion (relative
@@ -29,8 +30,8 @@ import time
 from openmm_sc.plots import plot_store
 from openmm_sc.sweep import TaskSettings, run_sweep, state_points
 
-STATE_POINTS = {1.0: (60, (0.68, 0.72, 0.76, 0.80)), 1.5: (80, (0.66, 0.70, 0.74, 0.78)),
-                2.0: (110, (0.64, 0.68, 0.72, 0.76))}
+STATE_POINTS = {1.0: (60, (0.68, 0.72, 0.76, 0.80)), 1.5: (90, (0.66, 0.70, 0.74, 0.78)),
+                2.0: (120, (0.64, 0.67, 0.70, 0.73))}
 
 
 def main(argv=None):
@@ -55,7 +56,7 @@ def main(argv=None):
         print(f"{name}: {', '.join(paths)}")
     for name, reason in figures.skipped.items():
         print(f"{name}: skipped ({reason})")
-    print(f"{len(points)} packings, N = 60 to 110; wall time {time.perf_counter() - start:.0f} s "
+    print(f"{len(points)} packings, N = 60 to 120; wall time {time.perf_counter() - start:.0f} s "
           f"with {args.workers} Dask workers")
 
 

@@ -106,6 +106,21 @@ def random_placement_end_fraction(alpha):
     return (2 * np.pi * alpha + 4 / 3 * np.pi) / (side + 2 * np.pi * alpha + 4 / 3 * np.pi)
 
 
+def _minor_label(value, _position):
+    if not value > 0:
+        return ""
+    mantissa = round(value / 10 ** np.floor(np.log10(value)), 6)
+    return f"{value:.2g}" if mantissa in (2.0, 5.0) else ""
+
+
+def _log(ax, which):
+    """Log scale on the ``x`` or ``y`` axis; minor ticks labelled at 2 and 5 only (all of them collide)."""
+    from matplotlib.ticker import FuncFormatter
+
+    getattr(ax, f"set_{which}scale")("log")
+    getattr(ax, f"{which}axis").set_minor_formatter(FuncFormatter(_minor_label))
+
+
 def _figure(width=6.4, height=4.8):
     from matplotlib.figure import Figure
 
@@ -226,7 +241,7 @@ def figure_state_points(summary):
     ax.set_xlim(max(0.0, low - pad), min(1.0, high + pad))
     ax.set_ylim(grid[0], grid[-1])
     if alpha[keep].max() / alpha[keep].min() > 3:
-        ax.set_yscale("log")
+        _log(ax, "y")
     ax.set_xlabel("volume fraction φ")
     ax.set_ylabel("aspect ratio α")
     ax.set_title("State points (colour: z)")
@@ -266,8 +281,8 @@ def figure_end_fraction(summary):
     fit = power_law_fit(alphas, means)
     _draw_fit(ax, fit, grid, "C0", _fit_text(fit, "$z_e/z$", "α"))
     ax.plot([], [], " ", label="paper: $z_e/z$ ∝ α$^{-2}$")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
+    _log(ax, "x")
+    _log(ax, "y")
     ax.set_xlabel("aspect ratio α")
     ax.set_ylabel("$z_e/z$")
     ax.set_title("Fraction of end contacts")
@@ -319,14 +334,14 @@ def figure_pressure(summary):
     drawn = _per_alpha(a, summary, "z", "p")[1]
     if not drawn:
         raise NoDataError("no jammed state point (p > 0)")
-    a.set_yscale("log")
+    _log(a, "y")
     a.set_xlabel("z")
     a.set_ylabel("p")
     a.set_title("(a) pressure against z")
     a.legend(fontsize=7)
     _per_alpha(b, summary, "dz", "p", fit=True, fit_name="p", fit_variable="δz")
-    b.set_xscale("log")
-    b.set_yscale("log")
+    _log(b, "x")
+    _log(b, "y")
     b.set_xlabel("δz = z − z_c")
     b.set_ylabel("p")
     b.set_title("(b) pressure against δz")
@@ -348,9 +363,9 @@ def figure_pressure(summary):
     if fit is not None:
         _draw_fit(d, fit, alphas, "C0", _fit_text(fit, "$f_0$", "α"))
     d.plot([], [], " ", label="paper: $f_0$ ∝ α$^{-2}$")
-    if len(alphas) and (values > 0).all():
-        d.set_xscale("log")
-        d.set_yscale("log")
+    if len(alphas) and (values > 0).all() and values.max() > 2 * values.min():
+        _log(d, "x")
+        _log(d, "y")
     d.set_xlabel("α")
     d.set_ylabel("$f_0$")
     d.set_title("(d) $f_0$(α)")
@@ -376,8 +391,8 @@ def figure_overlap(summary):
     drawn = _per_alpha(a, summary, "dz", "mean_square_overlap", fit=True, fit_name="⟨δ²⟩", fit_variable="δz")[1]
     if not drawn:
         raise NoDataError("no state point with dz > 0 and overlaps")
-    a.set_xscale("log")
-    a.set_yscale("log")
+    _log(a, "x")
+    _log(a, "y")
     a.set_xlabel("δz")
     a.set_ylabel("⟨δ²⟩")
     a.set_title("(a) mean-square overlap")
@@ -392,8 +407,8 @@ def figure_overlap(summary):
     if fit is not None:
         _draw_fit(b, fit, x[upper], "k", _fit_text(fit, "α³⟨δ²⟩", "(δz α³)") + " (upper half)")
     b.plot([], [], " ", label="paper: ⟨δ²⟩ ∝ δz at large δz")
-    b.set_xscale("log")
-    b.set_yscale("log")
+    _log(b, "x")
+    _log(b, "y")
     b.set_xlabel("δz α³")
     b.set_ylabel("α³ ⟨δ²⟩")
     b.set_title("(b) collapse α⁻³ F(δz α³)")
@@ -427,8 +442,8 @@ def figure_bulk_modulus(summary):
     if fit is not None:
         _draw_fit(a, fit, x[keep], "k", _fit_text(fit, "K", "δz") + " (all α)")
     a.plot([], [], " ", label="paper: K ≈ 0.0015 δz at large δz")
-    a.set_xscale("log")
-    a.set_yscale("log")
+    _log(a, "x")
+    _log(a, "y")
     a.set_xlabel("δz")
     a.set_ylabel("K, $K_s$")
     a.set_title("(a) bulk modulus")
@@ -436,8 +451,8 @@ def figure_bulk_modulus(summary):
     cube = lambda alpha: alpha**3  # noqa: E731
     _per_alpha(b, summary, "dz", "K", x_scale=cube, y_scale=cube)
     b.plot([], [], " ", label="paper: plateau $K_0$ ∝ α$^{-3}$")
-    b.set_xscale("log")
-    b.set_yscale("log")
+    _log(b, "x")
+    _log(b, "y")
     b.set_xlabel("δz α³")
     b.set_ylabel("α³ K")
     b.set_title("(b) plateau collapse")
@@ -481,8 +496,8 @@ def figure_shear_modulus(summary):
         _draw_fit(b, fit, x[keep], "k", _fit_text(fit, "α²μ", "δz"))
     b.plot([], [], " ", label="paper: μ = α$^{-2}$ δz")
     if positive:
-        b.set_xscale("log")
-        b.set_yscale("log")
+        _log(b, "x")
+        _log(b, "y")
     else:
         b.text(0.5, 0.5, "no state point with μ > 0", transform=b.transAxes, ha="center")
     b.set_xlabel("δz")
@@ -530,13 +545,13 @@ class PlotReport:
     problems: list = field(default_factory=list)
 
 
-def plot_summary(summary, out, figures=None, formats=("png",), dpi=110):
+def plot_summary(summary, out, figures=None, formats=("png",), dpi=110, jammed=None):
     """Draw figures from a summary table into ``out``.
 
     Parameters
     ----------
     summary : pandas.DataFrame
-        From :func:`openmm_sc.table.summarize`.
+        From :func:`openmm_sc.table.summarize`; Fig. 1 shows all its state points.
     out : str or Path
         Output directory (created).
     figures : sequence of str, optional
@@ -545,11 +560,15 @@ def plot_summary(summary, out, figures=None, formats=("png",), dpi=110):
         File formats (``png``, ``pdf``, ``svg`` ...).
     dpi : int
         Resolution of raster formats.
+    jammed : pandas.DataFrame, optional
+        The summary over jammed packings only (``summarize(..., jammed_only=True)``),
+        for Figs. 2-6; ``summary`` by default.
 
     Returns
     -------
     PlotReport
     """
+    jammed = summary if jammed is None else jammed
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     report = PlotReport()
@@ -557,7 +576,7 @@ def plot_summary(summary, out, figures=None, formats=("png",), dpi=110):
         if name not in FIGURES:
             raise ValueError(f"plot_summary: unknown figure {name!r}; choose from {sorted(FIGURES)}")
         try:
-            fig = FIGURES[name](summary)
+            fig = FIGURES[name](summary if name == "fig1_state_points" else jammed)
         except NoDataError as reason:
             report.skipped[name] = str(reason)
             continue
@@ -572,6 +591,9 @@ def plot_summary(summary, out, figures=None, formats=("png",), dpi=110):
 
 def plot_store(store, out, figures=None, formats=("png",), dpi=110, converged_only=True):
     """Read a store (:func:`openmm_sc.table.load_store`) and draw its figures into ``out``.
+
+    Fig. 1 shows every state point; Figs. 2-6 average over the jammed
+    packings (``p > 0``) of each state point only.
 
     Parameters
     ----------
@@ -588,11 +610,12 @@ def plot_store(store, out, figures=None, formats=("png",), dpi=110, converged_on
     -------
     PlotReport
     """
-    from openmm_sc.table import load_store
+    from openmm_sc.table import load_store, summarize
 
     table = load_store(store, converged_only=converged_only, warn=False)
     if not len(table.summary):
         raise ValueError(f"plot_store: {store} holds no finished packings ({len(table.problems)} files left out)")
-    report = plot_summary(table.summary, out, figures, formats, dpi)
+    jammed = summarize(table.packings, converged_only=converged_only, jammed_only=True)
+    report = plot_summary(table.summary, out, figures, formats, dpi, jammed=jammed)
     report.problems = table.problems
     return report

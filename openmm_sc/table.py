@@ -18,7 +18,8 @@ Files that cannot be read, and tasks that are unfinished or failed, are not
 fatal: they are left out of the table and listed in ``problems`` (and warned
 about). :func:`summarize` groups the rows by state point and gives, for every
 numeric observable ``x``, its mean ``x`` and standard error ``x_err``
-(``std / sqrt(count)``, NaN for a single packing), plus ``count``.
+(``std / sqrt(count)``, NaN for a single packing), plus ``count``; with
+``jammed_only`` it averages only packings with ``p > 0``.
 """
 
 import json
@@ -153,7 +154,7 @@ def _numeric(frame):
     return columns
 
 
-def summarize(packings, converged_only=True):
+def summarize(packings, converged_only=True, jammed_only=False):
     """Mean and standard error of every numeric observable per state point.
 
     Parameters
@@ -162,6 +163,10 @@ def summarize(packings, converged_only=True):
         From :func:`read_store`.
     converged_only : bool
         Leave out packings whose minimisation did not converge.
+    jammed_only : bool
+        Leave out packings without pressure (``p <= 0``: relaxed to zero
+        energy). Small packings near jamming jam for some seeds and not for
+        others, and a mean over both is neither.
 
     Returns
     -------
@@ -176,6 +181,8 @@ def summarize(packings, converged_only=True):
     frame = packings
     if converged_only and "converged" in frame:
         frame = frame[frame["converged"].astype(bool)]
+    if jammed_only:
+        frame = frame[frame["p"].astype(float) > 0] if "p" in frame else frame.iloc[:0]
     columns = _numeric(frame)
     values = pd.DataFrame({c: frame[c].astype(float) if c in columns else frame[c] for c in [*STATE_POINT, *columns]})
     grouped = values.groupby(list(STATE_POINT), dropna=False, sort=True)
