@@ -20,6 +20,14 @@ def add_arguments(parser):
     parser.add_argument("--name", help="packing name in the file (default from the state point)")
     parser.add_argument("--pressure", type=float, help="target pressure p (k_n/d); tunes phi")
     parser.add_argument("--pressure-tolerance", type=float, default=0.05, help="relative tolerance on p")
+    add_minimization_arguments(parser)
+    parser.add_argument("--box-lengths", type=float, default=3.0, help="minimum box edge in rod lengths")
+    parser.add_argument("--allow-small-box", action="store_true", help="relax the box rule to 2 (l + d)")
+    parser.add_argument("--progress", action="store_true", help="show a progress bar")
+
+
+def add_minimization_arguments(parser):
+    """Options shared by every command that relaxes packings: platform, minimiser and tolerances."""
     parser.add_argument("--platform", default="Reference", help="OpenMM platform")
     parser.add_argument("--precision", choices=["single", "mixed", "double"], help="GPU precision")
     parser.add_argument("--method", choices=["fire", "lbfgs"], default="fire")
@@ -27,9 +35,6 @@ def add_arguments(parser):
     parser.add_argument("--force-tolerance", type=float, default=1e-9, help="max net force per rod (k_n d)")
     parser.add_argument("--torque-tolerance", type=float, default=1e-9, help="max torque per rod (k_n d^2)")
     parser.add_argument("--max-steps", type=int, default=2_000_000, help="step limit per minimisation")
-    parser.add_argument("--box-lengths", type=float, default=3.0, help="minimum box edge in rod lengths")
-    parser.add_argument("--allow-small-box", action="store_true", help="relax the box rule to 2 (l + d)")
-    parser.add_argument("--progress", action="store_true", help="show a progress bar")
 
 
 def default_name(args):

@@ -1,5 +1,6 @@
 """``openmm-sc sweep``: packings over state points on Dask, one resumable task per packing, into a store."""
 
+from openmm_sc.commands.pack import add_minimization_arguments
 from openmm_sc.sweep import TaskSettings, run_sweep, state_points
 
 NAME = "sweep"
@@ -26,13 +27,7 @@ def add_arguments(parser):
     parser.add_argument("--workers", type=int, help="workers of the embedded LocalCluster (default: Dask's choice)")
     parser.add_argument("--threads", action="store_true", help="LocalCluster workers as threads, not processes")
     parser.add_argument("--pressure-tolerance", type=float, default=0.05, help="relative tolerance on p")
-    parser.add_argument("--platform", default="Reference", help="OpenMM platform")
-    parser.add_argument("--precision", choices=["single", "mixed", "double"], help="GPU precision")
-    parser.add_argument("--method", choices=["fire", "lbfgs"], default="fire")
-    parser.add_argument("--criterion", choices=["residual", "paper"], default="residual")
-    parser.add_argument("--force-tolerance", type=float, default=1e-9, help="max net force per rod (k_n d)")
-    parser.add_argument("--torque-tolerance", type=float, default=1e-9, help="max torque per rod (k_n d^2)")
-    parser.add_argument("--max-steps", type=int, default=2_000_000, help="step limit per minimisation")
+    add_minimization_arguments(parser)
     parser.add_argument("--max-time", type=float, help="wall-time limit per minimisation (s)")
     parser.add_argument("--box-lengths", type=float, default=3.0, help="minimum box edge in rod lengths")
     parser.add_argument("--allow-small-box", action="store_true", help="relax the box rule to 2 (l + d)")
