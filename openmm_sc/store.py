@@ -140,7 +140,8 @@ def packing_names(path):
         return sorted(h5["packings"].keys()) if "packings" in h5 else []
 
 
-def _plain(value):
+def plain_value(value):
+    """An HDF5 attribute as a plain Python value (bytes decoded, numpy scalars unwrapped)."""
     if isinstance(value, bytes):
         return value.decode()
     if isinstance(value, np.generic):
@@ -177,7 +178,7 @@ def read_packing(path, name=None):
             raise KeyError(f"read_packing: {path} has no packing {name!r} (it has {names})")
         group = h5[f"packings/{name}"]
         data = {key: group[key][()] for key in PACKING_DATASETS}
-        metadata = {key: _plain(value) for key, value in group.attrs.items()}
+        metadata = {key: plain_value(value) for key, value in group.attrs.items()}
     seed = metadata.pop("seed", -1)
     alpha = float(metadata.pop("alpha"))
     return Packing(data["centers"], data["axes"], data["lengths"], data["diameters"], data["box"], alpha,

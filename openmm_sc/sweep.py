@@ -51,6 +51,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from openmm_sc.store import plain_value
+
 INDEX_NAME = "index.json"
 STAGES = ("packing", "analysis", "moduli")
 
@@ -252,14 +254,6 @@ def task_parameters(point, settings):
     return values
 
 
-def _plain(value):
-    if isinstance(value, bytes):
-        return value.decode()
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
-
-
 def _conflicts(stored, requested, keys):
     differ = []
     for key in keys:
@@ -301,7 +295,7 @@ def task_state(path, point=None, settings=None):
         return "missing", "", set()
     try:
         with h5py.File(path, "r") as h5:
-            attrs = {key: _plain(value) for key, value in h5.attrs.items()}
+            attrs = {key: plain_value(value) for key, value in h5.attrs.items()}
             if "task_status" not in attrs:
                 return "corrupt", "not a task file (no task_status attribute)", set()
             stages = {stage for stage in STAGES if attrs.get(f"stage_{stage}", False)}
@@ -637,7 +631,7 @@ def index_store(store):
                  "stages": sorted(stages)}
         try:
             with h5py.File(path, "r") as h5:
-                entry["point"] = json.loads(_plain(h5.attrs["task_parameters"]))
+                entry["point"] = json.loads(plain_value(h5.attrs["task_parameters"]))
         except Exception:  # corrupt or foreign file: the status says so
             entry["point"] = {}
         tasks[path.stem] = entry
