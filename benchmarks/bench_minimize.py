@@ -22,6 +22,7 @@ from openmm_sc.packing import RodSimulation, random_rods
 
 CASES = {
     "small": [(300, 3.0, 0.66), (1000, 3.0, 0.66)],
+    "alpha10": [(1000, 10.0, 0.45)],
     "all": [(300, 3.0, 0.66), (1000, 3.0, 0.66), (1000, 10.0, 0.45), (4000, 10.0, 0.45)],
 }
 
