@@ -121,6 +121,17 @@ def _log(ax, which):
     getattr(ax, f"{which}axis").set_minor_formatter(FuncFormatter(_minor_label))
 
 
+def _finish(axes, xlabel, ylabel, title, log=True):
+    """Label a panel and draw its legend; log-log axes unless ``log`` is false."""
+    if log:
+        _log(axes, "x")
+        _log(axes, "y")
+    axes.set_xlabel(xlabel)
+    axes.set_ylabel(ylabel)
+    axes.set_title(title)
+    axes.legend(fontsize=7)
+
+
 def _figure(width=6.4, height=4.8):
     from matplotlib.figure import Figure
 
@@ -335,27 +346,16 @@ def figure_pressure(summary):
     if not drawn:
         raise NoDataError("no jammed state point (p > 0)")
     _log(a, "y")
-    a.set_xlabel("z")
-    a.set_ylabel("p")
-    a.set_title("(a) pressure against z")
-    a.legend(fontsize=7)
+    _finish(a, "z", "p", "(a) pressure against z", log=False)
     _per_alpha(b, summary, "dz", "p", fit=True, fit_name="p", fit_variable="δz")
-    _log(b, "x")
-    _log(b, "y")
-    b.set_xlabel("δz = z − z_c")
-    b.set_ylabel("p")
-    b.set_title("(b) pressure against δz")
-    b.legend(fontsize=7)
+    _finish(b, "δz = z − z_c", "p", "(b) pressure against δz")
     _per_alpha(c, summary, "dz", "f", positive=False)
     f0 = f0_by_alpha(summary)
     colours = _colours(_alphas(summary))
     for alpha, value in f0.items():
         c.axhline(value, ls=":", color=colours.get(alpha, "0.5"), lw=1)
     c.plot([], [], ":", color="0.5", label="$f_0$(α) (δz → 0)")
-    c.set_xlabel("δz")
-    c.set_ylabel("f = N_ec / (N − N_r)")
-    c.set_title("(c) end-constrained fraction f against δz")
-    c.legend(fontsize=7)
+    _finish(c, "δz", "f = N_ec / (N − N_r)", "(c) end-constrained fraction f against δz", log=False)
     alphas = np.array(sorted(f0))
     values = np.array([f0[x] for x in alphas])
     d.plot(alphas, values, "o", color="C0", label="$f_0$")
@@ -366,10 +366,7 @@ def figure_pressure(summary):
     if len(alphas) and (values > 0).all() and values.max() > 2 * values.min():
         _log(d, "x")
         _log(d, "y")
-    d.set_xlabel("α")
-    d.set_ylabel("$f_0$")
-    d.set_title("(d) $f_0$(α)")
-    d.legend(fontsize=7)
+    _finish(d, "α", "$f_0$", "(d) $f_0$(α)", log=False)
     return fig
 
 
@@ -391,12 +388,7 @@ def figure_overlap(summary):
     drawn = _per_alpha(a, summary, "dz", "mean_square_overlap", fit=True, fit_name="⟨δ²⟩", fit_variable="δz")[1]
     if not drawn:
         raise NoDataError("no state point with dz > 0 and overlaps")
-    _log(a, "x")
-    _log(a, "y")
-    a.set_xlabel("δz")
-    a.set_ylabel("⟨δ²⟩")
-    a.set_title("(a) mean-square overlap")
-    a.legend(fontsize=7)
+    _finish(a, "δz", "⟨δ²⟩", "(a) mean-square overlap")
     cube = lambda alpha: alpha**3  # noqa: E731
     _per_alpha(b, summary, "dz", "mean_square_overlap", x_scale=cube, y_scale=cube)
     x = _column(summary, "dz") * _column(summary, "alpha") ** 3
@@ -407,12 +399,7 @@ def figure_overlap(summary):
     if fit is not None:
         _draw_fit(b, fit, x[upper], "k", _fit_text(fit, "α³⟨δ²⟩", "(δz α³)") + " (upper half)")
     b.plot([], [], " ", label="paper: ⟨δ²⟩ ∝ δz at large δz")
-    _log(b, "x")
-    _log(b, "y")
-    b.set_xlabel("δz α³")
-    b.set_ylabel("α³ ⟨δ²⟩")
-    b.set_title("(b) collapse α⁻³ F(δz α³)")
-    b.legend(fontsize=7)
+    _finish(b, "δz α³", "α³ ⟨δ²⟩", "(b) collapse α⁻³ F(δz α³)")
     return fig
 
 
@@ -442,21 +429,11 @@ def figure_bulk_modulus(summary):
     if fit is not None:
         _draw_fit(a, fit, x[keep], "k", _fit_text(fit, "K", "δz") + " (all α)")
     a.plot([], [], " ", label="paper: K ≈ 0.0015 δz at large δz")
-    _log(a, "x")
-    _log(a, "y")
-    a.set_xlabel("δz")
-    a.set_ylabel("K, $K_s$")
-    a.set_title("(a) bulk modulus")
-    a.legend(fontsize=7)
+    _finish(a, "δz", "K, $K_s$", "(a) bulk modulus")
     cube = lambda alpha: alpha**3  # noqa: E731
     _per_alpha(b, summary, "dz", "K", x_scale=cube, y_scale=cube)
     b.plot([], [], " ", label="paper: plateau $K_0$ ∝ α$^{-3}$")
-    _log(b, "x")
-    _log(b, "y")
-    b.set_xlabel("δz α³")
-    b.set_ylabel("α³ K")
-    b.set_title("(b) plateau collapse")
-    b.legend(fontsize=7)
+    _finish(b, "δz α³", "α³ K", "(b) plateau collapse")
     return fig
 
 
@@ -483,10 +460,7 @@ def figure_shear_modulus(summary):
     if not drawn:
         raise NoDataError("no state point with finite dz and mu")
     a.axhline(0, color="0.6", lw=0.8)
-    a.set_xlabel("δz")
-    a.set_ylabel("μ")
-    a.set_title("(a) shear modulus")
-    a.legend(fontsize=7)
+    _finish(a, "δz", "μ", "(a) shear modulus", log=False)
     square = lambda alpha: alpha**2  # noqa: E731
     positive = _per_alpha(b, summary, "dz", "mu", y_scale=square)[1]
     x, y = _column(summary, "dz"), _column(summary, "mu") * _column(summary, "alpha") ** 2
@@ -500,19 +474,13 @@ def figure_shear_modulus(summary):
         _log(b, "y")
     else:
         b.text(0.5, 0.5, "no state point with μ > 0", transform=b.transAxes, ha="center")
-    b.set_xlabel("δz")
-    b.set_ylabel("α² μ")
-    b.set_title("(b) collapse")
-    b.legend(fontsize=7)
+    _finish(b, "δz", "α² μ", "(b) collapse", log=False)
     if "K" in summary.columns:
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = summary.assign(mu_over_k=_column(summary, "mu") / _column(summary, "K"))
         _per_alpha(c, ratio, "dz", "mu_over_k", positive=False)
         c.axhline(0, color="0.6", lw=0.8)
-    c.set_xlabel("δz")
-    c.set_ylabel("μ / K")
-    c.set_title("(c) μ/K → 0 at jamming")
-    c.legend(fontsize=7)
+    _finish(c, "δz", "μ / K", "(c) μ/K → 0 at jamming", log=False)
     return fig
 
 
