@@ -207,16 +207,10 @@ void SpherocylinderContactFinder::setSkin(double newSkin) {
 }
 
 void SpherocylinderContactFinder::updateParameters(const SpherocylinderForce& force) {
-    if (force.getNumRods() != (int) end1.size())
-        throw OpenMMException("SpherocylinderForce: updateParametersInContext cannot change the number of rods");
-    for (int i = 0; i < force.getNumRods(); i++) {
+    // SpherocylinderForceImpl has checked that the rods' end particles are unchanged.
+    for (int i = 0; i < (int) end1.size(); i++) {
         int p1, p2;
         force.getRodParameters(i, p1, p2, diameter[i]);
-        if (p1 != end1[i] || p2 != end2[i]) {
-            stringstream msg;
-            msg << "SpherocylinderForce: updateParametersInContext cannot change the end particles of rod " << i;
-            throw OpenMMException(msg.str());
-        }
     }
     springConstant = force.getSpringConstant();
     double s = sin(force.getParallelThreshold());

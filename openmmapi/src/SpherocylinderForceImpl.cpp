@@ -65,6 +65,7 @@ void SpherocylinderForceImpl::checkPeriodicBox(const Vec3* box, double reach) {
 void SpherocylinderForceImpl::initialize(ContextImpl& context) {
     const System& system = context.getSystem();
     validate(owner, system.getNumParticles());
+    contextEnds = getBondedParticles();
     kernel = context.getPlatform().createKernel(CalcSpherocylinderForceKernel::Name(), context);
     kernel.getAs<CalcSpherocylinderForceKernel>().initialize(system, owner);
 }
@@ -90,8 +91,21 @@ vector<pair<int, int> > SpherocylinderForceImpl::getBondedParticles() const {
     return bonds;
 }
 
+void SpherocylinderForceImpl::checkRodsUnchanged() const {
+    if (owner.getNumRods() != (int) contextEnds.size())
+        throw OpenMMException("SpherocylinderForce: updateParametersInContext cannot change the number of rods");
+    vector<pair<int, int> > ends = getBondedParticles();
+    for (size_t i = 0; i < ends.size(); i++)
+        if (ends[i] != contextEnds[i]) {
+            stringstream msg;
+            msg << "SpherocylinderForce: updateParametersInContext cannot change the end particles of rod " << i;
+            throw OpenMMException(msg.str());
+        }
+}
+
 void SpherocylinderForceImpl::updateParametersInContext(ContextImpl& context) {
     validate(owner, context.getSystem().getNumParticles());
+    checkRodsUnchanged();
     kernel.getAs<CalcSpherocylinderForceKernel>().copyParametersToContext(context, owner);
     context.systemChanged();
 }

@@ -61,8 +61,11 @@ public:
      */
     static void checkPeriodicBox(const OpenMM::Vec3* boxVectors, double reach);
 private:
+    /** Check that the owner still has the rods this Context was created with. */
+    void checkRodsUnchanged() const;
     const SpherocylinderForce& owner;
     OpenMM::Kernel kernel;
+    std::vector<std::pair<int, int> > contextEnds;
 };
 
 } // namespace OpenMMSC

@@ -209,16 +209,10 @@ void CommonCalcSpherocylinderForceKernel::copyParametersToContext(ContextImpl& c
 }
 
 void CommonCalcSpherocylinderForceKernel::setParameters(const SpherocylinderForce& force) {
-    if (force.getNumRods() != numRods)
-        throw OpenMMException("SpherocylinderForce: updateParametersInContext cannot change the number of rods");
+    // SpherocylinderForceImpl has checked that the rods' end particles are unchanged.
     for (int i = 0; i < numRods; i++) {
         int p1, p2;
         force.getRodParameters(i, p1, p2, diameters[i]);
-        if (p1 != end1[i] || p2 != end2[i]) {
-            stringstream msg;
-            msg << "SpherocylinderForce: updateParametersInContext cannot change the end particles of rod " << i;
-            throw OpenMMException(msg.str());
-        }
     }
     springConstant = force.getSpringConstant();
     dampingCoefficient = force.getDampingCoefficient();
