@@ -5,7 +5,8 @@ the box rule relaxed where N is too small for 3 rod lengths. Each minimisation i
 (``--max-time``); a capped run is reported with converged = false and its residuals. For L-BFGS,
 ``steps`` is the sum of the iteration caps of its rounds (OpenMM does not report iterations used).
 
-    .venv/bin/python benchmarks/bench_minimize.py [--cases small|all] [--max-time 600] [--out FILE]
+    .venv/bin/python benchmarks/bench_minimize.py [--cases small|all] [--max-time 600] [--methods fire lbfgs]
+        [--out FILE]
 """
 
 import argparse
@@ -55,11 +56,12 @@ def main():
     parser.add_argument("--cases", choices=sorted(CASES), default="small")
     parser.add_argument("--max-time", type=float, default=600.0, help="wall-time cap per minimisation (s)")
     parser.add_argument("--tolerance", type=float, default=1e-9, help="residual force and torque per rod")
+    parser.add_argument("--methods", nargs="+", choices=("fire", "lbfgs"), default=["fire", "lbfgs"])
     parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "minimize.json"))
     args = parser.parse_args()
     rows = []
     for n, alpha, phi in CASES[args.cases]:
-        for method in ("fire", "lbfgs"):
+        for method in args.methods:
             row = run_case(n, alpha, phi, method, args.max_time, args.tolerance)
             rows.append(row)
             print(f"N={n:5d} alpha={alpha:4g} phi={phi:.2f} {method:5s} converged={row['converged']!s:5s} "

@@ -8,8 +8,11 @@ neighbour list (reuse, rebuild on large moves).
 
 Tolerances (relative): energy and forces 1e-10 in double, 1e-6 in mixed,
 1e-4 in single. Forces are compared on the real particles of ``add_rods``
-rods, as ``||F_gpu - F_ref|| / ||F_ref||`` over all of them and per particle
-against the largest force. OpenMM accumulates forces in 64-bit fixed point
+rods, as ``||F_gpu - F_ref|| / ||F_ref||`` over all of them, and per particle
+as ``|F_gpu,i - F_ref,i| <= tol S_i + floor`` with ``S_i = sum_c |f_c|`` the
+contact forces on the particle's rod: a particle's net force can be a near
+cancellation of its contacts' forces, and rounding then scales with ``S_i``,
+not with the net force. OpenMM accumulates forces in 64-bit fixed point
 with a resolution of 2^-32 = 2.3e-10 kJ/mol/nm, and distributes the forces on
 the cap-centre virtual sites to the real particles in that format too; so a
 force is exact only to an absolute floor of a few 1e-10 (``FIXED_POINT_FLOOR``
@@ -26,6 +29,7 @@ from openmm_sc.contacts import find_contacts, pressure_tensor
 
 PRECISIONS = {"double": 1e-10, "mixed": 1e-6, "single": 1e-4}
 FIXED_POINT_FLOOR = 8 * 2.0**-32
+POSITION_ROUNDING = 8  # float position rounding errors per contact, in units of k eps_pos (see error_bound)
 FORCE_UNIT = openmm.unit.kilojoule_per_mole / openmm.unit.nanometer
 
 
@@ -70,6 +74,7 @@ class Scene:
     def __init__(self, centers, axes, lengths, diameters, box=None, damping=0.0, perturbations=2, seed=0):
         self.system = openmm.System()
         self.force, positions = openmm_sc.add_rods(self.system, centers, axes, lengths, diameters)
+        self.diameters = np.asarray(diameters, dtype=float)
         self.force.setDampingCoefficient(damping)
         self.box = None if box is None else np.asarray(box, dtype=float)
         if self.box is not None:
@@ -114,36 +119,45 @@ class Scene:
             self._contexts[key] = context
         return self._results[key]
 
-    def near_crossing_particles(self, positions, distance=0.05):
-        """Real particles of rods in a contact with backbone distance below ``distance`` (but not 0).
+    def error_bound(self, positions, precision):
+        """The force error each real particle may have (kJ/mol/nm), and the rounding part of it.
 
-        There the normal r/|r| has the condition number 1/|r|: single-precision
-        positions (about 1e-5 absolute at 100 nm) turn its direction by
-        1e-5/|r|, which is the input's resolution, not the kernel's error.
+        ``tol S_i + floor + rounding_i``: ``S_i = sum_c |f_c|`` over the
+        contacts of the particle's rod. In single precision the positions
+        themselves are floats: at a coordinate of size ``L`` they resolve
+        ``eps_pos`` = float spacing at ``L`` (7.6e-6 nm at 125 nm), which moves a
+        contact force by ``k eps_pos`` along the normal and turns the normal by
+        ``eps_pos / r`` (``r`` the backbone distance, ill-conditioned for rods
+        that nearly cross). So ``rounding_i = sum_c POSITION_ROUNDING k eps_pos (1 + delta_c / r_c)``
+        (``r_c = 0`` is exact: both sides use the crossing normal).
         """
         box = self.box if self.box is not None else np.eye(3)
         contacts = find_contacts(self.force, positions, box)
-        diameters = np.array([self.force.getRodParameters(k)[2] for k in range(self.force.getNumRods())])
-        r = 0.5 * (diameters[contacts.rod_i] + diameters[contacts.rod_j]) - contacts.overlap
-        close = (r < distance) & (r > 0)
-        rods = np.unique(np.concatenate([contacts.rod_i[close], contacts.rod_j[close]]))
-        real_rod = self._rod_of_particles()[self.real]
-        return np.isin(real_rod, rods)
+        n = self.force.getNumRods()
+        per_rod = lambda values: np.bincount(contacts.rod_i, values, n) + np.bincount(contacts.rod_j, values, n)  # noqa: E731
+        scale = per_rod(np.linalg.norm(contacts.force, axis=1))
+        rounding = np.zeros(n)
+        if precision == "single":
+            eps_pos = float(np.spacing(np.float32(np.max(np.abs(positions)))))
+            distance = 0.5 * (self.diameters[contacts.rod_i] + self.diameters[contacts.rod_j]) - contacts.overlap
+            condition = 1 + np.divide(contacts.overlap, distance, out=np.zeros_like(distance), where=distance > 0)
+            rounding = per_rod(POSITION_ROUNDING * self.force.getSpringConstant() * eps_pos * condition)
+        rod = self._rod_of_particles()[self.real]
+        rounding = rounding[rod] + FIXED_POINT_FLOOR
+        return PRECISIONS[precision] * scale[rod] + rounding, rounding
 
     def compare(self, platform, precision):
         tolerance = PRECISIONS[precision]
         reference = self.results("Reference")
         found = self.results(platform, precision)
         for positions, (e_ref, f_ref), (e_gpu, f_gpu) in zip(self.configurations, reference, found, strict=True):
-            if precision == "single":
-                keep = ~self.near_crossing_particles(positions)
-                f_ref, f_gpu = f_ref[keep], f_gpu[keep]
+            bound, rounding = self.error_bound(positions, precision)
             assert e_ref > 0
             assert abs(e_gpu - e_ref) <= tolerance * e_ref, (e_gpu, e_ref)
-            floor = FIXED_POINT_FLOOR * np.sqrt(len(f_ref))
-            assert np.linalg.norm(f_gpu - f_ref) <= tolerance * np.linalg.norm(f_ref) + floor
-            worst = np.max(np.linalg.norm(f_gpu - f_ref, axis=1))
-            assert worst <= 10 * tolerance * np.max(np.linalg.norm(f_ref, axis=1)) + FIXED_POINT_FLOOR
+            error = np.linalg.norm(f_gpu - f_ref, axis=1)
+            assert np.linalg.norm(error) <= tolerance * np.linalg.norm(f_ref) + np.linalg.norm(rounding)
+            worst = np.argmax(error - bound)
+            assert error[worst] <= bound[worst], (worst, error[worst], bound[worst])
 
 
 def _random_rods(rng, n, edge, alpha_range=(1.0, 40.0)):
