@@ -3,8 +3,10 @@
 ``random_packing(..., pressure=P)`` first relaxes at ``phi``, then rescales
 the box affinely (centres only; rods keep length and orientation) and relaxes
 again until the pressure of Eq. (6) is within ``pressure_tolerance`` of
-``P`` (relative). It brackets ``P`` by growing steps in phi and then narrows
-the bracket by alternating secant and bisection steps. An unjammed packing
+``P`` (relative). It brackets ``P`` by growing steps in phi (along the line
+through the last two jammed states once there are two, since p is about
+linear in phi near jamming) and then narrows the bracket by alternating
+secant and bisection steps. An unjammed packing
 has ``p = 0`` and is treated as below any target.
 """
 
@@ -99,13 +101,35 @@ def _move_to_phi(sim, phi):
         raise PressureNotReachedError(f"random_packing: cannot reach phi = {phi:.6g}: {error}") from error
 
 
-def _next_phi(current, bracket, target, growth, round_index):
-    """The next volume fraction: grow until P is bracketed, then alternate secant and bisection."""
+def _extrapolated_phi(previous, current, target, largest_step):
+    """Where the line through two jammed states reaches ``target`` (p is about linear in phi near jamming).
+
+    Returns None unless both states are jammed (p > 0) and p grows with phi;
+    the step from ``current`` is capped at ``largest_step`` (a volume fraction).
+    """
+    if previous is None or not (previous["pressure"] > 0 and current["pressure"] > 0):
+        return None
+    if previous["phi"] == current["phi"]:
+        return None
+    slope = (current["pressure"] - previous["pressure"]) / (current["phi"] - previous["phi"])
+    if not slope > 0:
+        return None
+    step = (target - current["pressure"]) / slope
+    return current["phi"] + float(np.clip(step, -largest_step, largest_step))
+
+
+def _next_phi(current, bracket, target, growth, round_index, previous=None):
+    """The next volume fraction.
+
+    Until ``target`` is bracketed: along the line through the last two jammed
+    states when there are two (at most twice the growth step), else by the
+    growth step. Then alternate secant and bisection inside the bracket.
+    """
     below, above = bracket
-    if above is None:
-        return current["phi"] * (1 + growth)
-    if below is None:
-        return current["phi"] / (1 + growth)
+    if above is None or below is None:
+        blind = current["phi"] * (1 + growth) if above is None else current["phi"] / (1 + growth)
+        extrapolated = _extrapolated_phi(previous, current, target, 2 * abs(blind - current["phi"]))
+        return blind if extrapolated is None else extrapolated
     if round_index % 2 == 0 and above["pressure"] > below["pressure"]:
         weight = (target - below["pressure"]) / (above["pressure"] - below["pressure"])
         return below["phi"] + weight * (above["phi"] - below["phi"])
@@ -116,6 +140,7 @@ def _tune_pressure(sim, target, tolerance, rounds, options):
     """Relax at new volume fractions until p is within tolerance of the target; the relaxations run."""
     history = []
     current = {"pressure": sim.pressure(), "phi": sim.phi}
+    previous = None
     bracket = [None, None]  # the latest entries with p below and above the target
     growth = 0.01
     while not _within(current, target, tolerance):
@@ -125,8 +150,8 @@ def _tune_pressure(sim, target, tolerance, rounds, options):
                 f"(phi below {bracket[0] and bracket[0]['phi']}, above {bracket[1] and bracket[1]['phi']})")
         bracket[0 if current["pressure"] < target else 1] = current
         bracketed = None not in bracket
-        _move_to_phi(sim, _next_phi(current, bracket, target, growth, len(history)))
-        current = _relax(sim, options)
+        _move_to_phi(sim, _next_phi(current, bracket, target, growth, len(history), previous))
+        previous, current = current, _relax(sim, options)
         history.append(current)
         if not bracketed:
             growth *= 2

@@ -7,7 +7,7 @@ import pytest
 from openmm_sc.cli import main
 from openmm_sc.minimize import minimize
 from openmm_sc.packing import RodSimulation, random_rods
-from openmm_sc.protocol import random_packing
+from openmm_sc.protocol import _next_phi, random_packing
 from openmm_sc.rods import spherocylinder_volume
 from openmm_sc.store import atomic_update, packing_names, read_packing, write_packing
 
@@ -102,6 +102,28 @@ def test_pressure_protocol_reaches_the_target():
     assert meta["pressure_rounds"] >= 1
     volumes = spherocylinder_volume(packing.lengths, packing.diameters)
     assert packing.phi == pytest.approx(volumes.sum() / np.prod(np.diag(packing.box)), rel=1e-12)
+
+
+def _state(phi, pressure):
+    return {"phi": phi, "pressure": pressure}
+
+
+def test_pressure_protocol_extrapolates_along_two_jammed_states():
+    # p = 2 (phi - 0.64): from (0.70, 0.12) and (0.693, 0.106) the line reaches p = 0.02 at phi = 0.65.
+    previous, current = _state(0.70, 0.12), _state(0.693, 0.106)
+    bracket = [None, current]
+    assert _next_phi(current, bracket, 0.02, 0.05, 1, previous) == pytest.approx(0.65, rel=1e-12)
+    # The step is capped at twice the growth step ...
+    capped = _next_phi(current, bracket, 0.02, 0.001, 1, previous)
+    assert capped == pytest.approx(0.693 - 2 * (0.693 - 0.693 / 1.001), rel=1e-12)
+    # ... and without two jammed states the protocol steps blindly.
+    unjammed = _state(0.62, 0.0)
+    assert _next_phi(unjammed, [unjammed, None], 0.02, 0.01, 1, _state(0.61, 0.0)) == pytest.approx(0.62 * 1.01)
+    assert _next_phi(current, bracket, 0.02, 0.01, 0) == pytest.approx(0.693 / 1.01)
+    # Once bracketed: secant on even rounds, bisection on odd ones.
+    below, above = _state(0.64, 0.0), _state(0.66, 0.04)
+    assert _next_phi(above, [below, above], 0.02, 0.01, 2, previous) == pytest.approx(0.65)
+    assert _next_phi(above, [below, above], 0.01, 0.01, 3, previous) == pytest.approx(0.65)
 
 
 def test_store_round_trip(tmp_path):
