@@ -21,6 +21,7 @@ from openmm_sc.rods import (
     spherocylinder_inertia,
     spherocylinder_volume,
 )
+from openmm_sc.stability import StabilityAnalysis, stability_analysis
 from openmm_sc.store import read_packing, write_packing
 from openmm_sc.swig_plugin import SpherocylinderForce
 
@@ -44,6 +45,8 @@ __all__ = [
     "write_packing",
     "RodFrames",
     "SpherocylinderForce",
+    "StabilityAnalysis",
+    "stability_analysis",
     "add_rods",
     "axes_to_quaternions",
     "find_spherocylinder_force",
