@@ -220,9 +220,10 @@ def test_end_to_end_z_exceeds_z_c_at_the_higher_pressure(two_pressures):
 
 @pytest.mark.slow
 @slow
-@pytest.mark.xfail(reason="measured: these N = 200, alpha = 3 packings are hypostatic near jamming; z falls below "
-                          "z_c = 8 + 2 f already at p of about 1.5e-3 (z = 9.82, z_c = 9.96 at p = 6.7e-4)",
-                   strict=False)
+@pytest.mark.xfail(reason="measured: alpha = 3 packings are hypostatic near jamming; z falls below z_c = 8 + 2 f "
+                          "near p = 1.2e-3 (N = 200: z = 9.82, z_c = 9.96 at p = 6.7e-4), yet they are stable minima "
+                          "held by pre-stress (tests/test_stability.py::test_hypostatic_packing_is_stable_and_held_by_"
+                          "prestress)", strict=False)
 def test_end_to_end_z_exceeds_z_c_at_the_lower_pressure(two_pressures):
     row = two_pressures[1e-4]["analysis"]
     assert row.z > row.z_c

@@ -30,8 +30,9 @@ if __name__ == "__main__":
         sim.scale_volume(phi / (phi - PHI_STEP))
         result = minimize(sim.context, criteria=criteria, max_steps=2_000_000, raise_on_failure=True)
         steps += result.steps
-    packing = sim.packing(**result.as_dict(), steps=steps, pressure=sim.pressure(), phi=sim.phi, phi_start=0.66,
-                          target_pressure=float("nan"), pressure_rounds=0)
+    metadata = {**result.as_dict(), "steps": steps, "pressure": sim.pressure(), "phi": sim.phi, "phi_start": 0.66,
+                "target_pressure": float("nan"), "pressure_rounds": 0}
+    packing = sim.packing(**metadata)
     if PATH.exists():
         PATH.unlink()
     write_packing(PATH, NAME, packing)
