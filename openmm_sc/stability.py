@@ -34,6 +34,7 @@ import numpy as np
 import openmm
 
 from openmm_sc.packing import RodSimulation
+from openmm_sc.store import write_results
 
 FORCE_UNIT = openmm.unit.kilojoule_per_mole / openmm.unit.nanometer
 
@@ -83,6 +84,12 @@ class StabilityAnalysis:
     def stable(self):
         """No negative eigenvalue and no zero mode beyond the expected ones."""
         return self.n_negative_modes == 0 and self.n_zero_modes <= self.n_expected_zero_modes
+
+    def attributes(self):
+        """The scalar results, for HDF5 attributes."""
+        names = ("n_degrees_of_freedom", "n_contacts", "n_zero_modes", "n_negative_modes", "n_expected_zero_modes",
+                 "n_prestress_modes", "zero_tolerance", "step", "asymmetry")
+        return {**{name: getattr(self, name) for name in names}, "stable": bool(self.stable)}
 
 
 def _rotation(axis, angle):
@@ -222,3 +229,21 @@ def stability_analysis(packing, zero_tolerance=1e-7, step=None):
         n_zero_modes=n_zero, n_negative_modes=int(np.count_nonzero(eigenvalues < -zero_tolerance)),
         n_expected_zero_modes=expected, n_prestress_modes=max(0, n_dof - n_zero - observables.n_contacts),
         zero_tolerance=float(zero_tolerance), step=step, asymmetry=asymmetry)
+
+
+def write_stability(path, name, result):
+    """Write a :class:`StabilityAnalysis` to ``/packings/<name>/analysis/stability`` (crash-safe).
+
+    Dataset ``eigenvalues``; attributes from :meth:`StabilityAnalysis.attributes`.
+
+    Parameters
+    ----------
+    path : str or Path
+        The HDF5 file.
+    name : str
+        The packing.
+    result : StabilityAnalysis
+        What to write.
+    """
+    write_results(path, f"packings/{name}/analysis/stability", {"eigenvalues": result.eigenvalues},
+                  result.attributes())

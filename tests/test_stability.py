@@ -1,12 +1,15 @@
 """The rigid-body Hessian (openmm_sc.stability): analytic pairs, and stable packings above and below z_c."""
 
+import shutil
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 
 import openmm_sc  # noqa: F401  (loads the plugin)
 from openmm_sc.analysis import analyze_packing
+from openmm_sc.cli import main
 from openmm_sc.packing import Packing
 from openmm_sc.stability import normal_frames, rigid_body_hessian, stability_analysis
 from openmm_sc.store import read_packing
@@ -88,3 +91,17 @@ def test_bad_arguments_are_refused():
         stability_analysis(pair, zero_tolerance=0.0)
     with pytest.raises(ValueError, match="step"):
         rigid_body_hessian(pair, step=-1e-7)
+
+
+def test_cli_analyze_with_stability(tmp_path, capsys):
+    path = tmp_path / "hypostatic.h5"
+    shutil.copy(HYPOSTATIC, path)
+    assert main(["analyze", str(path), "--stability"]) == 0
+    out = capsys.readouterr().out
+    assert "stability: stable" in out and "held by pre-stress" in out
+    with h5py.File(path, "r") as h5:
+        (name,) = list(h5["packings"])
+        group = h5[f"packings/{name}/analysis/stability"]
+        assert group["eigenvalues"].shape == (1500,)
+        assert bool(group.attrs["stable"]) and group.attrs["n_prestress_modes"] >= 10
+        assert h5[f"packings/{name}/analysis"].attrs["dz"] < 0

@@ -1,6 +1,7 @@
 """``openmm-sc analyze``: contact observables of stored packings, written back to the file."""
 
 from openmm_sc.analysis import analyze_packing, write_analysis
+from openmm_sc.stability import stability_analysis, write_stability
 from openmm_sc.store import packing_names, read_packing
 
 NAME = "analyze"
@@ -13,6 +14,9 @@ def add_arguments(parser):
     parser.add_argument("--name", action="append",
                         help="packing to analyse (repeatable; all packings of the file by default)")
     parser.add_argument("--spring-constant", type=float, default=1.0, help="k_n (default 1)")
+    parser.add_argument("--stability", action="store_true",
+                        help="also the rigid-body Hessian's zero, negative and pre-stress modes "
+                             "(/packings/<name>/analysis/stability; dense, N up to about 1000)")
 
 
 def run(args):
@@ -34,4 +38,10 @@ def run(args):
         print(f"{name:<32} {result.n:>6d} {result.phi:>8.5f} {result.z:>7.3f} {result.z_c:>7.3f} {result.dz:>8.4f} "
               f"{result.z_end_fraction:>6.3f} {result.n_rattlers:>4d} {result.f:>6.3f} {result.p:>10.4e} "
               f"{result.p_side:>10.4e} {result.mean_square_overlap:>10.4e} {result.nematic_order:>6.3f}")
+        if args.stability:
+            modes = stability_analysis(packing)
+            write_stability(args.file, name, modes)
+            print(f"{'':<32} stability: {'stable' if modes.stable else 'NOT STABLE'}, {modes.n_zero_modes} zero modes "
+                  f"({modes.n_expected_zero_modes} expected), {modes.n_negative_modes} negative, "
+                  f"{modes.n_prestress_modes} held by pre-stress")
     return 0
