@@ -23,6 +23,8 @@ if(TARGET OpenMMSpherocylinderCUDA)
     target_compile_definitions(TestCudaSpherocylinderForce PRIVATE "OPENMM_PLUGIN_DIR=\"${OPENMM_DIR}/lib/plugins\""
         "SPHEROCYLINDER_CUDA_PLUGIN=\"$<TARGET_FILE:OpenMMSpherocylinderCUDA>\"")
     add_test(NAME TestCudaSpherocylinderForce COMMAND TestCudaSpherocylinderForce)
+    # Without a CUDA platform or device the driver exits with 77, which CTest reports as skipped, not passed.
+    set_tests_properties(TestCudaSpherocylinderForce PROPERTIES SKIP_RETURN_CODE 77)
 endif()
 # Without a GPU: the common kernel source, with the defines OpenMM passes, compiles with nvcc for sm_90 (77 = skipped).
 add_test(NAME CudaKernelCompileCheck COMMAND "${Python3_EXECUTABLE}" "${CMAKE_SOURCE_DIR}/tests/cuda_kernel_check.py")

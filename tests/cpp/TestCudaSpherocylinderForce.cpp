@@ -20,7 +20,7 @@ int main(int argc, char* argv[]) {
         }
         catch (const exception& e) {
             cout << "SKIPPED: OpenMM has no CUDA platform here (no openmm-cuda-13, or no CUDA driver): " << e.what() << endl;
-            return 0;
+            return 77;  // CTest: skipped (SKIP_RETURN_CODE)
         }
         try {
             System system;
@@ -30,7 +30,7 @@ int main(int argc, char* argv[]) {
         }
         catch (const exception& e) {
             cout << "SKIPPED: no usable CUDA device: " << e.what() << endl;
-            return 0;
+            return 77;  // CTest: skipped (SKIP_RETURN_CODE)
         }
         Platform::loadPluginLibrary(argc > 1 ? argv[1] : SPHEROCYLINDER_CUDA_PLUGIN);
         const char* precisions[] = {"double", "mixed", "single"};
