@@ -31,12 +31,10 @@ about a second at ``N = 300``, a minute and 200 MB at ``N = 1000``.
 from dataclasses import dataclass
 
 import numpy as np
-import openmm
 
+from openmm_sc.minimize import rod_residuals
 from openmm_sc.packing import RodSimulation
 from openmm_sc.store import write_results
-
-FORCE_UNIT = openmm.unit.kilojoule_per_mole / openmm.unit.nanometer
 
 
 @dataclass(frozen=True)
@@ -120,18 +118,16 @@ def normal_frames(axes):
 class _RigidBodyCoordinates:
     """Moves a RodSimulation's rods along one coordinate and reads generalised forces."""
 
-    def __init__(self, simulation):
-        self.sim, top = simulation, simulation.topology
-        self.real1, self.real2 = top.real1, top.real2
+    def __init__(self, simulation, axes):
+        self.sim, self.topology = simulation, simulation.topology
+        self.real1, self.real2 = self.topology.real1, self.topology.real2
         self.x0 = np.asarray(simulation.positions(), dtype=float)
         self.centres = 0.5 * (self.x0[self.real1] + self.x0[self.real2])
-        self.is_rod = self.real1 != self.real2
-        axes = self.x0[top.cap2] - self.x0[top.cap1]
-        lengths = np.linalg.norm(axes, axis=1)
-        axes = np.divide(axes, lengths[:, None], out=np.tile([0.0, 0.0, 1.0], (len(axes), 1)),
-                         where=lengths[:, None] > 0)
         self.e1, self.e2 = normal_frames(axes)
-        self.coordinates = [(k, dof) for k in range(len(axes)) for dof in range(5 if self.is_rod[k] else 3)]
+        is_rod = self.real1 != self.real2
+        self.coordinates = [(k, dof) for k in range(len(is_rod)) for dof in range(5 if is_rod[k] else 3)]
+        # Where each coordinate's generalised force sits in the flattened (N, 5) array (force, torque.e1, torque.e2).
+        self.flat_index = np.array([5 * k + dof for k, dof in self.coordinates], dtype=int)
 
     def moved(self, k, dof, step):
         x = self.x0.copy()
@@ -147,14 +143,9 @@ class _RigidBodyCoordinates:
         context = self.sim.context
         context.setPositions(x)
         context.computeVirtualSites()
-        f = np.asarray(context.getState(getForces=True).getForces(asNumpy=True).value_in_unit(FORCE_UNIT))
-        c = 0.5 * (x[self.real1] + x[self.real2])
-        same = ~self.is_rod
-        net = f[self.real1] + np.where(same[:, None], 0.0, f[self.real2])
-        torque = np.cross(x[self.real1] - c, f[self.real1]) + np.cross(x[self.real2] - c, f[self.real2])
-        values = {0: net[:, 0], 1: net[:, 1], 2: net[:, 2], 3: np.einsum("ka,ka->k", torque, self.e1),
-                  4: np.einsum("ka,ka->k", torque, self.e2)}
-        return np.array([values[dof][k] for k, dof in self.coordinates])
+        net, torque = rod_residuals(context.getState(getPositions=True, getForces=True), self.topology)
+        per_rod = np.column_stack([net, np.einsum("ka,ka->k", torque, self.e1), np.einsum("ka,ka->k", torque, self.e2)])
+        return per_rod.ravel()[self.flat_index]
 
 
 def rigid_body_hessian(packing, step=None):
@@ -184,7 +175,7 @@ def rigid_body_hessian(packing, step=None):
         step = float(np.clip(0.1 * smallest / max(1.0, 0.5 * float(np.max(packing.lengths))), 1e-9, 1e-6))
     if not step > 0:
         raise ValueError(f"rigid_body_hessian: step = {step!r} must be positive")
-    coords = _RigidBodyCoordinates(sim)
+    coords = _RigidBodyCoordinates(sim, packing.axes)
     hessian = np.empty((len(coords.coordinates), len(coords.coordinates)))
     for column, (k, dof) in enumerate(coords.coordinates):
         plus = coords.generalised_forces(coords.moved(k, dof, step))
