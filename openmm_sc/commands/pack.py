@@ -19,15 +19,15 @@ def add_arguments(parser):
     parser.add_argument("--out", required=True, help="HDF5 file to write (added to if it exists)")
     parser.add_argument("--name", help="packing name in the file (default from the state point)")
     parser.add_argument("--pressure", type=float, help="target pressure p (k_n/d); tunes phi")
-    parser.add_argument("--pressure-tolerance", type=float, default=0.05, help="relative tolerance on p")
-    add_minimization_arguments(parser)
-    parser.add_argument("--box-lengths", type=float, default=3.0, help="minimum box edge in rod lengths")
-    parser.add_argument("--allow-small-box", action="store_true", help="relax the box rule to 2 (l + d)")
+    add_packing_arguments(parser)
     parser.add_argument("--progress", action="store_true", help="show a progress bar")
 
 
-def add_minimization_arguments(parser):
-    """Options shared by every command that relaxes packings: platform, minimiser and tolerances."""
+def add_packing_arguments(parser):
+    """Options shared by every command that makes packings: box rule, pressure tolerance, platform, minimiser."""
+    parser.add_argument("--pressure-tolerance", type=float, default=0.05, help="relative tolerance on p")
+    parser.add_argument("--box-lengths", type=float, default=3.0, help="minimum box edge in rod lengths")
+    parser.add_argument("--allow-small-box", action="store_true", help="relax the box rule to 2 (l + d)")
     parser.add_argument("--platform", default="Reference", help="OpenMM platform")
     parser.add_argument("--precision", choices=["single", "mixed", "double"], help="GPU precision")
     parser.add_argument("--method", choices=["fire", "lbfgs"], default="fire")

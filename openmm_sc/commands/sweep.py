@@ -1,6 +1,6 @@
 """``openmm-sc sweep``: packings over state points on Dask, one resumable task per packing, into a store."""
 
-from openmm_sc.commands.pack import add_minimization_arguments
+from openmm_sc.commands.pack import add_packing_arguments
 from openmm_sc.sweep import TaskSettings, run_sweep, state_points
 
 NAME = "sweep"
@@ -26,11 +26,8 @@ def add_arguments(parser):
     parser.add_argument("--scheduler", help="address of a Dask scheduler (default: an embedded LocalCluster)")
     parser.add_argument("--workers", type=int, help="workers of the embedded LocalCluster (default: Dask's choice)")
     parser.add_argument("--threads", action="store_true", help="LocalCluster workers as threads, not processes")
-    parser.add_argument("--pressure-tolerance", type=float, default=0.05, help="relative tolerance on p")
-    add_minimization_arguments(parser)
+    add_packing_arguments(parser)
     parser.add_argument("--max-time", type=float, help="wall-time limit per minimisation (s)")
-    parser.add_argument("--box-lengths", type=float, default=3.0, help="minimum box edge in rod lengths")
-    parser.add_argument("--allow-small-box", action="store_true", help="relax the box rule to 2 (l + d)")
     parser.add_argument("--overwrite", action="store_true", help="redo finished packings and conflicting files")
     parser.add_argument("--no-retry", action="store_true", help="do not retry tasks that failed before")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
