@@ -26,11 +26,14 @@ class CMakeBuild(build_ext):
         package_dir = Path(self.get_ext_fullpath(ext.name)).resolve().parent
         if self.inplace or getattr(self, "editable_mode", False):
             package_dir = ROOT / "openmm_sc"
+        # The build directory is configured once with the checkout's package as the install prefix and installed
+        # with --prefix wherever this build puts the package (the checkout for an editable install, build/lib...
+        # for a wheel or a plain ``pip install .``), so both reuse one incremental CMake build.
         build_dir = Path(os.environ.get("OPENMM_SC_BUILD_DIR", ROOT / "build" / "cmake"))
         build_dir.mkdir(parents=True, exist_ok=True)
         configure = [
             "cmake", str(ROOT), f"-DPython3_EXECUTABLE={sys.executable}",
-            f"-DCMAKE_INSTALL_PREFIX={package_dir}", "-DCMAKE_BUILD_TYPE=Release",
+            f"-DCMAKE_INSTALL_PREFIX={ROOT / 'openmm_sc'}", "-DCMAKE_BUILD_TYPE=Release",
         ]
         swig = Path(sys.executable).parent / "swig"
         if swig.exists():
@@ -39,7 +42,7 @@ class CMakeBuild(build_ext):
         jobs = os.environ.get("OPENMM_SC_BUILD_JOBS", str(os.cpu_count() or 2))
         subprocess.check_call(configure, cwd=build_dir)
         subprocess.check_call(["cmake", "--build", ".", "-j", jobs], cwd=build_dir)
-        subprocess.check_call(["cmake", "--install", "."], cwd=build_dir)
+        subprocess.check_call(["cmake", "--install", ".", "--prefix", str(package_dir)], cwd=build_dir)
         expected = Path(self.get_ext_fullpath(ext.name)).resolve()
         built = package_dir / expected.name
         if expected != built:

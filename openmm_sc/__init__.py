@@ -7,6 +7,7 @@ OpenCL and CUDA where those are built and available).
 
 from openmm_sc import _plugin  # noqa: F401  (loads the platform libraries)
 from openmm_sc._plugin import plugin_load_failures
+from openmm_sc._version import __version__
 from openmm_sc.contacts import ContactTable, find_contacts, pressure_tensor
 from openmm_sc.fire import FIREIntegrator
 from openmm_sc.minimize import ConvergenceCriteria, MinimizationError, MinimizationResult, minimize
@@ -25,9 +26,8 @@ from openmm_sc.stability import StabilityAnalysis, stability_analysis
 from openmm_sc.store import read_packing, write_packing
 from openmm_sc.swig_plugin import SpherocylinderForce
 
-__version__ = "0.1.0"
-
 __all__ = [
+    "__version__",
     "ContactTable",
     "ConvergenceCriteria",
     "FIREIntegrator",

@@ -1,9 +1,9 @@
-"""Observables of a force-balanced packing, from its contact table (science.md, Observables).
+"""Observables of a force-balanced packing, from its contact table (docs/model.md, "Observables").
 
 Everything here is computed from the :class:`~openmm_sc.contacts.ContactTable`
 that ``SpherocylinderForce.findContacts`` returns, which runs the same C++
 geometry as the Reference kernel in double precision. Units are the reduced
-ones of science.md: ``k_n = 1``, ``d_small = 1``; forces in ``k_n d``,
+ones of docs/model.md: ``k_n = 1``, ``d_small = 1``; forces in ``k_n d``,
 energies in ``k_n d^2``, pressures in ``k_n / d``.
 
 Definitions (``N`` rods, ``N_c`` contacts):
@@ -32,6 +32,7 @@ Definitions (``N`` rods, ``N_c`` contacts):
 Sign conventions: ``p = -dE/dV`` under affine scaling of the centres (rods
 rigid); under the affine shear ``x += gamma y`` ``P_xy = -(1/V) dE/d gamma``,
 so the shear stress is ``sigma = -P_xy`` (see :mod:`openmm_sc.moduli`).
+The results are stored by :func:`openmm_sc.store.write_analysis`.
 """
 
 from dataclasses import dataclass
@@ -41,12 +42,11 @@ import openmm
 
 from openmm_sc.contacts import ContactTable, find_contacts, pressure_tensor
 from openmm_sc.rods import add_rods, spherocylinder_volume
-from openmm_sc.store import atomic_update, software_version
 from openmm_sc.swig_plugin import SpherocylinderForce
 
-ANALYSIS_ATTRIBUTES = ("n", "n_contacts", "n_side_contacts", "n_end_contacts", "z", "z_side", "z_end_fraction",
-                       "n_rattlers", "n_ec", "f", "z_c", "dz", "p", "p_side", "reduced_side_pressure",
-                       "mean_square_overlap", "nematic_order", "energy", "phi", "volume", "alpha")
+SCALAR_OBSERVABLES = ("n", "n_contacts", "n_side_contacts", "n_end_contacts", "z", "z_side", "z_end_fraction",
+                      "n_rattlers", "n_ec", "f", "z_c", "dz", "p", "p_side", "reduced_side_pressure",
+                      "mean_square_overlap", "nematic_order", "energy", "phi", "volume", "alpha")
 
 
 def excluded_volume(length, diameter):
@@ -215,12 +215,8 @@ class PackingAnalysis:
     end_plus: np.ndarray
 
     def attributes(self):
-        """The scalar observables as a dict of plain Python numbers (the HDF5 attributes)."""
-        values = {}
-        for name in ANALYSIS_ATTRIBUTES:
-            value = getattr(self, name)
-            values[name] = int(value) if isinstance(value, int | np.integer) else float(value)
-        return values
+        """The scalar observables, ``{name: value}`` for every name of ``SCALAR_OBSERVABLES``."""
+        return {name: getattr(self, name) for name in SCALAR_OBSERVABLES}
 
     def per_rod(self):
         """The per-rod arrays (``contacts_per_rod``, ``end_minus``, ``end_plus``)."""
@@ -360,76 +356,3 @@ def analyze_simulation(simulation, spring_constant=None):
     contacts = simulation.contacts()
     return analyze_contacts(contacts, packing.n, packing.volume, packing.axes, packing.lengths, packing.diameters,
                             packing.alpha, spring_constant)
-
-
-def write_analysis(path, name, analysis):
-    """Write an analysis to ``/packings/<name>/analysis``, replacing an earlier one (crash-safe).
-
-    Layout: attributes (``analysis.attributes()`` plus ``version``);
-    datasets ``pressure_tensor`` (3, 3), ``pressure_tensor_side`` (3, 3),
-    ``contacts_per_rod``, ``end_minus``, ``end_plus`` (N,); and the contact
-    table as datasets under ``analysis/contacts`` (one per column of
-    :class:`~openmm_sc.contacts.ContactTable`; ``force`` and ``separation``
-    of shape (M, 3)).
-
-    Parameters
-    ----------
-    path : str or Path
-        The HDF5 file.
-    name : str
-        The packing (``/packings/<name>`` should exist; it is created otherwise).
-    analysis : PackingAnalysis
-        What to write.
-    """
-    group_path = f"packings/{name}/analysis"
-    with atomic_update(path) as h5:
-        if group_path in h5:
-            del h5[group_path]
-        group = h5.create_group(group_path)
-        arrays = {"pressure_tensor": analysis.pressure_tensor, "pressure_tensor_side": analysis.pressure_tensor_side,
-                  **analysis.per_rod()}
-        for key, value in arrays.items():
-            group.create_dataset(key, data=_stored(value))
-        for key, value in analysis.attributes().items():
-            group.attrs[key] = value
-        group.attrs["version"] = software_version()
-        table = group.create_group("contacts")
-        for key, value in analysis.contacts.as_arrays().items():
-            table.create_dataset(key, data=_stored(value))
-
-
-def _stored(value):
-    value = np.asarray(value)
-    if value.dtype.kind == "b":
-        return value
-    return value.astype(np.int64) if value.dtype.kind in "iu" else value.astype(np.float64)
-
-
-def read_analysis(path, name):
-    """Read ``/packings/<name>/analysis`` back.
-
-    Parameters
-    ----------
-    path : str or Path
-        The HDF5 file.
-    name : str
-        The packing.
-
-    Returns
-    -------
-    dict
-        The attributes, plus the datasets as numpy arrays and ``"contacts"``, a
-        :class:`~openmm_sc.contacts.ContactTable`.
-    """
-    import h5py
-
-    with h5py.File(path, "r") as h5:
-        group = h5[f"packings/{name}/analysis"]
-        result = {key: (value.decode() if isinstance(value, bytes) else
-                        value.item() if isinstance(value, np.generic) else value) for key, value in group.attrs.items()}
-        for key, value in group.items():
-            if key != "contacts":
-                result[key] = value[()]
-        table = group["contacts"]
-        result["contacts"] = ContactTable(**{key: table[key][()] for key in ContactTable.__dataclass_fields__})
-    return result

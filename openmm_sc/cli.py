@@ -8,7 +8,7 @@ import argparse
 import importlib
 import sys
 
-COMMAND_MODULES = ["pack", "analyze", "moduli", "sweep", "plot"]
+COMMAND_MODULES = ["pack", "analyze", "moduli", "sweep", "plot", "export"]
 
 
 def build_parser():

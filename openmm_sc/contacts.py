@@ -9,6 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 import openmm
 
+from openmm_sc.swig_plugin import SpherocylinderForce
+
 
 @dataclass(frozen=True)
 class ContactTable:
@@ -90,11 +92,33 @@ def find_contacts(force, positions, box_vectors):
     positions = np.ascontiguousarray(positions, dtype=float)
     box = [openmm.Vec3(*map(float, row)) for row in np.asarray(box_vectors, dtype=float)]
     flat = np.asarray(force.findContacts(positions, box), dtype=float)
-    rows = flat.reshape(-1, force.getContactColumns())
-    integer = lambda k: rows[:, k].astype(int)  # noqa: E731
-    return ContactTable(integer(0), integer(1), rows[:, 2], rows[:, 3], rows[:, 4], rows[:, 5], rows[:, 6],
-                        rows[:, 7], rows[:, 8:11].copy(), rows[:, 11:14].copy(), integer(14), integer(15))
+    return contact_table(flat.reshape(-1, SpherocylinderForce.ContactColumns))
 
+
+def contact_table(rows):
+    """A :class:`ContactTable` from ``findContacts`` rows, by the column constants of ``SpherocylinderForce``.
+
+    Parameters
+    ----------
+    rows : numpy.ndarray, shape (M, SpherocylinderForce.ContactColumns)
+        One row per contact, laid out as ``SpherocylinderForce::ContactColumn`` says.
+
+    Returns
+    -------
+    ContactTable
+    """
+    c = SpherocylinderForce
+
+    def vector(first):
+        return rows[:, first:first + 3].copy()
+
+    def integer(column):
+        return rows[:, column].astype(int)
+
+    return ContactTable(integer(c.ContactRodI), integer(c.ContactRodJ), rows[:, c.ContactS], rows[:, c.ContactT],
+                        rows[:, c.ContactClosestS], rows[:, c.ContactClosestT], rows[:, c.ContactOverlap],
+                        rows[:, c.ContactEnergy], vector(c.ContactForce), vector(c.ContactSeparation),
+                        integer(c.ContactEndI), integer(c.ContactEndJ))
 
 def pressure_tensor(contacts, volume, mask=None):
     """The pressure tensor of Eq. (6).

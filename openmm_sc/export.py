@@ -22,6 +22,12 @@
   ``L_x = a_x``, ``L_y = b_y``, ``L_z = c_z``, ``xy = b_x/b_y``,
   ``xz = c_x/c_z``, ``yz = c_y/c_z`` (OpenMM's reduced box vectors are
   HOOMD's triclinic box).
+- :func:`export_packing`: one stored packing to one file, ``gsd`` (above),
+  or ``pdb``, ``dcd``, ``h5`` (mdtraj HDF5) through an ``mdtraj.Trajectory``
+  of one frame: every particle of the rod System (``A``, ``B``, ``C1``,
+  ``C2`` per rod, rods whole, not wrapped), the box as its unit cell, the
+  topology above (a DCD file holds no topology: load it with
+  :func:`packing_topology` or with the PDB export). ``openmm-sc export`` runs it.
 """
 
 import warnings
@@ -303,3 +309,64 @@ def write_gsd(path, packings, mode="w"):
         for step, packing in enumerate(packings):
             trajectory.append(gsd_frame(packing, step))
     return len(packings)
+
+
+EXPORT_FORMATS = ("gsd", "pdb", "dcd", "h5")
+
+
+def _rod_system(packing):
+    """A System holding the packing's rods (``add_rods``; masses 1) and the positions of all its particles."""
+    from openmm_sc.rods import add_rods
+
+    system = openmm.System()
+    system.setDefaultPeriodicBoxVectors(*[openmm.Vec3(*map(float, row)) for row in packing.box])
+    force, positions = add_rods(system, packing.centers, packing.axes, packing.lengths, packing.diameters, 1.0)
+    return system, force, positions
+
+
+def packing_topology(packing):
+    """The ``mdtraj.Topology`` of a packing's rod System (see :func:`openmm_topology`)."""
+    system, force, _ = _rod_system(packing)
+    return mdtraj_topology(system, force, packing.box)
+
+
+def packing_trajectory(packing):
+    """A one-frame ``mdtraj.Trajectory`` of a packing: all particles (nm), its box as the unit cell."""
+    import mdtraj
+
+    system, force, positions = _rod_system(packing)
+    topology = mdtraj_topology(system, force, packing.box)
+    box = np.asarray(packing.box, dtype=float)
+    return mdtraj.Trajectory(np.asarray(positions, dtype=float)[None], topology, unitcell_vectors=box[None])
+
+
+def export_packing(packing, path, file_format):
+    """Write one packing to a file for a viewer or for mdtraj.
+
+    Parameters
+    ----------
+    packing : Packing
+        The packing.
+    path : str or Path
+        The file to write (replaced if it exists).
+    file_format : {"gsd", "pdb", "dcd", "h5"}
+        GSD frame with spherocylinder shapes (OVITO), PDB, DCD or mdtraj HDF5
+        (the last three: every particle of the rod System, see the module docstring).
+
+    Returns
+    -------
+    str
+        The path written.
+    """
+    if file_format not in EXPORT_FORMATS:
+        raise ValueError(f"export_packing: file_format = {file_format!r} is not one of {EXPORT_FORMATS}")
+    path = str(path)
+    if file_format == "gsd":
+        write_gsd(path, packing)
+        return path
+    trajectory = packing_trajectory(packing)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Casting xyz", module="mdtraj")
+        {"pdb": trajectory.save_pdb, "dcd": trajectory.save_dcd, "h5": trajectory.save_hdf5}[file_format](
+            path, force_overwrite=True)
+    return path

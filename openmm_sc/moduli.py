@@ -1,4 +1,4 @@
-"""Elastic moduli of a force-balanced packing by quasi-static strain steps (science.md, Observables).
+"""Elastic moduli of a force-balanced packing by quasi-static strain steps (docs/model.md, "Strain protocols").
 
 Protocol (the same for both moduli): build a
 :class:`~openmm_sc.packing.RodSimulation` of the packing, minimise it (a
@@ -19,7 +19,7 @@ line ``stress = stress_0 + M gamma`` through them gives the modulus ``M``.
   :meth:`~openmm_sc.packing.RodSimulation.shear`). With ``P_ab = (1/V) sum
   f^a R^b`` one has ``P_xy = -(1/V) dE/d gamma``, so the shear *stress* is
   ``sigma = -P_xy = (1/V) dE/d gamma`` and ``mu = d sigma / d gamma >= 0``
-  for a stable packing. (science.md writes ``sigma = P_xy``; with this
+  for a stable packing. (The paper writes ``sigma = P_xy``; with this
   sign convention for ``P`` that would give ``mu <= 0``.)
 
 The side-contact parts (``K_s``, ``mu_s``) are the slopes of the same sums
@@ -32,7 +32,8 @@ Honest reporting: ``converged`` is False if any minimisation failed (each
 ``contacts_changed`` is True if the set of contacting pairs at any step
 differs from the start's; ``linear`` is False if either holds or the fit's
 relative residual exceeds ``linearity_tolerance``. Units: stresses and moduli
-in ``k_n / d`` (``k_n = 1``, ``d_small = 1``).
+in ``k_n / d`` (``k_n = 1``, ``d_small = 1``). The results are stored by
+:func:`openmm_sc.store.write_moduli`.
 """
 
 from dataclasses import dataclass, field
@@ -42,7 +43,6 @@ import numpy as np
 from openmm_sc.analysis import analyze_simulation
 from openmm_sc.minimize import minimize
 from openmm_sc.packing import RodSimulation
-from openmm_sc.store import atomic_update, software_version
 
 LINEARITY_TOLERANCE = 1e-2
 
@@ -187,14 +187,16 @@ def _check_protocol(strain_step, steps):
         raise ValueError(f"moduli: steps = {steps!r} must be a positive integer")
 
 
-def _protocol(kind, packing, strain_step, steps, platform, precision, criteria, method, max_steps, max_time,
-              spring_constant, parallel_threshold, fire_parameters, linearity_tolerance):
-    _check_protocol(strain_step, steps)
-    sim = RodSimulation(packing, platform=platform, precision=precision, spring_constant=spring_constant,
-                        parallel_threshold=parallel_threshold, fire_parameters=fire_parameters)
-    options = dict(method=method, criteria=criteria, max_steps=max_steps, max_time=max_time)
+def _stress(kind, analysis):
+    """``(p, p_s)`` (bulk) or ``(sigma, sigma_s) = (-P_xy, -P_s,xy)`` (shear) of one configuration."""
+    if kind == "bulk":
+        return analysis.p, analysis.p_side
+    return -analysis.pressure_tensor[0, 1], -analysis.pressure_tensor_side[0, 1]
+
+
+def _strain_steps(kind, sim, strain_step, steps, options, spring_constant, on_step):
+    """Relax, record, strain, ``steps`` times: the records, the minimisations and the contacting pairs."""
     box0 = sim.box
-    volume0 = float(np.prod(np.diag(box0)))
     records, minimizations, pairs = [], [], []
     for k in range(steps + 1):
         if k > 0:
@@ -204,16 +206,24 @@ def _protocol(kind, packing, strain_step, steps, platform, precision, criteria, 
                 sim.shear(strain_step)
         minimizations.append(minimize(sim.context, **options))
         analysis = analyze_simulation(sim, spring_constant)
+        if k == 0:
+            volume0 = analysis.volume
         box = sim.box
-        volume = float(np.prod(np.diag(box)))
-        if kind == "bulk":
-            strain = -np.log(volume / volume0)
-            stress, side = analysis.p, analysis.p_side
-        else:
-            strain = (box[1, 0] - box0[1, 0]) / box[1, 1]
-            stress, side = -analysis.pressure_tensor[0, 1], -analysis.pressure_tensor_side[0, 1]
-        records.append((strain, stress, side, analysis.energy, volume, analysis.n_contacts))
+        strain = -np.log(analysis.volume / volume0) if kind == "bulk" else (box[1, 0] - box0[1, 0]) / box[1, 1]
+        records.append((strain, *_stress(kind, analysis), analysis.energy, analysis.volume, analysis.n_contacts))
         pairs.append(set(zip(analysis.contacts.rod_i.tolist(), analysis.contacts.rod_j.tolist(), strict=True)))
+        if on_step is not None:
+            on_step(k)
+    return records, minimizations, pairs
+
+
+def _protocol(kind, packing, strain_step, steps, platform, precision, criteria, method, max_steps, max_time,
+              spring_constant, parallel_threshold, fire_parameters, linearity_tolerance, on_step):
+    _check_protocol(strain_step, steps)
+    sim = RodSimulation(packing, platform=platform, precision=precision, spring_constant=spring_constant,
+                        parallel_threshold=parallel_threshold, fire_parameters=fire_parameters)
+    options = dict(method=method, criteria=criteria, max_steps=max_steps, max_time=max_time)
+    records, minimizations, pairs = _strain_steps(kind, sim, strain_step, steps, options, spring_constant, on_step)
     strain, stress, side, energy, volume, n_contacts = (np.array(column) for column in zip(*records, strict=True))
     total = linear_fit(strain, stress)
     side_fit = linear_fit(strain, side)
@@ -263,6 +273,9 @@ _PROTOCOL_PARAMETERS = """
         Passed to the FIRE integrator.
     linearity_tolerance : float
         Largest ``relative_residual`` still called linear.
+    on_step : callable, optional
+        Called with ``k`` after the minimisation of each point ``k = 0 .. steps``
+        (e.g. to advance a progress bar).
 
     Returns
     -------
@@ -272,7 +285,7 @@ _PROTOCOL_PARAMETERS = """
 
 def bulk_modulus(packing, strain_step=1e-5, steps=8, platform="Reference", criteria=None, max_steps=500_000,
                  method="fire", precision=None, max_time=None, spring_constant=1.0, parallel_threshold=0.01,
-                 fire_parameters=None, linearity_tolerance=LINEARITY_TOLERANCE):
+                 fire_parameters=None, linearity_tolerance=LINEARITY_TOLERANCE, on_step=None):
     """Bulk modulus ``K`` from compression steps ``d gamma = -dV/V``: fit ``p = p_0 + K gamma``.
 
     ``V_k = V_0 exp(-k strain_step)``, centres scaled affinely, rods rigid;
@@ -280,12 +293,12 @@ def bulk_modulus(packing, strain_step=1e-5, steps=8, platform="Reference", crite
     side contacts, ``K_end = K - K_s``. Units ``k_n / d``.
     """
     return _protocol("bulk", packing, strain_step, steps, platform, precision, criteria, method, max_steps, max_time,
-                     spring_constant, parallel_threshold, fire_parameters, linearity_tolerance)
+                     spring_constant, parallel_threshold, fire_parameters, linearity_tolerance, on_step)
 
 
 def shear_modulus(packing, strain_step=1e-5, steps=8, platform="Reference", criteria=None, max_steps=500_000,
                   method="fire", precision=None, max_time=None, spring_constant=1.0, parallel_threshold=0.01,
-                  fire_parameters=None, linearity_tolerance=LINEARITY_TOLERANCE):
+                  fire_parameters=None, linearity_tolerance=LINEARITY_TOLERANCE, on_step=None):
     """Shear modulus ``mu`` from steps of the affine shear ``x += gamma y``: fit ``sigma = sigma_0 + mu gamma``.
 
     The stress is ``sigma = -P_xy = (1/V) dE/d gamma`` (note the sign: ``P``
@@ -294,60 +307,8 @@ def shear_modulus(packing, strain_step=1e-5, steps=8, platform="Reference", crit
     ``k_n / d``.
     """
     return _protocol("shear", packing, strain_step, steps, platform, precision, criteria, method, max_steps,
-                     max_time, spring_constant, parallel_threshold, fire_parameters, linearity_tolerance)
+                     max_time, spring_constant, parallel_threshold, fire_parameters, linearity_tolerance, on_step)
 
 
 bulk_modulus.__doc__ += _PROTOCOL_PARAMETERS.format(negative="expand")
 shear_modulus.__doc__ += _PROTOCOL_PARAMETERS.format(negative="shear the other way")
-
-
-def _write_modulus(h5, group_path, result, stress_name, modulus_name):
-    if group_path in h5:
-        del h5[group_path]
-    group = h5.create_group(group_path)
-    datasets = {"strain": result.strain, stress_name: result.stress, f"{stress_name}_side": result.stress_side,
-                "energy": result.energy, "volume": result.volume, "n_contacts": result.n_contacts,
-                "minimization_converged": np.array([m.converged for m in result.minimizations], dtype=bool),
-                "minimization_steps": np.array([m.steps for m in result.minimizations], dtype=np.int64),
-                "max_force": np.array([m.max_force for m in result.minimizations], dtype=float),
-                "max_torque": np.array([m.max_torque for m in result.minimizations], dtype=float)}
-    for key, value in datasets.items():
-        group.create_dataset(key, data=value)
-    attributes = {modulus_name: result.modulus, f"{modulus_name}_side": result.modulus_side,
-                  f"{modulus_name}_end": result.modulus_end, f"{modulus_name}_error": result.modulus_error,
-                  "intercept": result.intercept, "fit_residual": result.fit_residual,
-                  "relative_residual": result.relative_residual, "n_points": result.n_points,
-                  "strain_step": result.strain_step, "contacts_changed": bool(result.contacts_changed),
-                  "contacts_gained": result.contacts_gained, "contacts_lost": result.contacts_lost,
-                  "converged": bool(result.converged), "linear": bool(result.linear), "version": software_version()}
-    for key, value in attributes.items():
-        group.attrs[key] = value
-
-
-def write_moduli(path, name, bulk=None, shear=None):
-    """Write modulus results under ``/packings/<name>/moduli`` (crash-safe, one atomic update).
-
-    ``moduli/bulk``: datasets ``strain``, ``pressure``, ``pressure_side``,
-    ``energy``, ``volume``, ``n_contacts`` and per-minimisation
-    ``minimization_converged``, ``minimization_steps``, ``max_force``,
-    ``max_torque``; attributes ``K``, ``K_side``, ``K_end``, ``K_error``,
-    ``intercept``, ``fit_residual``, ``relative_residual``, ``n_points``,
-    ``strain_step``, ``contacts_changed``, ``contacts_gained``,
-    ``contacts_lost``, ``converged``, ``linear``. ``moduli/shear``: the same
-    with ``stress``, ``stress_side`` and ``mu``, ``mu_side`` ... A group that
-    is not given is left as it is.
-
-    Parameters
-    ----------
-    path : str or Path
-        The HDF5 file.
-    name : str
-        The packing.
-    bulk, shear : ModulusResult, optional
-        The results to write.
-    """
-    with atomic_update(path) as h5:
-        if bulk is not None:
-            _write_modulus(h5, f"packings/{name}/moduli/bulk", bulk, "pressure", "K")
-        if shear is not None:
-            _write_modulus(h5, f"packings/{name}/moduli/shear", shear, "stress", "mu")

@@ -34,7 +34,6 @@ import numpy as np
 
 from openmm_sc.minimize import rod_residuals
 from openmm_sc.packing import RodSimulation
-from openmm_sc.store import write_results
 
 
 @dataclass(frozen=True)
@@ -220,21 +219,3 @@ def stability_analysis(packing, zero_tolerance=1e-7, step=None):
         n_zero_modes=n_zero, n_negative_modes=int(np.count_nonzero(eigenvalues < -zero_tolerance)),
         n_expected_zero_modes=expected, n_prestress_modes=max(0, n_dof - n_zero - observables.n_contacts),
         zero_tolerance=float(zero_tolerance), step=step, asymmetry=asymmetry)
-
-
-def write_stability(path, name, result):
-    """Write a :class:`StabilityAnalysis` to ``/packings/<name>/analysis/stability`` (crash-safe).
-
-    Dataset ``eigenvalues``; attributes from :meth:`StabilityAnalysis.attributes`.
-
-    Parameters
-    ----------
-    path : str or Path
-        The HDF5 file.
-    name : str
-        The packing.
-    result : StabilityAnalysis
-        What to write.
-    """
-    write_results(path, f"packings/{name}/analysis/stability", {"eigenvalues": result.eigenvalues},
-                  result.attributes())

@@ -1,26 +1,38 @@
-"""The HDF5 store of packings and their analyses.
+"""The HDF5 store: the one home of the file layout, every reader and writer of every group.
 
 Layout of one file (all floating-point data float64)::
 
+    /                                root attributes: the sweep task's record (see below)
     /packings/<name>                 group, one per packing
-        centers      (N, 3)  rod centres (nm)
+        centers      (N, 3)  rod centres (d)
         axes         (N, 3)  unit axes
         quaternions  (N, 4)  (w, x, y, z), rotating +z onto the axis
-        lengths      (N,)    backbone lengths l (nm)
-        diameters    (N,)    diameters d (nm)
-        box          (3, 3)  rows are OpenMM's box vectors a, b, c (nm)
+        lengths      (N,)    backbone lengths l (d)
+        diameters    (N,)    diameters d (d)
+        box          (3, 3)  rows are OpenMM's box vectors a, b, c (d)
         attributes: n, alpha, phi, seed, converged, stop_reason, steps, energy,
                     max_force, max_torque, wall_time, platform, precision,
                     method, version, and whatever else the producer recorded
                     (pressure, target_pressure, phi_start, pressure_rounds ...)
-        analysis/ , moduli/bulk , moduli/shear   written by the analysis commands
+    /packings/<name>/analysis        :func:`write_analysis`
+    /packings/<name>/analysis/stability   :func:`write_stability`
+    /packings/<name>/moduli/bulk, /packings/<name>/moduli/shear   :func:`write_moduli`
+
+Every group is written by :func:`write_group` (replace the group; datasets as
+float64, int64 or bool; attributes through :func:`attribute_value`; a
+``version`` attribute) and every attribute is read back through
+:func:`plain_value`. The root attributes of a sweep's task file are written by
+:func:`write_task_record` and read by :func:`read_task_record`.
 
 Writing is crash-safe: every write goes to a temporary copy of the file in
 the same directory, which then atomically replaces the original
 (``os.replace``). A run killed mid-write leaves the old file untouched and,
-at worst, a stray ``*.partial`` file.
+at worst, a stray ``*.partial`` file. The replacement keeps the permissions a
+plain ``open()`` would give: those of the file it replaces, or
+``0o666 & ~umask`` for a new file (:func:`file_mode`).
 """
 
+import json
 import os
 import shutil
 import tempfile
@@ -30,16 +42,97 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from openmm_sc.contacts import ContactTable
 from openmm_sc.packing import Packing
 
 PACKING_DATASETS = ("centers", "axes", "quaternions", "lengths", "diameters", "box")
+MODULUS_NAMES = {"bulk": ("pressure", "K"), "shear": ("stress", "mu")}
 
 
 def software_version():
     """The openmm-sc version string stored in every file."""
-    from openmm_sc import __version__
+    from openmm_sc._version import __version__
 
     return __version__
+
+
+def packing_name(alpha, n, seed, phi=None, pressure=None):
+    """The name of a packing made at a state point, shared by ``openmm-sc pack`` and the sweep.
+
+    Parameters
+    ----------
+    alpha : float
+        Aspect ratio.
+    n : int
+        Number of rods.
+    seed : int
+        Seed of the random start.
+    phi : float, optional
+        Volume fraction (fixed-phi protocol).
+    pressure : float, optional
+        Target pressure (pressure protocol); it names the packing when given.
+
+    Returns
+    -------
+    str
+        ``alpha<alpha>_phi<phi>_n<n>_seed<seed>`` or ``alpha<alpha>_p<pressure>_n<n>_seed<seed>`` (``%g``).
+    """
+    if pressure is None and phi is None:
+        raise ValueError("packing_name: give phi or pressure")
+    point = f"p{pressure:g}" if pressure is not None else f"phi{phi:g}"
+    return f"alpha{alpha:g}_{point}_n{int(n)}_seed{int(seed)}"
+
+
+# --- Files: permissions and atomic replacement -----------------------------------------------------------------
+
+
+def _umask():
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except OSError:
+        pass
+    mask = os.umask(0o022)  # no /proc: read it by setting it (briefly process-wide)
+    os.umask(mask)
+    return mask
+
+
+def file_mode(path):
+    """The permission bits a plain ``open(path, "w")`` would leave.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+
+    Returns
+    -------
+    int
+        The mode of the existing file, or ``0o666 & ~umask`` for a new one.
+    """
+    try:
+        return os.stat(path).st_mode & 0o7777
+    except FileNotFoundError:
+        return 0o666 & ~_umask()
+
+
+@contextmanager
+def _replacing(path):
+    """A temporary path next to ``path`` that replaces it atomically, with :func:`file_mode`, on success."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    mode = file_mode(path)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".partial")
+    os.close(handle)
+    try:
+        yield temporary
+        os.chmod(temporary, mode)
+        os.replace(temporary, path)
+    finally:
+        if os.path.exists(temporary):
+            os.remove(temporary)
 
 
 @contextmanager
@@ -57,28 +150,133 @@ def atomic_update(path):
         The temporary copy, open for writing.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".partial")
-    os.close(handle)
-    try:
+    with _replacing(path) as temporary:
         if path.exists():
             shutil.copyfile(path, temporary)
         else:
             os.remove(temporary)
         with h5py.File(temporary, "a") as h5:
             yield h5
-        os.replace(temporary, path)
-    finally:
-        if os.path.exists(temporary):
-            os.remove(temporary)
 
 
-def _attribute(value):
+def write_json(path, data):
+    """Write ``data`` as JSON to ``path`` atomically (same permissions rule as the HDF5 files)."""
+    with _replacing(path) as temporary, open(temporary, "w") as stream:
+        json.dump(data, stream, indent=1, sort_keys=True, default=str)
+
+
+# --- The one attribute converter and the one group writer ------------------------------------------------------
+
+
+def attribute_value(value):
+    """A value as HDF5 stores it: ``None`` as ``"none"``, booleans as bool, numpy scalars as Python numbers."""
     if value is None:
         return "none"
     if isinstance(value, bool | np.bool_):
         return bool(value)
+    if isinstance(value, np.generic):
+        return value.item()
     return value
+
+
+def plain_value(value):
+    """An HDF5 attribute as a plain Python value (bytes decoded, numpy scalars unwrapped)."""
+    if isinstance(value, bytes):
+        return value.decode()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _dataset_value(value):
+    value = np.asarray(value)
+    if value.dtype.kind == "b":
+        return value
+    return value.astype(np.int64) if value.dtype.kind in "iu" else value.astype(np.float64)
+
+
+def write_group(h5, group_path, datasets=None, attributes=None):
+    """Write one group into an open file, replacing it: the one writer of every group of the layout.
+
+    Parameters
+    ----------
+    h5 : h5py.File
+        The open file (from :func:`atomic_update`).
+    group_path : str
+        e.g. ``"packings/<name>/analysis"``.
+    datasets : dict, optional
+        Arrays, written as bool, int64 or float64; a dict value becomes a
+        subgroup written the same way (without its own ``version``).
+    attributes : dict, optional
+        Scalars and strings, through :func:`attribute_value`.
+
+    Returns
+    -------
+    h5py.Group
+    """
+    if group_path in h5:
+        del h5[group_path]
+    group = h5.create_group(group_path)
+    _fill(group, datasets, attributes)
+    group.attrs["version"] = software_version()
+    return group
+
+
+def _fill(group, datasets, attributes):
+    for key, value in (datasets or {}).items():
+        if isinstance(value, dict):
+            _fill(group.create_group(key), value, None)
+        else:
+            group.create_dataset(key, data=_dataset_value(value))
+    for key, value in (attributes or {}).items():
+        group.attrs[key] = attribute_value(value)
+
+
+def write_results(path, group_path, datasets=None, attributes=None):
+    """Write one group to a file (crash-safe), replacing it; see :func:`write_group`.
+
+    Parameters
+    ----------
+    path : str or Path
+        The HDF5 file.
+    group_path : str
+        e.g. ``"packings/<name>/analysis"``.
+    datasets : dict of array_like, optional
+        The group's datasets.
+    attributes : dict, optional
+        The group's attributes.
+    """
+    with atomic_update(path) as h5:
+        write_group(h5, group_path, datasets, attributes)
+
+
+def read_group(path, group_path):
+    """Attributes and datasets of one group (subgroups as nested dicts).
+
+    Parameters
+    ----------
+    path : str or Path
+        The HDF5 file.
+    group_path : str
+        The group.
+
+    Returns
+    -------
+    dict
+        Attributes as plain values and datasets as numpy arrays.
+    """
+    with h5py.File(path, "r") as h5:
+        return _group_dict(h5[group_path])
+
+
+def _group_dict(group):
+    result = {key: plain_value(value) for key, value in group.attrs.items()}
+    for key, value in group.items():
+        result[key] = _group_dict(value) if isinstance(value, h5py.Group) else value[()]
+    return result
+
+
+# --- Packings ---------------------------------------------------------------------------------------------------
 
 
 def write_packing(path, name, packing):
@@ -93,45 +291,10 @@ def write_packing(path, name, packing):
     packing : Packing
         Its rods, box and metadata (written as attributes).
     """
-    arrays = {"centers": packing.centers, "axes": packing.axes, "quaternions": packing.quaternions,
-              "lengths": packing.lengths, "diameters": packing.diameters, "box": packing.box}
+    arrays = {key: getattr(packing, key) for key in PACKING_DATASETS}
     attributes = {**packing.metadata, "n": packing.n, "alpha": packing.alpha, "phi": packing.phi,
-                  "seed": -1 if packing.seed is None else int(packing.seed), "version": software_version()}
-    with atomic_update(path) as h5:
-        group_path = f"packings/{name}"
-        if group_path in h5:
-            del h5[group_path]
-        group = h5.create_group(group_path)
-        for key, value in arrays.items():
-            group.create_dataset(key, data=np.asarray(value, dtype=np.float64))
-        for key, value in attributes.items():
-            group.attrs[key] = _attribute(value)
-
-
-def write_results(path, group_path, datasets=None, attributes=None):
-    """Write datasets and attributes to a group, replacing the group if it exists.
-
-    Parameters
-    ----------
-    path : str or Path
-        The HDF5 file.
-    group_path : str
-        e.g. ``"packings/<name>/analysis"``.
-    datasets : dict of array_like, optional
-        Written as float64 unless integer or boolean.
-    attributes : dict, optional
-        Scalars and strings.
-    """
-    with atomic_update(path) as h5:
-        if group_path in h5:
-            del h5[group_path]
-        group = h5.create_group(group_path)
-        for key, value in (datasets or {}).items():
-            value = np.asarray(value)
-            group.create_dataset(key, data=value if value.dtype.kind in "iub" else value.astype(np.float64))
-        for key, value in (attributes or {}).items():
-            group.attrs[key] = _attribute(value)
-        group.attrs["version"] = software_version()
+                  "seed": -1 if packing.seed is None else int(packing.seed)}
+    write_results(path, f"packings/{name}", arrays, attributes)
 
 
 def packing_names(path):
@@ -140,13 +303,10 @@ def packing_names(path):
         return sorted(h5["packings"].keys()) if "packings" in h5 else []
 
 
-def plain_value(value):
-    """An HDF5 attribute as a plain Python value (bytes decoded, numpy scalars unwrapped)."""
-    if isinstance(value, bytes):
-        return value.decode()
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
+def packing_attributes(path, name):
+    """The attributes of ``/packings/<name>`` as plain values (without reading its arrays)."""
+    with h5py.File(path, "r") as h5:
+        return {key: plain_value(value) for key, value in h5[f"packings/{name}"].attrs.items()}
 
 
 def read_packing(path, name=None):
@@ -183,3 +343,171 @@ def read_packing(path, name=None):
     alpha = float(metadata.pop("alpha"))
     return Packing(data["centers"], data["axes"], data["lengths"], data["diameters"], data["box"], alpha,
                    None if seed == -1 else int(seed), metadata)
+
+
+# --- Analysis, stability, moduli --------------------------------------------------------------------------------
+
+
+def write_analysis(path, name, analysis):
+    """Write a :class:`~openmm_sc.analysis.PackingAnalysis` to ``/packings/<name>/analysis`` (crash-safe).
+
+    Layout: attributes ``analysis.attributes()`` (the names of
+    :data:`openmm_sc.analysis.SCALAR_OBSERVABLES`, plus ``version``); datasets
+    ``pressure_tensor`` (3, 3), ``pressure_tensor_side`` (3, 3),
+    ``contacts_per_rod``, ``end_minus``, ``end_plus`` (N,); and the contact
+    table under ``analysis/contacts``, one dataset per column of
+    :class:`~openmm_sc.contacts.ContactTable` (``force`` and ``separation``
+    of shape (M, 3)). A stability group already there is dropped with the
+    analysis it belonged to.
+
+    Parameters
+    ----------
+    path : str or Path
+        The HDF5 file.
+    name : str
+        The packing (``/packings/<name>`` should exist; it is created otherwise).
+    analysis : PackingAnalysis
+        What to write.
+    """
+    datasets = {"pressure_tensor": analysis.pressure_tensor, "pressure_tensor_side": analysis.pressure_tensor_side,
+                "contacts_per_rod": analysis.contacts_per_rod, "end_minus": analysis.end_minus,
+                "end_plus": analysis.end_plus, "contacts": analysis.contacts.as_arrays()}
+    write_results(path, f"packings/{name}/analysis", datasets, analysis.attributes())
+
+
+def read_analysis(path, name):
+    """Read ``/packings/<name>/analysis`` back.
+
+    Parameters
+    ----------
+    path : str or Path
+        The HDF5 file.
+    name : str
+        The packing.
+
+    Returns
+    -------
+    dict
+        The attributes, the datasets as numpy arrays, and ``"contacts"``, a
+        :class:`~openmm_sc.contacts.ContactTable`.
+    """
+    result = read_group(path, f"packings/{name}/analysis")
+    result.pop("stability", None)
+    table = result.pop("contacts")
+    result["contacts"] = ContactTable(**{key: table[key] for key in ContactTable.__dataclass_fields__})
+    return result
+
+
+def write_stability(path, name, result):
+    """Write a :class:`~openmm_sc.stability.StabilityAnalysis` to ``/packings/<name>/analysis/stability``.
+
+    Dataset ``eigenvalues``; attributes from
+    :meth:`~openmm_sc.stability.StabilityAnalysis.attributes` (crash-safe).
+
+    Parameters
+    ----------
+    path : str or Path
+        The HDF5 file.
+    name : str
+        The packing.
+    result : StabilityAnalysis
+        What to write.
+    """
+    write_results(path, f"packings/{name}/analysis/stability", {"eigenvalues": result.eigenvalues},
+                  result.attributes())
+
+
+def _modulus_group(result):
+    stress_name, symbol = MODULUS_NAMES[result.kind]
+    steps = result.minimizations
+    datasets = {"strain": result.strain, stress_name: result.stress, f"{stress_name}_side": result.stress_side,
+                "energy": result.energy, "volume": result.volume, "n_contacts": result.n_contacts,
+                "minimization_converged": np.array([m.converged for m in steps], dtype=bool),
+                "minimization_steps": np.array([m.steps for m in steps], dtype=np.int64),
+                "max_force": np.array([m.max_force for m in steps], dtype=float),
+                "max_torque": np.array([m.max_torque for m in steps], dtype=float)}
+    attributes = {symbol: result.modulus, f"{symbol}_side": result.modulus_side, f"{symbol}_end": result.modulus_end,
+                  f"{symbol}_error": result.modulus_error, "intercept": result.intercept,
+                  "fit_residual": result.fit_residual, "relative_residual": result.relative_residual,
+                  "n_points": result.n_points, "strain_step": result.strain_step,
+                  "contacts_changed": result.contacts_changed, "contacts_gained": result.contacts_gained,
+                  "contacts_lost": result.contacts_lost, "converged": result.converged, "linear": result.linear}
+    return datasets, attributes
+
+
+def write_moduli(path, name, bulk=None, shear=None):
+    """Write :class:`~openmm_sc.moduli.ModulusResult` s under ``/packings/<name>/moduli`` (one atomic update).
+
+    ``moduli/bulk``: datasets ``strain``, ``pressure``, ``pressure_side``,
+    ``energy``, ``volume``, ``n_contacts`` and per-minimisation
+    ``minimization_converged``, ``minimization_steps``, ``max_force``,
+    ``max_torque``; attributes ``K``, ``K_side``, ``K_end``, ``K_error``,
+    ``intercept``, ``fit_residual``, ``relative_residual``, ``n_points``,
+    ``strain_step``, ``contacts_changed``, ``contacts_gained``,
+    ``contacts_lost``, ``converged``, ``linear``. ``moduli/shear``: the same
+    with ``stress``, ``stress_side`` and ``mu``, ``mu_side`` ... A group that
+    is not given is left as it is.
+
+    Parameters
+    ----------
+    path : str or Path
+        The HDF5 file.
+    name : str
+        The packing.
+    bulk, shear : ModulusResult, optional
+        The results to write.
+    """
+    with atomic_update(path) as h5:
+        for result in (bulk, shear):
+            if result is not None:
+                write_group(h5, f"packings/{name}/moduli/{result.kind}", *_modulus_group(result))
+
+
+# --- The task record of a sweep (root attributes) ---------------------------------------------------------------
+
+
+def write_task_record(path, delete=(), **attributes):
+    """Set (and delete) root attributes of a task file: the sweep's task record (crash-safe).
+
+    Parameters
+    ----------
+    path : str or Path
+        The task's HDF5 file (created if missing).
+    delete : iterable of str
+        Attributes to remove first.
+    **attributes
+        Attributes to set, through :func:`attribute_value`.
+    """
+    with atomic_update(path) as h5:
+        for key in delete:
+            if key in h5.attrs:
+                del h5.attrs[key]
+        for key, value in attributes.items():
+            h5.attrs[key] = attribute_value(value)
+
+
+def read_task_record(path, groups=()):
+    """The root attributes of a task file and which of the given groups it holds.
+
+    Parameters
+    ----------
+    path : str or Path
+        The task's HDF5 file.
+    groups : iterable of str
+        Group paths to look for.
+
+    Returns
+    -------
+    attributes : dict
+        Root attributes as plain values.
+    present : set of str
+        Those of ``groups`` that exist.
+
+    Raises
+    ------
+    OSError, KeyError, RuntimeError
+        Whatever h5py raises for a damaged file.
+    """
+    with h5py.File(path, "r") as h5:
+        attributes = {key: plain_value(value) for key, value in h5.attrs.items()}
+        return attributes, {group for group in groups if group in h5}

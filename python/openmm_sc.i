@@ -56,6 +56,11 @@ namespace OpenMMSC {
 
 class SpherocylinderForce : public OpenMM::Force {
 public:
+    /* The findContacts() row layout; the wrapper reads the values from SpherocylinderForce.h. */
+    enum ContactColumn {
+        ContactRodI, ContactRodJ, ContactS, ContactT, ContactClosestS, ContactClosestT, ContactOverlap,
+        ContactEnergy, ContactForce, ContactSeparation, ContactEndI, ContactEndJ, ContactColumns
+    };
     SpherocylinderForce();
     int getNumRods() const;
     int addRod(int end1, int end2, double diameter);

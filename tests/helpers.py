@@ -12,12 +12,14 @@ import openmm
 
 import openmm_sc
 
-COLUMNS = openmm_sc.SpherocylinderForce.getContactColumns()
-# Column indices of findContacts() rows.
-ROD_I, ROD_J, S, T, S_STAR, T_STAR, OVERLAP, ENERGY = range(8)
-FORCE = slice(8, 11)
-SEPARATION = slice(11, 14)
-END_I, END_J = 14, 15
+_C = openmm_sc.SpherocylinderForce
+COLUMNS = _C.ContactColumns
+# findContacts() columns, by the constants SpherocylinderForce.h exposes.
+ROD_I, ROD_J, S, T = _C.ContactRodI, _C.ContactRodJ, _C.ContactS, _C.ContactT
+S_STAR, T_STAR, OVERLAP, ENERGY = _C.ContactClosestS, _C.ContactClosestT, _C.ContactOverlap, _C.ContactEnergy
+FORCE = slice(_C.ContactForce, _C.ContactForce + 3)
+SEPARATION = slice(_C.ContactSeparation, _C.ContactSeparation + 3)
+END_I, END_J = _C.ContactEndI, _C.ContactEndJ
 
 
 def unit(v):

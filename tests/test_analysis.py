@@ -14,14 +14,12 @@ from openmm_sc.analysis import (
     nematic_order,
     random_contact_phi,
     random_contact_z,
-    read_analysis,
-    write_analysis,
 )
 from openmm_sc.cli import main
 from openmm_sc.minimize import rod_residuals
 from openmm_sc.packing import Packing, RodSimulation, random_rods
 from openmm_sc.rods import spherocylinder_volume
-from openmm_sc.store import packing_names, read_packing, write_packing
+from openmm_sc.store import packing_names, read_analysis, read_packing, write_analysis, write_packing
 
 DATA = Path(__file__).parent / "data"
 REFERENCE = DATA / "alpha3_p1e-2_n200_seed1.h5"
@@ -211,7 +209,7 @@ def test_virial_pressure_equals_minus_dE_dV(seed):
     box_vectors, positions = state.getPeriodicBoxVectors(), state.getPositions()
     contacts = sim.contacts()
     assert len(contacts) > 100 and np.any(contacts.s_i != contacts.closest_i)  # band contacts are in the sum
-    volume = float(np.prod(np.diag(box0)))
+    volume = sim.packing().volume
     p_virial = float(np.trace(sim.pressure_tensor()) / 3)
     eps = 1e-6
     e_plus = energy_after(sim, box_vectors, positions, box0 * (1 + eps) ** (1 / 3))
@@ -230,7 +228,7 @@ def test_virial_shear_component_equals_minus_dE_dgamma_over_V(a, b):
     box0 = sim.box
     state = sim.context.getState(getPositions=True)
     box_vectors, positions = state.getPeriodicBoxVectors(), state.getPositions()
-    volume = float(np.prod(np.diag(box0)))
+    volume = sim.packing().volume
     tensor = sim.pressure_tensor()
 
     def sheared(gamma):
@@ -332,6 +330,6 @@ def test_cli_analyze(reference, tmp_path, capsys):
 
 
 def test_module_exports():
-    for name in ("analyze_packing", "write_analysis", "excluded_volume", "random_contact_phi", "random_contact_z",
+    for name in ("analyze_packing", "excluded_volume", "random_contact_phi", "random_contact_z",
                  "nematic_order", "PackingAnalysis"):
         assert hasattr(analysis, name)

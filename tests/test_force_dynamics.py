@@ -3,7 +3,7 @@
 import numpy as np
 import openmm
 import pytest
-from helpers import FORCE, OVERLAP, SEPARATION, RodScene, S, T, vec3_list
+from helpers import COLUMNS, FORCE, OVERLAP, SEPARATION, RodScene, S, T, vec3_list
 
 import openmm_sc
 
@@ -115,7 +115,7 @@ def test_nve_energy_is_conserved_for_colliding_rods(rng):
         contacts = np.array(force.findContacts(vec3_list(now["positions"]), vec3_list(box)))
         if contacts.size:
             in_contact += 1
-            rows = contacts.reshape(-1, 16)
+            rows = contacts.reshape(-1, COLUMNS)
             d_ij = 0.5 * (diameters[rows[:, 0].astype(int)] + diameters[rows[:, 1].astype(int)])
             deepest = max(deepest, (rows[:, OVERLAP] / d_ij).max())
     totals = np.array(totals)
@@ -244,7 +244,7 @@ def test_damping_reads_cap_velocities_from_the_real_particles():
     force.setDampingCoefficient(c_n)
     force.updateParametersInContext(context)
     extra = forces() - conservative
-    contact = np.array(force.findContacts(vec3_list(positions), [])).reshape(-1, 16)[0]
+    contact = np.array(force.findContacts(vec3_list(positions), [])).reshape(-1, COLUMNS)[0]
     frames = openmm_sc.rod_frames(system, positions, force)
     r = contact[SEPARATION] + contact[S] * frames.axes[0] - contact[T] * frames.axes[1]
     normal = r / np.linalg.norm(r)

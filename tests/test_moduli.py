@@ -12,9 +12,9 @@ import pytest
 import openmm_sc  # noqa: F401  (loads the plugin)
 from openmm_sc.analysis import analyze_packing
 from openmm_sc.cli import main
-from openmm_sc.moduli import LINEARITY_TOLERANCE, bulk_modulus, linear_fit, shear_modulus, write_moduli
+from openmm_sc.moduli import LINEARITY_TOLERANCE, bulk_modulus, linear_fit, shear_modulus
 from openmm_sc.protocol import random_packing
-from openmm_sc.store import read_packing
+from openmm_sc.store import read_packing, write_moduli
 
 DATA = Path(__file__).parent / "data"
 REFERENCE = DATA / "alpha3_p1e-2_n200_seed1.h5"

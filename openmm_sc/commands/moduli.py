@@ -1,8 +1,8 @@
 """``openmm-sc moduli``: bulk and shear moduli of stored packings by quasi-static strain steps."""
 
-from openmm_sc.minimize import ConvergenceCriteria
-from openmm_sc.moduli import bulk_modulus, shear_modulus, write_moduli
-from openmm_sc.store import packing_names, read_packing
+from openmm_sc.commands.options import add_minimizer_arguments, add_progress_argument, minimizer_options, show_progress
+from openmm_sc.moduli import bulk_modulus, shear_modulus
+from openmm_sc.store import packing_names, read_packing, write_moduli
 
 NAME = "moduli"
 HELP = ("bulk modulus K (compression steps, p = p_0 + K gamma) and shear modulus mu (affine shear, "
@@ -17,12 +17,8 @@ def add_arguments(parser):
     parser.add_argument("--shear", action="store_true", help="compute mu (default: both when neither is given)")
     parser.add_argument("--strain-step", type=float, default=1e-5, help="strain per step d gamma (default 1e-5)")
     parser.add_argument("--steps", type=int, default=8, help="number of steps; the fit has steps + 1 points")
-    parser.add_argument("--platform", default="Reference", help="OpenMM platform")
-    parser.add_argument("--precision", choices=["single", "mixed", "double"], help="GPU precision")
-    parser.add_argument("--method", choices=["fire", "lbfgs"], default="fire")
-    parser.add_argument("--force-tolerance", type=float, default=1e-9, help="max net force per rod (k_n d)")
-    parser.add_argument("--torque-tolerance", type=float, default=1e-9, help="max torque per rod (k_n d^2)")
-    parser.add_argument("--max-steps", type=int, default=500_000, help="step limit per minimisation")
+    add_minimizer_arguments(parser, max_steps=500_000)
+    add_progress_argument(parser)
 
 
 def _line(name, result, symbol):
@@ -40,24 +36,26 @@ def _line(name, result, symbol):
 
 def run(args):
     """Compute, store and print the moduli; exit status 2 if a minimisation did not converge."""
+    from tqdm.auto import tqdm
+
     names = args.name or packing_names(args.file)
     if not names:
         raise KeyError(f"{args.file} holds no packings")
-    do_bulk, do_shear = (args.bulk, args.shear) if (args.bulk or args.shear) else (True, True)
-    criteria = ConvergenceCriteria("residual", args.force_tolerance, args.torque_tolerance)
-    options = dict(strain_step=args.strain_step, steps=args.steps, platform=args.platform, criteria=criteria,
-                   max_steps=args.max_steps, method=args.method, precision=args.precision)
+    kinds = [(kind, function) for kind, function, wanted in
+             (("bulk", bulk_modulus, args.bulk), ("shear", shear_modulus, args.shear))
+             if wanted or not (args.bulk or args.shear)]
+    options = dict(strain_step=args.strain_step, steps=args.steps, **minimizer_options(args))
     print(f"{'name':<32} {'':>3} {'modulus':>12} {'error':>10} {'side':>12} {'end':>12} {'stress_0':>12} "
           f"{'rel.res.':>9} {'pts':>3}  flags")
     status = 0
-    for name in names:
-        packing = read_packing(args.file, name)
-        bulk = bulk_modulus(packing, **options) if do_bulk else None
-        shear = shear_modulus(packing, **options) if do_shear else None
-        write_moduli(args.file, name, bulk=bulk, shear=shear)
-        for result, symbol in ((bulk, "K"), (shear, "mu")):
-            if result is not None:
-                print(_line(name, result, symbol))
-                if not result.converged:
-                    status = 2
+    with tqdm(total=len(names) * len(kinds) * (args.steps + 1), unit="minimisation", desc="moduli",
+              disable=not show_progress(args)) as bar:
+        for name in names:
+            packing = read_packing(args.file, name)
+            results = {kind: function(packing, on_step=lambda _: bar.update(1), **options)
+                       for kind, function in kinds}
+            write_moduli(args.file, name, **results)
+            for kind, result in results.items():
+                bar.write(_line(name, result, "K" if kind == "bulk" else "mu"))
+                status = status if result.converged else 2
     return status

@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from openmm_sc.minimize import ConvergenceCriteria
+from openmm_sc.commands.options import add_packing_arguments, add_progress_argument, minimizer_options, show_progress
 from openmm_sc.protocol import random_packing
-from openmm_sc.store import write_packing
+from openmm_sc.store import packing_name, write_packing
 
 NAME = "pack"
 HELP = "make a random packing at (alpha, phi) or at a pressure, relax it, write it to HDF5"
@@ -20,37 +20,20 @@ def add_arguments(parser):
     parser.add_argument("--name", help="packing name in the file (default from the state point)")
     parser.add_argument("--pressure", type=float, help="target pressure p (k_n/d); tunes phi")
     add_packing_arguments(parser)
-    parser.add_argument("--progress", action="store_true", help="show a progress bar")
-
-
-def add_packing_arguments(parser):
-    """Options shared by every command that makes packings: box rule, pressure tolerance, platform, minimiser."""
-    parser.add_argument("--pressure-tolerance", type=float, default=0.05, help="relative tolerance on p")
-    parser.add_argument("--box-lengths", type=float, default=3.0, help="minimum box edge in rod lengths")
-    parser.add_argument("--allow-small-box", action="store_true", help="relax the box rule to 2 (l + d)")
-    parser.add_argument("--platform", default="Reference", help="OpenMM platform")
-    parser.add_argument("--precision", choices=["single", "mixed", "double"], help="GPU precision")
-    parser.add_argument("--method", choices=["fire", "lbfgs"], default="fire")
-    parser.add_argument("--criterion", choices=["residual", "paper"], default="residual")
-    parser.add_argument("--force-tolerance", type=float, default=1e-9, help="max net force per rod (k_n d)")
-    parser.add_argument("--torque-tolerance", type=float, default=1e-9, help="max torque per rod (k_n d^2)")
-    parser.add_argument("--max-steps", type=int, default=2_000_000, help="step limit per minimisation")
+    add_progress_argument(parser)
 
 
 def default_name(args):
-    """A packing name from the state point."""
-    point = f"p{args.pressure:g}" if args.pressure is not None else f"phi{args.phi:g}"
-    return f"alpha{args.alpha:g}_{point}_n{args.n}_seed{args.seed}"
+    """A packing name from the state point (:func:`openmm_sc.store.packing_name`, as the sweep names it)."""
+    return packing_name(args.alpha, args.n, args.seed, phi=args.phi, pressure=args.pressure)
 
 
 def run(args):
     """Make, store and summarise the packing; exit status 2 if it did not converge."""
-    criteria = ConvergenceCriteria(args.criterion, args.force_tolerance, args.torque_tolerance)
     packing = random_packing(args.n, args.alpha, args.phi, args.seed, box_lengths=args.box_lengths,
                              allow_small_box=args.allow_small_box, pressure=args.pressure,
-                             pressure_tolerance=args.pressure_tolerance, method=args.method,
-                             platform=args.platform, precision=args.precision, criteria=criteria,
-                             max_steps=args.max_steps, progress=args.progress)
+                             pressure_tolerance=args.pressure_tolerance, progress=show_progress(args),
+                             **minimizer_options(args))
     name = args.name or default_name(args)
     write_packing(args.out, name, packing)
     meta = packing.metadata

@@ -1,6 +1,6 @@
 """``openmm-sc sweep``: packings over state points on Dask, one resumable task per packing, into a store."""
 
-from openmm_sc.commands.pack import add_packing_arguments
+from openmm_sc.commands.options import add_packing_arguments, add_progress_argument, show_progress
 from openmm_sc.sweep import TaskSettings, run_sweep, state_points
 
 NAME = "sweep"
@@ -30,7 +30,7 @@ def add_arguments(parser):
     parser.add_argument("--max-time", type=float, help="wall-time limit per minimisation (s)")
     parser.add_argument("--overwrite", action="store_true", help="redo finished packings and conflicting files")
     parser.add_argument("--no-retry", action="store_true", help="do not retry tasks that failed before")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_progress_argument(parser)
 
 
 def settings_from(args):
@@ -47,7 +47,7 @@ def run(args):
     points = state_points(args.alpha, args.n, args.seeds, phis=args.phi, pressures=args.pressure,
                           seed_start=args.seed_start, phi_start=args.phi_start)
     report = run_sweep(points, args.store, settings_from(args), scheduler=args.scheduler, n_workers=args.workers,
-                       processes=not args.threads, progress=not args.no_progress, overwrite=args.overwrite,
+                       processes=not args.threads, progress=show_progress(args), overwrite=args.overwrite,
                        retry_failed=not args.no_retry)
     print(report.summary())
     for task in report.failed:

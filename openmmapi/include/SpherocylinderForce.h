@@ -120,23 +120,38 @@ public:
      */
     void updateParametersInContext(OpenMM::Context& context);
     /**
+     * The columns of one contact row returned by findContacts(), the one
+     * statement of that layout (exposed to Python as SpherocylinderForce.ContactRodI, ...).
+     * A three-vector takes three consecutive columns (x, y, z) from its first.
+     */
+    enum ContactColumn {
+        ContactRodI = 0,          /**< index of rod i (i < j) */
+        ContactRodJ = 1,          /**< index of rod j */
+        ContactS = 2,             /**< backbone parameter of the contact location on i, from its centre (nm) */
+        ContactT = 3,             /**< the same on j (nm) */
+        ContactClosestS = 4,      /**< backbone parameter of the true closest point on i, s*_i (nm) */
+        ContactClosestT = 5,      /**< the same on j, s*_j (nm) */
+        ContactOverlap = 6,       /**< overlap delta = d_ij - r (nm) */
+        ContactEnergy = 7,        /**< energy (k_n/2) delta^2 (kJ/mol) */
+        ContactForce = 8,         /**< force on i from j, 3 columns (kJ/mol/nm, damping excluded) */
+        ContactSeparation = 11,   /**< centre-of-mass separation R_i - R_j, 3 columns (minimum image, nm) */
+        ContactEndI = 14,         /**< end flag of i: -1 minus end, +1 plus end, 0 side */
+        ContactEndJ = 15,         /**< end flag of j */
+        ContactColumns = 16       /**< the number of columns */
+    };
+    /**
      * Find all contacts of the rods at given positions, in double precision,
      * with the same geometry as the Reference kernel. Each contact is one row
-     * of getContactColumns() numbers, in this order: rod i, rod j (i < j),
-     * s_i, s_j (backbone parameters of the contact location from the rod
-     * centres, nm), s*_i, s*_j (true closest point, nm), overlap delta (nm),
-     * energy (kJ/mol), the force on i from j (3 numbers, kJ/mol/nm, damping
-     * excluded), the centre-of-mass separation R_i - R_j (3 numbers, minimum
-     * image, nm), the end flag of i and of j (-1 minus end, +1 plus end, 0 side).
+     * of ContactColumns numbers, laid out as ContactColumn says.
      *
      * @param positions    positions of all particles of the System (nm)
      * @param boxVectors   the three periodic box vectors (nm); ignored when not periodic
      * @return the contacts, flattened row by row
      */
     std::vector<double> findContacts(const std::vector<OpenMM::Vec3>& positions, const std::vector<OpenMM::Vec3>& boxVectors) const;
-    /** The number of numbers per contact returned by findContacts(). */
+    /** The number of numbers per contact returned by findContacts(), ContactColumns. */
     static int getContactColumns() {
-        return 16;
+        return ContactColumns;
     }
 protected:
     OpenMM::ForceImpl* createImpl() const;

@@ -75,9 +75,21 @@ vector<double> SpherocylinderForce::findContacts(const vector<Vec3>& positions, 
     rows.reserve(contacts.size()*getContactColumns());
     for (const RodPairContact& c : contacts) {
         Vec3 f = c.forceOnI();
-        double row[] = {(double) c.rodI, (double) c.rodJ, c.s, c.t, c.sClosest, c.tClosest, c.overlap, c.energy,
-                        f[0], f[1], f[2], c.separation[0], c.separation[1], c.separation[2],
-                        (double) c.endFlagI, (double) c.endFlagJ};
+        double row[ContactColumns];
+        row[ContactRodI] = c.rodI;
+        row[ContactRodJ] = c.rodJ;
+        row[ContactS] = c.s;
+        row[ContactT] = c.t;
+        row[ContactClosestS] = c.sClosest;
+        row[ContactClosestT] = c.tClosest;
+        row[ContactOverlap] = c.overlap;
+        row[ContactEnergy] = c.energy;
+        for (int k = 0; k < 3; k++) {
+            row[ContactForce+k] = f[k];
+            row[ContactSeparation+k] = c.separation[k];
+        }
+        row[ContactEndI] = c.endFlagI;
+        row[ContactEndJ] = c.endFlagJ;
         rows.insert(rows.end(), row, row+getContactColumns());
     }
     return rows;

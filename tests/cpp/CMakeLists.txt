@@ -15,6 +15,8 @@ if(TARGET OpenMMSpherocylinderOpenCL)
     target_link_libraries(TestOpenCLSpherocylinderForce OpenMMSpherocylinderOpenCL OpenMMSpherocylinder OpenMM)
     target_compile_definitions(TestOpenCLSpherocylinderForce PRIVATE "OPENMM_PLUGIN_DIR=\"${OPENMM_DIR}/lib/plugins\"")
     add_test(NAME TestOpenCLSpherocylinderForce COMMAND TestOpenCLSpherocylinderForce)
+    # Without an OpenCL platform or device the driver exits with 77: CTest reports it skipped, not passed.
+    set_tests_properties(TestOpenCLSpherocylinderForce PROPERTIES SKIP_RETURN_CODE 77)
 endif()
 if(TARGET OpenMMSpherocylinderCUDA)
     add_executable(TestCudaSpherocylinderForce TestCudaSpherocylinderForce.cpp)

@@ -2,7 +2,7 @@
  * Runs the shared SpherocylinderForce tests on OpenMM's CUDA platform in
  * single, mixed and double precision. Without OpenMM's CUDA platform (the
  * openmm-cuda-13 wheel), a CUDA driver or a device it prints the reason and
- * exits 0. The plugin is loaded at run time, so that this program starts on
+ * exits 77 (CTest: skipped). The plugin is loaded at run time, so that this program starts on
  * machines without libcuda.
  */
 #include "SpherocylinderForceTests.h"

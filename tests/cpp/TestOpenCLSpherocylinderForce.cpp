@@ -1,7 +1,8 @@
 /*
  * Runs the shared SpherocylinderForce tests on OpenMM's OpenCL platform in
- * single, mixed and double precision. It skips (exit 0, with a reason) when
- * OpenMM has no OpenCL platform or no OpenCL device.
+ * single, mixed and double precision. When OpenMM has no OpenCL platform or
+ * no usable OpenCL device it prints the reason and exits 77, which CTest
+ * reports as skipped (SKIP_RETURN_CODE), not passed.
  */
 #include "SpherocylinderForceTests.h"
 #include "openmm/Platform.h"
@@ -21,7 +22,17 @@ int main(int argc, char* argv[]) {
         }
         catch (const exception& e) {
             cout << "SKIPPED: OpenMM has no OpenCL platform here (" << e.what() << ")" << endl;
-            return 0;
+            return 77;  // CTest: skipped (SKIP_RETURN_CODE)
+        }
+        try {
+            System system;
+            system.addParticle(1.0);
+            VerletIntegrator integrator(0.001);
+            Context context(system, integrator, *platform);
+        }
+        catch (const exception& e) {
+            cout << "SKIPPED: no usable OpenCL device: " << e.what() << endl;
+            return 77;  // CTest: skipped (SKIP_RETURN_CODE)
         }
         const char* precisions[] = {"double", "mixed", "single"};
         // Forces accumulate in OpenMM's fixed-point buffer (resolution 2^-32 = 2.3e-10 kJ/mol/nm), so the

@@ -1,0 +1,62 @@
+"""Options shared by the subcommands: the minimiser, the packing rules, the progress bar.
+
+Each ``add_*`` function adds one family of options to a parser; the matching
+``*_from(args)`` turns the parsed options back into the objects the library
+takes. To add an option to every command that minimises, add it to
+:data:`MINIMIZER_OPTIONS` (and read it in :func:`minimizer_options`).
+"""
+
+import argparse
+import sys
+
+from openmm_sc.minimize import ConvergenceCriteria
+
+MINIMIZER_METHODS = ["fire", "lbfgs"]
+PRECISIONS = ["single", "mixed", "double"]
+
+# (flags, argparse keywords): the options of every command that minimises.
+MINIMIZER_OPTIONS = [
+    (("--platform",), dict(default="Reference", help="OpenMM platform")),
+    (("--precision",), dict(choices=PRECISIONS, help="GPU precision")),
+    (("--method",), dict(choices=MINIMIZER_METHODS, default="fire", help="minimiser")),
+    (("--criterion",), dict(choices=["residual", "paper"], default="residual", help="convergence criterion")),
+    (("--force-tolerance",), dict(type=float, default=1e-9, help="max net force per rod (k_n d)")),
+    (("--torque-tolerance",), dict(type=float, default=1e-9, help="max torque per rod (k_n d^2)")),
+]
+
+
+def add_minimizer_arguments(parser, max_steps):
+    """Platform, precision, minimiser, criterion, tolerances and the step limit (default ``max_steps``)."""
+    for flags, keywords in MINIMIZER_OPTIONS:
+        parser.add_argument(*flags, **keywords)
+    parser.add_argument("--max-steps", type=int, default=max_steps, help="step limit per minimisation")
+
+
+def add_packing_arguments(parser, max_steps=2_000_000):
+    """Options of every command that makes packings: box rule, pressure tolerance, and the minimiser's."""
+    parser.add_argument("--pressure-tolerance", type=float, default=0.05, help="relative tolerance on p")
+    parser.add_argument("--box-lengths", type=float, default=3.0, help="minimum box edge in rod lengths")
+    parser.add_argument("--allow-small-box", action="store_true", help="relax the box rule to 2 (l + d)")
+    add_minimizer_arguments(parser, max_steps)
+
+
+def criteria_from(args):
+    """The :class:`~openmm_sc.minimize.ConvergenceCriteria` of the parsed options."""
+    return ConvergenceCriteria(args.criterion, args.force_tolerance, args.torque_tolerance)
+
+
+def minimizer_options(args):
+    """Keyword arguments for the library's minimising functions from the parsed minimiser options."""
+    return dict(platform=args.platform, precision=args.precision, method=args.method, criteria=criteria_from(args),
+                max_steps=args.max_steps)
+
+
+def add_progress_argument(parser):
+    """``--progress`` / ``--no-progress``; by default a bar only when stderr is a terminal (not when piped)."""
+    parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                        help="show a progress bar (default: only on a terminal)")
+
+
+def show_progress(args):
+    """Whether to show a progress bar: the option if given, else whether stderr is a terminal."""
+    return sys.stderr.isatty() if args.progress is None else bool(args.progress)

@@ -1,0 +1,465 @@
+"""The task state machine of a sweep: one idempotent, resumable task per packing, in its own file.
+
+A task's file ``<store>/<name>.h5`` moves through the states that
+:func:`task_state` reads from it: ``missing`` -> ``unfinished`` (stages
+``packing``, ``analysis``, ``moduli`` written one by one) -> ``complete``, or
+``failed`` (the error recorded), ``corrupt`` (moved aside and redone) or
+``conflict`` (made with other parameters; never overwritten silently).
+:func:`run_task` takes a task from any state to ``complete`` or ``failed``.
+The file layout, the task record (root attributes) included, is
+:mod:`openmm_sc.store`'s; see :mod:`openmm_sc.sweep` for the whole picture.
+"""
+
+import json
+import math
+import os
+import platform as _platform
+import socket
+import time
+import traceback
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from openmm_sc.store import packing_attributes, packing_name, read_task_record, software_version, write_task_record
+
+STAGES = ("packing", "analysis", "moduli")
+
+# Settings whose change makes an existing stage invalid (the others are limits and platforms).
+_PACKING_KEYS = ("alpha", "phi", "pressure", "n", "seed", "phi_start", "diameters", "box_lengths", "allow_small_box",
+                 "pressure_tolerance", "max_pressure_rounds", "method", "criterion", "force_tolerance",
+                 "torque_tolerance", "spring_constant", "parallel_threshold")
+_ANALYSIS_KEYS = ("spring_constant", "parallel_threshold")
+_MODULI_KEYS = ("strain_step", "moduli_steps")
+
+
+@dataclass(frozen=True)
+class StatePoint:
+    """One packing of a sweep.
+
+    Attributes
+    ----------
+    alpha : float
+        Aspect ratio ``l/d``.
+    n : int
+        Number of rods.
+    seed : int
+        Seed of the random start.
+    phi : float, optional
+        Volume fraction (fixed-phi protocol).
+    pressure : float, optional
+        Target pressure ``p`` (pressure protocol); exactly one of ``phi`` and
+        ``pressure`` is given.
+    phi_start : float, optional
+        Starting volume fraction of the pressure protocol; by default
+        :func:`default_phi_start`.
+    """
+
+    alpha: float
+    n: int
+    seed: int
+    phi: float | None = None
+    pressure: float | None = None
+    phi_start: float | None = None
+
+    def __post_init__(self):
+        if (self.phi is None) == (self.pressure is None):
+            raise ValueError(f"StatePoint: give exactly one of phi and pressure (phi = {self.phi!r}, "
+                             f"pressure = {self.pressure!r})")
+
+    @property
+    def name(self):
+        """The packing's name, by the rule ``openmm-sc pack`` uses (:func:`openmm_sc.store.packing_name`)."""
+        return packing_name(self.alpha, self.n, self.seed, phi=self.phi, pressure=self.pressure)
+
+    @property
+    def start_phi(self):
+        """The volume fraction of the random start."""
+        if self.phi is not None:
+            return float(self.phi)
+        return float(self.phi_start) if self.phi_start is not None else default_phi_start(self.alpha)
+
+
+def default_phi_start(alpha):
+    """Starting volume fraction of the pressure protocol: the random-contact ``phi`` at ``z = 8``, at most 0.64.
+
+    Parameters
+    ----------
+    alpha : float
+        Aspect ratio.
+
+    Returns
+    -------
+    float
+        ``min(phi_rc(z=8, alpha), 0.64)``, with ``phi_rc`` of Eq. (9); the cap
+        keeps short rods (for which Eq. (9) approaches 1) near random close packing.
+    """
+    from openmm_sc.analysis import random_contact_phi
+
+    return float(min(random_contact_phi(8.0, alpha), 0.64))
+
+
+@dataclass(frozen=True)
+class TaskSettings:
+    """How every task of a sweep makes, analyses and strains its packing.
+
+    Attributes
+    ----------
+    diameters : tuple of float
+        Species' diameters (bidisperse 1 and 1.4 by default).
+    box_lengths : float
+        Minimum box edge in rod lengths; see :func:`openmm_sc.packing.random_rods`.
+    allow_small_box : bool
+        Accept boxes down to ``2 (l + d)`` (tiny test packings).
+    pressure_tolerance : float
+        Relative tolerance of the pressure protocol.
+    max_pressure_rounds : int
+        Most minimisations of the pressure protocol.
+    method : {"fire", "lbfgs"}
+        Minimiser.
+    platform : str
+        OpenMM platform.
+    precision : str, optional
+        GPU precision.
+    criterion : {"residual", "paper"}
+        Convergence criterion.
+    force_tolerance, torque_tolerance : float
+        Residual force and torque per rod.
+    max_steps : int
+        Step limit of each minimisation.
+    max_time : float, optional
+        Wall-time limit of each minimisation (s).
+    spring_constant : float
+        ``k_n``.
+    parallel_threshold : float
+        ``theta_thres`` (rad).
+    moduli : bool
+        Also measure ``K`` and ``mu``.
+    strain_step : float
+        Strain per step of the moduli.
+    moduli_steps : int
+        Strain steps of each modulus.
+    """
+
+    diameters: tuple = (1.0, 1.4)
+    box_lengths: float = 3.0
+    allow_small_box: bool = False
+    pressure_tolerance: float = 0.05
+    max_pressure_rounds: int = 40
+    method: str = "fire"
+    platform: str = "Reference"
+    precision: str | None = None
+    criterion: str = "residual"
+    force_tolerance: float = 1e-9
+    torque_tolerance: float = 1e-9
+    max_steps: int = 2_000_000
+    max_time: float | None = None
+    spring_constant: float = 1.0
+    parallel_threshold: float = 0.01
+    moduli: bool = False
+    strain_step: float = 1e-5
+    moduli_steps: int = 8
+
+    def criteria(self):
+        """The :class:`~openmm_sc.minimize.ConvergenceCriteria` of these settings."""
+        from openmm_sc.minimize import ConvergenceCriteria
+
+        return ConvergenceCriteria(self.criterion, self.force_tolerance, self.torque_tolerance)
+
+    @property
+    def stages(self):
+        """The stages a task must finish."""
+        return STAGES if self.moduli else STAGES[:2]
+
+
+@dataclass
+class TaskReport:
+    """What one task did.
+
+    Attributes
+    ----------
+    name : str
+        The packing's name.
+    file : str
+        Its file.
+    status : str
+        ``"complete"`` (done now), ``"skipped"`` (was complete), or ``"failed"``.
+    point : dict
+        The state point.
+    error : str
+        Why it failed (empty otherwise).
+    stages_run : list of str
+        The stages this run computed (resumed tasks skip finished ones).
+    wall_time : float
+        Seconds this run spent.
+    notes : list of str
+        Anything worth telling (a corrupt file moved aside ...).
+    converged : bool or None
+        Whether the packing's minimisation converged (None if unknown).
+    """
+
+    name: str
+    file: str
+    status: str
+    point: dict
+    error: str = ""
+    stages_run: list = field(default_factory=list)
+    wall_time: float = 0.0
+    notes: list = field(default_factory=list)
+    converged: bool | None = None
+
+
+def task_path(store, point):
+    """The file of a task: ``<store>/<name>.h5``."""
+    return Path(store) / f"{point.name}.h5"
+
+
+def task_parameters(point, settings):
+    """The state point and settings of a task as one plain dictionary (stored as JSON)."""
+    values = {**asdict(point), **asdict(settings)}
+    values["phi_start"] = point.start_phi
+    values["diameters"] = [float(d) for d in settings.diameters]
+    return values
+
+
+def _conflicts(stored, requested, keys):
+    differ = []
+    for key in keys:
+        a, b = stored.get(key), requested.get(key)
+        if isinstance(a, float) and isinstance(b, float) and math.isclose(a, b, rel_tol=1e-12, abs_tol=0.0):
+            continue
+        if isinstance(a, list | tuple) and isinstance(b, list | tuple) and list(a) == list(b):
+            continue
+        if a != b:
+            differ.append(f"{key}: stored {a!r}, requested {b!r}")
+    return differ
+
+
+def task_state(path, point=None, settings=None):
+    """Where a task stands, from its file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The task's file.
+    point : StatePoint, optional
+        With ``settings``, check the stored parameters against these.
+    settings : TaskSettings, optional
+        The requested settings (which stages are needed, which parameters must agree).
+
+    Returns
+    -------
+    state : str
+        ``"missing"``, ``"complete"``, ``"unfinished"`` (some stages missing),
+        ``"failed"``, ``"corrupt"`` (unreadable, or not a task file) or
+        ``"conflict"`` (made with other parameters).
+    detail : str
+        The reason, for the last four.
+    stages : set of str
+        The stages present.
+    """
+    path = Path(path)
+    if not path.exists():
+        return "missing", "", set()
+    try:
+        attrs, stages = _stored_stages(path)
+    except ValueError as error:
+        return "corrupt", str(error), set()
+    if point is not None and settings is not None:
+        differ = _stage_conflicts(json.loads(attrs.get("task_parameters", "{}")), task_parameters(point, settings),
+                                  stages)
+        if differ:
+            return "conflict", "stored with other parameters (" + "; ".join(differ) + ")", stages
+        needed = set(settings.stages)
+    else:
+        needed = set(STAGES[:2])
+    if attrs["task_status"] == "failed":
+        return "failed", str(attrs.get("task_error", "")), stages
+    if attrs["task_status"] == "complete" and needed <= stages:
+        return "complete", "", stages
+    return "unfinished", "stages missing: " + ", ".join(sorted(needed - stages)), stages
+
+
+def _stage_group(name, stage):
+    return f"packings/{name}" + {"packing": "", "analysis": "/analysis", "moduli": "/moduli"}[stage]
+
+
+def _stored_stages(path):
+    """The task record and the stages it marks done; ValueError if the file is damaged or not a task file."""
+    groups = {stage: _stage_group(path.stem, stage) for stage in STAGES}
+    try:
+        attrs, present = read_task_record(path, groups.values())
+    except Exception as error:  # h5py raises OSError, KeyError, RuntimeError ... for damaged files
+        raise ValueError(f"{type(error).__name__}: {error}") from error
+    if "task_status" not in attrs:
+        raise ValueError("not a task file (no task_status attribute)")
+    stages = {stage for stage in STAGES if attrs.get(f"stage_{stage}", False)}
+    for stage in stages:
+        if groups[stage] not in present:
+            raise ValueError(f"stage {stage} marked done but {groups[stage]} is missing")
+    try:
+        json.loads(attrs.get("task_parameters", "{}"))
+    except ValueError as error:
+        raise ValueError(f"task_parameters is not JSON: {error}") from error
+    return attrs, stages
+
+
+def _stage_conflicts(stored, requested, stages):
+    keys = {"packing": _PACKING_KEYS, "analysis": _ANALYSIS_KEYS, "moduli": _MODULI_KEYS}
+    return sorted({entry for stage in stages for entry in _conflicts(stored, requested, keys[stage])})
+
+
+def _environment():
+    import openmm
+
+    return {"version": software_version(), "openmm_version": openmm.__version__,
+            "python_version": _platform.python_version(), "numpy_version": np.__version__,
+            "h5py_version": h5py.__version__, "host": socket.gethostname()}
+
+
+def _nan(value):
+    return float("nan") if value is None else float(value)
+
+
+def _start(path, point, settings, fresh):
+    parameters = task_parameters(point, settings)
+    attributes = {**_environment(), "task_status": "running", "task_parameters": json.dumps(parameters),
+                  "point_alpha": float(point.alpha), "point_phi": _nan(point.phi),
+                  "point_pressure": _nan(point.pressure), "point_n": int(point.n), "point_seed": int(point.seed),
+                  "point_phi_start": point.start_phi, "started": _now()}
+    if fresh:
+        attributes["created"] = attributes["started"]
+    write_task_record(path, delete=("task_error", "task_traceback"), **attributes)
+
+
+def _make_packing(point, settings):
+    from openmm_sc.protocol import random_packing
+
+    return random_packing(point.n, point.alpha, point.start_phi, point.seed, diameters=tuple(settings.diameters),
+                          box_lengths=settings.box_lengths, allow_small_box=settings.allow_small_box,
+                          pressure=point.pressure, pressure_tolerance=settings.pressure_tolerance,
+                          max_pressure_rounds=settings.max_pressure_rounds, method=settings.method,
+                          platform=settings.platform, precision=settings.precision, criteria=settings.criteria(),
+                          max_steps=settings.max_steps, max_time=settings.max_time)
+
+
+def _moduli_options(settings):
+    return dict(strain_step=settings.strain_step, steps=settings.moduli_steps, platform=settings.platform,
+                precision=settings.precision, criteria=settings.criteria(), method=settings.method,
+                max_steps=settings.max_steps, max_time=settings.max_time, spring_constant=settings.spring_constant,
+                parallel_threshold=settings.parallel_threshold)
+
+
+def run_task(store, point, settings=None, overwrite=False, retry_failed=True):
+    """Make, minimise, analyse (and optionally strain) one packing into its own file.
+
+    Idempotent: a complete task is skipped; an unfinished one resumes after
+    its last finished stage. Never raises for a failure of the physics: the
+    error is recorded in the file (``task_status = "failed"``) and in the
+    report.
+
+    Parameters
+    ----------
+    store : str or Path
+        The store directory.
+    point : StatePoint
+        The packing to make.
+    settings : TaskSettings, optional
+        How to make it (the defaults otherwise).
+    overwrite : bool
+        Redo the task from scratch even if complete or made with other parameters.
+    retry_failed : bool
+        Redo a task whose file records a failure (otherwise report it as failed again).
+
+    Returns
+    -------
+    TaskReport
+    """
+    settings = TaskSettings() if settings is None else settings
+    start = time.perf_counter()
+    path = task_path(store, point)
+    report = TaskReport(point.name, str(path), "failed", asdict(point))
+    try:
+        done = _prepare(path, point, settings, overwrite, retry_failed, report)
+        if done is not None:
+            _start(path, point, settings, fresh=not path.exists())
+            report.stages_run = _run_stages(path, point, settings, done)
+            report.converged = bool(packing_attributes(path, point.name).get("converged", False))
+            write_task_record(path, task_status="complete", finished=_now(), task_wall_time=time.perf_counter() - start)
+            report.status = "complete"
+    except Exception as error:
+        _record_failure(path, report, error)
+    finally:
+        report.wall_time = time.perf_counter() - start
+    return report
+
+
+def _now():
+    return time.strftime("%Y-%m-%dT%H:%M:%S%z")
+
+
+def _prepare(path, point, settings, overwrite, retry_failed, report):
+    """Decide what a task does from its state: the stages already done, or None (skipped or refused)."""
+    state, detail, stages = task_state(path, point, settings)
+    if state != "complete" or overwrite:
+        for stray in path.parent.glob(f"{path.name}.*.partial"):  # left by a run killed mid-write
+            stray.unlink(missing_ok=True)
+            report.notes.append(f"removed {stray.name}, left by an interrupted write")
+    if state == "complete" and not overwrite:
+        report.status = "skipped"
+        return None
+    if state == "failed" and not retry_failed and not overwrite:
+        report.error = f"failed before (not retried): {detail}"
+        return None
+    if state == "conflict" and not overwrite:
+        report.error = f"{path.name}: {detail}; use another store or overwrite"
+        return None
+    if state == "corrupt":
+        os.replace(path, path.with_name(path.name + ".corrupt"))
+        report.notes.append(f"corrupt file moved to {path.name}.corrupt ({detail})")
+        return set()
+    if overwrite and path.exists():
+        path.unlink()
+        return set()
+    return stages
+
+
+def _record_failure(path, report, error):
+    report.error = f"{type(error).__name__}: {error}"
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_task_record(path, task_status="failed", task_error=report.error, task_traceback=traceback.format_exc(),
+                          finished=_now())
+    except Exception as second:  # the file itself may be what failed
+        report.notes.append(f"could not record the failure in {path.name}: {type(second).__name__}: {second}")
+
+
+def _run_stages(path, point, settings, done):
+    from openmm_sc.analysis import analyze_packing
+    from openmm_sc.store import read_packing, write_analysis, write_moduli, write_packing
+
+    name, ran = point.name, []
+    if "packing" in done:
+        packing = read_packing(path, name)
+    else:
+        packing = _make_packing(point, settings)
+        write_packing(path, name, packing)
+        write_task_record(path, delete=("stage_analysis", "stage_moduli"), stage_packing=True)
+        done = {"packing"}
+        ran.append("packing")
+    if "analysis" not in done:
+        analysis = analyze_packing(packing, spring_constant=settings.spring_constant,
+                                   parallel_threshold=settings.parallel_threshold)
+        write_analysis(path, name, analysis)
+        write_task_record(path, stage_analysis=True)
+        ran.append("analysis")
+    if settings.moduli and "moduli" not in done:
+        from openmm_sc.moduli import bulk_modulus, shear_modulus
+
+        options = _moduli_options(settings)
+        write_moduli(path, name, bulk=bulk_modulus(packing, **options), shear=shear_modulus(packing, **options))
+        write_task_record(path, stage_moduli=True)
+        ran.append("moduli")
+    return ran
