@@ -336,8 +336,9 @@ def packing_trajectory(packing):
 
     system, force, positions = _rod_system(packing)
     topology = mdtraj_topology(system, force, packing.box)
-    box = np.asarray(packing.box, dtype=float)
-    return mdtraj.Trajectory(np.asarray(positions, dtype=float)[None], topology, unitcell_vectors=box[None])
+    trajectory = mdtraj.Trajectory(np.asarray(positions, dtype=float)[None], topology)
+    trajectory.unitcell_vectors = np.asarray(packing.box, dtype=float)[None]
+    return trajectory
 
 
 def export_packing(packing, path, file_format):

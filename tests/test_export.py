@@ -1,21 +1,24 @@
 """Export: mdtraj topology and minimisation trajectories (HDF5, DCD), GSD frames with spherocylinder shapes."""
 
+import mdtraj as md
 import numpy as np
 import openmm
 import pytest
 
+from openmm_sc.cli import main
 from openmm_sc.export import (
+    EXPORT_FORMATS,
     gsd_frame,
     hoomd_box,
     hoomd_positions,
     mdtraj_topology,
     minimization_trajectory,
     openmm_topology,
+    packing_topology,
     write_gsd,
 )
 from openmm_sc.packing import Packing, RodSimulation, random_rods
-
-md = pytest.importorskip("mdtraj")
+from openmm_sc.store import write_packing
 
 
 @pytest.fixture(scope="module")
@@ -110,3 +113,63 @@ def test_gsd_sphere_type_for_zero_length_rods():
     spheres = random_rods(40, 0.0, 0.3, 2, allow_small_box=True)
     frame = gsd_frame(spheres)
     assert [shape["type"] for shape in frame.particles.type_shapes] == ["Sphere", "Sphere"]
+
+
+# --- openmm-sc export: each format read back by gsd or mdtraj ---------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def stored(tmp_path_factory):
+    packing = random_rods(40, 2.0, 0.2, 7, allow_small_box=True)
+    path = tmp_path_factory.mktemp("export") / "packings.h5"
+    write_packing(path, "rods", packing)
+    write_packing(path, "other", random_rods(20, 1.0, 0.2, 8, allow_small_box=True))
+    return path, packing
+
+
+def _cap_centres(xyz, n):
+    """Rod centres and backbone vectors from the (A, B, C1, C2) atoms of each residue."""
+    atoms = np.asarray(xyz, dtype=float).reshape(n, 4, 3)
+    return 0.5 * (atoms[:, 2] + atoms[:, 3]), atoms[:, 3] - atoms[:, 2]
+
+
+def _check_mdtraj_frame(traj, packing, atol):
+    assert traj.n_frames == 1 and traj.n_atoms == 4 * packing.n and traj.topology.n_residues == packing.n
+    centres, backbone = _cap_centres(traj.xyz[0], packing.n)
+    np.testing.assert_allclose(centres, packing.centers, rtol=0, atol=atol)
+    np.testing.assert_allclose(backbone, packing.axes * packing.lengths[:, None], rtol=0, atol=2 * atol)
+    np.testing.assert_allclose(traj.unitcell_vectors[0], packing.box, rtol=0, atol=atol)
+
+
+@pytest.mark.parametrize("file_format", EXPORT_FORMATS)
+def test_cli_export_reads_back(stored, tmp_path, file_format, capsys):
+    path, packing = stored
+    out = tmp_path / f"rods.{file_format}"
+    assert main(["export", str(path), "--name", "rods", "--format", file_format, "--out", str(out)]) == 0
+    assert str(out) in capsys.readouterr().out
+    if file_format == "gsd":
+        gsd_hoomd = pytest.importorskip("gsd.hoomd")
+        with gsd_hoomd.open(str(out), "r") as trajectory:
+            frame = trajectory[0]
+            assert len(trajectory) == 1 and frame.particles.N == packing.n
+            np.testing.assert_allclose(frame.particles.position, hoomd_positions(packing.centers, packing.box),
+                                       atol=1e-5)
+            assert [shape["type"] for shape in frame.particles.type_shapes] == ["ConvexPolyhedron"] * 2
+        return
+    # Float32 in DCD and HDF5 (relative 6e-8 of ~10 nm); PDB stores 1e-3 Angstrom = 1e-4 nm.
+    atol = 1e-3 if file_format == "pdb" else 1e-5
+    if file_format == "pdb":
+        traj = md.load_pdb(str(out))
+        assert {residue.name for residue in traj.topology.residues} == {"SCS", "SCL"}
+    elif file_format == "dcd":
+        traj = md.load_dcd(str(out), top=packing_topology(packing))
+    else:
+        traj = md.load_hdf5(str(out))
+        assert traj.topology.n_bonds == 3 * packing.n
+    _check_mdtraj_frame(traj, packing, atol)
+
+
+def test_cli_export_needs_a_name_when_the_file_holds_several(stored, tmp_path, capsys):
+    path, _ = stored
+    assert main(["export", str(path), "--format", "pdb", "--out", str(tmp_path / "x.pdb")]) == 1
+    assert "name one" in capsys.readouterr().err
