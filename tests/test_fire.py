@@ -86,12 +86,33 @@ def test_paper_criterion_stops_on_energy_and_kinetic_energy():
     assert result.converged and result.stop_reason == "paper"
 
 
-def test_lbfgs_backend_returns_an_honest_result():
-    _, context = caged_rod(30.0, openmm.VerletIntegrator(0.001))
+def _tilt_degrees(system, context):
+    positions = context.getState(getPositions=True).getPositions(asNumpy=True)._value
+    frames = sc.rod_frames(system, positions)
+    return np.degrees(np.arcsin(abs(frames.axes[0, 1]))), frames.lengths[0]
+
+
+def test_lbfgs_backend_turns_the_caged_rod_into_the_cage():
+    # Independent of minimize's stopping rule: the cage's geometry. Both overlaps vanish only once the tilt is
+    # below asin(0.1/1.5) = 3.82 degrees (gaps of 0.05 on both sides of a rod of half length 1.5), and the
+    # Context's own energy is then zero.
+    system, context = caged_rod(30.0, openmm.VerletIntegrator(0.001))
     result = minimize(context, method="lbfgs", max_steps=2000, check_interval=200)
-    assert result.method == "lbfgs"
-    assert result.energy < 0.05
-    assert result.converged == (result.max_force < 1e-9 and result.max_torque < 1e-9)
+    assert result.method == "lbfgs" and result.converged
+    tilt, length = _tilt_degrees(system, context)
+    assert tilt < np.degrees(np.arcsin(0.1 / 1.5))
+    assert length == pytest.approx(3.0, abs=1e-5)  # L-BFGS holds the constraint as a stiff penalty
+    energy = context.getState(getEnergy=True).getPotentialEnergy()._value
+    assert energy == result.energy and energy < 1e-16
+
+
+def test_lbfgs_capped_before_the_cage_is_not_converged():
+    # Five L-BFGS iterations turn the rod by hundredths of a degree: still 30 degrees, still overlapping.
+    system, context = caged_rod(30.0, openmm.VerletIntegrator(0.001))
+    result = minimize(context, method="lbfgs", max_steps=5, check_interval=5)
+    tilt, _ = _tilt_degrees(system, context)
+    assert tilt > 29.0 and context.getState(getEnergy=True).getPotentialEnergy()._value > 0.4
+    assert not result.converged and result.stop_reason == "max_steps"
 
 
 def test_fire_needs_the_fire_integrator():

@@ -66,15 +66,27 @@ def test_bulk_modulus_of_a_converged_packing(reference, bulk):
     assert bulk.linear and bulk.relative_residual < LINEARITY_TOLERANCE
 
 
-def test_shear_modulus_of_a_converged_packing(reference, shear):
+def test_shear_modulus_of_a_converged_packing(reference, shear, bulk):
     assert shear.kind == "shear" and shear.converged
     np.testing.assert_allclose(shear.strain, STEP * np.arange(5), rtol=0, atol=1e-14)
     np.testing.assert_allclose(shear.volume, reference.volume, rtol=1e-14)  # shear keeps the volume
     # sigma = -P_xy of the unstrained packing
     assert shear.stress[0] == pytest.approx(-analyze_packing(reference).pressure_tensor[0, 1], rel=1e-9, abs=1e-15)
-    assert shear.modulus >= 0 and shear.modulus > 3 * shear.modulus_error
+    # Linear by the module's fixed criterion, on an unchanged contact network.
+    assert not shear.contacts_changed and shear.linear and shear.relative_residual <= LINEARITY_TOLERANCE
+    # Bounds set in advance: a jammed packing resists shear (mu > 0), less than compression (mu < K; the paper's
+    # mu/K -> 0 at jamming).
+    assert 0 < shear.modulus < bulk.modulus
     assert shear.modulus_side + shear.modulus_end == pytest.approx(shear.modulus, rel=1e-12)
-    assert shear.relative_residual < 0.05
+
+
+def test_shear_modulus_equals_the_second_derivative_of_the_relaxed_energy(shear):
+    # At constant volume dE/dgamma = V sigma, so mu = E''(gamma)/V: energies (Context sums) against the slope of
+    # virial stresses (contact forces), independent measurements. 1e-3 relative, set in advance (the midpoint's
+    # curvature over 2e-5 of strain and the 1e-9 residual forces are far below it).
+    k = 2
+    second = (shear.energy[k + 1] - 2 * shear.energy[k] + shear.energy[k - 1]) / STEP**2
+    assert second / shear.volume[k] == pytest.approx(shear.modulus, rel=1e-3)
 
 
 def test_bulk_modulus_equals_the_second_derivative_of_the_relaxed_energy(bulk):
@@ -220,10 +232,9 @@ def test_end_to_end_z_exceeds_z_c_at_the_higher_pressure(two_pressures):
 
 @pytest.mark.slow
 @slow
-@pytest.mark.xfail(reason="measured: alpha = 3 packings are hypostatic near jamming; z falls below z_c = 8 + 2 f "
-                          "near p = 1.2e-3 (N = 200: z = 9.82, z_c = 9.96 at p = 6.7e-4), yet they are stable minima "
-                          "held by pre-stress (tests/test_stability.py::test_hypostatic_packing_is_stable_and_held_by_"
-                          "prestress)", strict=False)
-def test_end_to_end_z_exceeds_z_c_at_the_lower_pressure(two_pressures):
+def test_end_to_end_alpha3_is_hypostatic_at_the_lower_pressure(two_pressures):
+    # Measured: alpha = 3 packings fall below z_c = 8 + 2 f under p of about 1.2e-3 (N = 200: z = 9.82, z_c = 9.96
+    # at p = 6.7e-4), yet they are stable minima held by pre-stress
+    # (tests/test_stability.py::test_hypostatic_packing_is_stable_and_held_by_prestress).
     row = two_pressures[1e-4]["analysis"]
-    assert row.z > row.z_c
+    assert row.z < row.z_c

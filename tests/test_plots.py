@@ -90,11 +90,13 @@ def test_fits_recover_the_laws_and_print_their_exponents(synthetic):
     for alpha in ALPHAS:
         rows = summary[summary["alpha"] == alpha]
         assert power_law_fit(rows["dz"], rows["p"]).exponent == pytest.approx(1.2, abs=0.05)
+    # The synthetic laws are p ~ dz^1.2 (per alpha), f_0 = 4/alpha^2 and z_e/z = 2/alpha^2 with 1 % seed noise, so
+    # every printed exponent is the law's to two decimals and its error rounds to 0.00: one label each.
     texts = _legend_texts(figure_pressure(summary))
-    assert any("δz$^{1.2" in t or "δz$^{1.1" in t for t in texts), texts
-    assert any("α$^{-2.0" in t or "α$^{-1.9" in t for t in texts), texts
+    assert texts.count("p ∝ δz$^{1.20 ± 0.00}$") == len(ALPHAS), texts
+    assert texts.count("$f_0$ ∝ α$^{-2.00 ± 0.00}$") == 1, texts
     texts = _legend_texts(figure_end_fraction(summary))
-    assert any("α$^{-2.00" in t for t in texts), texts
+    assert texts.count("$z_e/z$ ∝ α$^{-2.00 ± 0.00}$") == 1, texts
     assert random_placement_end_fraction(1e4) == pytest.approx(4e-4, rel=1e-3)
 
 
