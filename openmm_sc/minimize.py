@@ -1,6 +1,6 @@
 """The minimisation service: FIRE or L-BFGS to force balance, with honest reporting.
 
-Convergence criteria (science.md, Minimisation):
+Convergence criteria (docs/model.md, "Minimisation and convergence criteria"):
 
 - ``"residual"`` (default, the strict one): the largest net force on any rod
   is below ``force_tolerance`` and the largest torque below

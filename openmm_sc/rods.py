@@ -9,7 +9,7 @@ to the backbone, so the rod has 3 translational and 2 rotational degrees of
 freedom and no spin about its axis. A zero-length rod (a sphere) is one real
 particle of mass ``m`` with both cap centres on it.
 
-Units are OpenMM's (nm, ps, amu, kJ/mol); the physics is unit free (science.md).
+Units are OpenMM's (nm, ps, amu, kJ/mol); the physics is unit free (docs/model.md, "Units").
 """
 
 from dataclasses import dataclass

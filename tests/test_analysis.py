@@ -44,7 +44,7 @@ def test_excluded_volume_formula_and_limits():
 
 @pytest.mark.parametrize("alpha", [0.0, 1.0, 3.0, 10.0, 40.0])
 def test_random_contact_estimate(alpha):
-    # z = 8 gives phi = (1 + (alpha^2/4)/(alpha + 2/3))^-1 (science.md), and z(phi(z)) = z.
+    # z = 8 gives phi = (1 + (alpha^2/4)/(alpha + 2/3))^-1 (docs/model.md, Eq. (9)), and z(phi(z)) = z.
     assert random_contact_phi(8, alpha) == pytest.approx(1 / (1 + alpha**2 / 4 / (alpha + 2 / 3)), rel=1e-14)
     assert random_contact_z(random_contact_phi(9.3, alpha), alpha) == pytest.approx(9.3, rel=1e-14)
     assert random_contact_z(0.5, alpha) == pytest.approx(

@@ -7,7 +7,7 @@
  * template over the number type: double for values, ForwardDual<12> for the
  * exact gradient inside the near-parallel band.
  *
- * Notation (science.md, Eqs. (2), (3)): rod i has cap centres p_i and q_i,
+ * Notation (docs/model.md, "Contact law"; the paper's Eqs. (2), (3)): rod i has cap centres p_i and q_i,
  * centre R_i = (p_i + q_i)/2, half length h_i = |q_i - p_i|/2 and unit axis
  * u_i = (q_i - p_i)/(2 h_i). With D = R_i - R_j the distance vector is
  * r(s, t) = D + s u_i - t u_j for s in [-h_i, h_i], t in [-h_j, h_j].

@@ -1,0 +1,60 @@
+#!/usr/bin/env bash
+# Install openmm-sc as users do, not editable, into fresh virtual environments, and run the command line there:
+#   1. `pip install .` of the checkout (pip's build isolation; its own CMake build in build/cmake-install);
+#   2. the wheel `pip wheel .` builds (with the development .venv, reusing build/cmake), installed with pip.
+# In each: `openmm-sc pack ... && openmm-sc analyze ...` on a tiny packing (overlapping at the start, relaxed by FIRE
+# through the plugin's forces), from a directory outside the checkout, and checks that the package, its Reference
+# plugin and the libOpenMM.so it links come from that environment.
+# pip's cache is reused; no package index is needed once it holds the pinned wheels.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT="$PWD"
+PYTHON="${PYTHON:-python3}"
+PIP_OPTIONS="-q --disable-pip-version-check"
+
+check_cli() {  # $1: the environment
+    local env="$1" work
+    work="$(mktemp -d)"
+    (
+        cd "$work"
+        "$env/bin/openmm-sc" --help >/dev/null
+        "$env/bin/openmm-sc" pack --n 60 --alpha 1 --phi 0.6 --seed 1 --out tiny.h5 --allow-small-box --no-progress
+        "$env/bin/openmm-sc" analyze tiny.h5
+        "$env/bin/python" - "$env" <<'PY'
+import subprocess, sys
+from pathlib import Path
+import openmm_sc
+env = Path(sys.argv[1]).resolve()
+package = Path(openmm_sc.__file__).resolve().parent
+assert env in package.parents, f"openmm_sc imported from {package}, not from {env}"
+assert "Reference" not in openmm_sc.plugin_load_failures(), openmm_sc.plugin_load_failures()
+for library in [*package.glob("_swig_plugin*.so"), *package.glob("lib/*.so")]:
+    linked = subprocess.run(["ldd", str(library)], capture_output=True, text=True, check=True).stdout
+    for line in linked.splitlines():
+        if line.strip().startswith("libOpenMM.so ") and "=>" in line:
+            target = Path(line.split("=>")[1].split("(")[0].strip()).resolve()
+            assert env in target.parents, f"{library.name} links {target}, outside {env}"
+print(f"openmm-sc {openmm_sc.__version__} from {package}: plugin and linked OpenMM libraries inside {env.name}")
+PY
+    )
+    rm -rf "$work"
+}
+
+# setuptools' own build directories would carry files of an earlier build into the next one.
+clean_setuptools_build() { rm -rf build/lib.* build/bdist.* openmm_sc.egg-info; }
+
+echo "== pip install . (not editable) into a fresh environment"
+# A fresh CMake build: pip's isolated build environment (and so the OpenMM it builds against) is new each time.
+rm -rf build/install-pip build/cmake-install
+clean_setuptools_build
+"$PYTHON" -m venv build/install-pip
+OPENMM_SC_BUILD_DIR="$ROOT/build/cmake-install" build/install-pip/bin/pip install $PIP_OPTIONS -c requirements.txt .
+check_cli "$ROOT/build/install-pip"
+
+echo "== the wheel, installed into a fresh environment"
+rm -rf build/wheel build/install-wheel
+clean_setuptools_build
+.venv/bin/pip wheel $PIP_OPTIONS --no-build-isolation --no-deps -w build/wheel .
+"$PYTHON" -m venv build/install-wheel
+build/install-wheel/bin/pip install $PIP_OPTIONS -c requirements.txt build/wheel/openmm_sc-*.whl
+check_cli "$ROOT/build/install-wheel"
