@@ -24,6 +24,9 @@ float64, int64 or bool; attributes through :func:`attribute_value`; a
 :func:`plain_value`. The root attributes of a sweep's task file are written by
 :func:`write_task_record` and read by :func:`read_task_record`.
 
+Throughout, ``path`` (str or Path) is the HDF5 file and ``name`` a packing's
+name under ``/packings`` (created by the writers if missing).
+
 Writing is crash-safe: every write goes to a temporary copy of the file in
 the same directory, which then atomically replaces the original
 (``os.replace``). A run killed mid-write leaves the old file untouched and,
@@ -59,18 +62,8 @@ def software_version():
 def packing_name(alpha, n, seed, phi=None, pressure=None):
     """The name of a packing made at a state point, shared by ``openmm-sc pack`` and the sweep.
 
-    Parameters
-    ----------
-    alpha : float
-        Aspect ratio.
-    n : int
-        Number of rods.
-    seed : int
-        Seed of the random start.
-    phi : float, optional
-        Volume fraction (fixed-phi protocol).
-    pressure : float, optional
-        Target pressure (pressure protocol); it names the packing when given.
+    The state point is that of :class:`openmm_sc.sweep.StatePoint`; ``pressure``,
+    when given, names the packing instead of ``phi``.
 
     Returns
     -------
@@ -238,7 +231,7 @@ def write_results(path, group_path, datasets=None, attributes=None):
     Parameters
     ----------
     path : str or Path
-        The HDF5 file.
+        The HDF5 file (created if missing).
     group_path : str
         e.g. ``"packings/<name>/analysis"``.
     datasets : dict of array_like, optional
@@ -256,7 +249,7 @@ def read_group(path, group_path):
     Parameters
     ----------
     path : str or Path
-        The HDF5 file.
+        The HDF5 file to read.
     group_path : str
         The group.
 
@@ -284,10 +277,8 @@ def write_packing(path, name, packing):
 
     Parameters
     ----------
-    path : str or Path
-        The HDF5 file.
-    name : str
-        The packing's name.
+    path, name : str or Path, str
+        The HDF5 file and the packing.
     packing : Packing
         Its rods, box and metadata (written as attributes).
     """
@@ -362,12 +353,10 @@ def write_analysis(path, name, analysis):
 
     Parameters
     ----------
-    path : str or Path
-        The HDF5 file.
-    name : str
-        The packing (``/packings/<name>`` should exist; it is created otherwise).
     analysis : PackingAnalysis
-        What to write.
+        The observables of :func:`openmm_sc.analysis.analyze_packing`.
+    path, name : str or Path, str
+        The HDF5 file and the packing.
     """
     datasets = {"pressure_tensor": analysis.pressure_tensor, "pressure_tensor_side": analysis.pressure_tensor_side,
                 "contacts_per_rod": analysis.contacts_per_rod, "end_minus": analysis.end_minus,
@@ -377,13 +366,6 @@ def write_analysis(path, name, analysis):
 
 def read_analysis(path, name):
     """Read ``/packings/<name>/analysis`` back.
-
-    Parameters
-    ----------
-    path : str or Path
-        The HDF5 file.
-    name : str
-        The packing.
 
     Returns
     -------
@@ -406,12 +388,10 @@ def write_stability(path, name, result):
 
     Parameters
     ----------
-    path : str or Path
-        The HDF5 file.
-    name : str
-        The packing.
+    path, name : str or Path, str
+        The HDF5 file and the packing.
     result : StabilityAnalysis
-        What to write.
+        The spectrum of :func:`openmm_sc.stability.stability_analysis`.
     """
     write_results(path, f"packings/{name}/analysis/stability", {"eigenvalues": result.eigenvalues},
                   result.attributes())
@@ -450,12 +430,10 @@ def write_moduli(path, name, bulk=None, shear=None):
 
     Parameters
     ----------
-    path : str or Path
-        The HDF5 file.
-    name : str
-        The packing.
+    path, name : str or Path, str
+        The HDF5 file and the packing.
     bulk, shear : ModulusResult, optional
-        The results to write.
+        From :func:`openmm_sc.moduli.bulk_modulus` and :func:`~openmm_sc.moduli.shear_modulus`.
     """
     with atomic_update(path) as h5:
         for result in (bulk, shear):

@@ -31,6 +31,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from openmm_sc.store import plain_value
+
 STATE_POINT = ("alpha", "n", "target_phi", "target_pressure")
 _NOT_OBSERVABLES = {"seed", "point_seed", "version"}
 
@@ -55,13 +57,8 @@ class StoreTable:
 
 
 def _plain(value):
-    if isinstance(value, bytes):
-        return value.decode()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return None
-    return value
+    """A scalar attribute as a plain value (the store's converter); None for array attributes."""
+    return None if isinstance(value, np.ndarray) else plain_value(value)
 
 
 def _attributes(group, skip=("version",)):

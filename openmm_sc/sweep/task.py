@@ -117,24 +117,13 @@ class TaskSettings:
         Relative tolerance of the pressure protocol.
     max_pressure_rounds : int
         Most minimisations of the pressure protocol.
-    method : {"fire", "lbfgs"}
-        Minimiser.
-    platform : str
-        OpenMM platform.
-    precision : str, optional
-        GPU precision.
-    criterion : {"residual", "paper"}
-        Convergence criterion.
-    force_tolerance, torque_tolerance : float
-        Residual force and torque per rod.
-    max_steps : int
-        Step limit of each minimisation.
-    max_time : float, optional
-        Wall-time limit of each minimisation (s).
-    spring_constant : float
-        ``k_n``.
-    parallel_threshold : float
-        ``theta_thres`` (rad).
+    method, platform, precision, criterion, force_tolerance, torque_tolerance, max_steps, max_time
+        The minimiser (``"fire"`` or ``"lbfgs"``), the OpenMM platform and GPU
+        precision, and the convergence criterion (``"residual"`` or
+        ``"paper"``), tolerances and limits of every minimisation, as
+        :func:`openmm_sc.minimize.minimize` takes them.
+    spring_constant, parallel_threshold : float
+        ``k_n`` and ``theta_thres`` (rad) of the force.
     moduli : bool
         Also measure ``K`` and ``mu``.
     strain_step : float

@@ -26,6 +26,35 @@ extern map<string, string> platformProperties;
 /** Relative tolerance of comparisons against exact values: about 1e-10 in double, 1e-4 in single. */
 extern double tolerance;
 
+/** CTest's exit status for a skipped test (SKIP_RETURN_CODE of the GPU drivers). */
+const int SKIP_TEST = 77;
+
+/**
+ * The platform of that name if OpenMM has it and it can make a Context (a device is there);
+ * otherwise NULL, after printing why, so that a driver can exit with SKIP_TEST.
+ */
+inline Platform* findUsablePlatform(const string& name, const string& hint) {
+    Platform* found;
+    try {
+        found = &Platform::getPlatformByName(name);
+    }
+    catch (const exception& e) {
+        cout << "SKIPPED: OpenMM has no " << name << " platform here (" << hint << "): " << e.what() << endl;
+        return NULL;
+    }
+    try {
+        System system;
+        system.addParticle(1.0);
+        VerletIntegrator integrator(0.001);
+        Context context(system, integrator, *found);
+    }
+    catch (const exception& e) {
+        cout << "SKIPPED: no usable " << name << " device: " << e.what() << endl;
+        return NULL;
+    }
+    return found;
+}
+
 namespace {
 
 /** A small builder: each rod is two real particles at its cap centres. */

@@ -15,23 +15,9 @@ double tolerance;
 int main(int argc, char* argv[]) {
     try {
         Platform::loadPluginsFromDirectory(OPENMM_PLUGIN_DIR);
-        try {
-            platform = &Platform::getPlatformByName("CUDA");
-        }
-        catch (const exception& e) {
-            cout << "SKIPPED: OpenMM has no CUDA platform here (no openmm-cuda-13, or no CUDA driver): " << e.what() << endl;
-            return 77;  // CTest: skipped (SKIP_RETURN_CODE)
-        }
-        try {
-            System system;
-            system.addParticle(1.0);
-            VerletIntegrator integrator(0.001);
-            Context context(system, integrator, *platform);
-        }
-        catch (const exception& e) {
-            cout << "SKIPPED: no usable CUDA device: " << e.what() << endl;
-            return 77;  // CTest: skipped (SKIP_RETURN_CODE)
-        }
+        platform = findUsablePlatform("CUDA", "no openmm-cuda-13, or no CUDA driver");
+        if (platform == NULL)
+            return SKIP_TEST;  // CTest: skipped (SKIP_RETURN_CODE)
         Platform::loadPluginLibrary(argc > 1 ? argv[1] : SPHEROCYLINDER_CUDA_PLUGIN);
         const char* precisions[] = {"double", "mixed", "single"};
         // As on OpenCL: forces accumulate in OpenMM's fixed-point buffer (2^-32 kJ/mol/nm).

@@ -17,23 +17,9 @@ int main(int argc, char* argv[]) {
     try {
         Platform::loadPluginsFromDirectory(argc > 1 ? argv[1] : OPENMM_PLUGIN_DIR);
         registerSpherocylinderOpenCLKernelFactories();
-        try {
-            platform = &Platform::getPlatformByName("OpenCL");
-        }
-        catch (const exception& e) {
-            cout << "SKIPPED: OpenMM has no OpenCL platform here (" << e.what() << ")" << endl;
-            return 77;  // CTest: skipped (SKIP_RETURN_CODE)
-        }
-        try {
-            System system;
-            system.addParticle(1.0);
-            VerletIntegrator integrator(0.001);
-            Context context(system, integrator, *platform);
-        }
-        catch (const exception& e) {
-            cout << "SKIPPED: no usable OpenCL device: " << e.what() << endl;
-            return 77;  // CTest: skipped (SKIP_RETURN_CODE)
-        }
+        platform = findUsablePlatform("OpenCL", "no OpenCL driver");
+        if (platform == NULL)
+            return SKIP_TEST;  // CTest: skipped (SKIP_RETURN_CODE)
         const char* precisions[] = {"double", "mixed", "single"};
         // Forces accumulate in OpenMM's fixed-point buffer (resolution 2^-32 = 2.3e-10 kJ/mol/nm), so the
         // exact small forces of these tests (0.1) are met to about 1e-9 relative even in double precision.
