@@ -262,6 +262,26 @@ def read_group(path, group_path):
         return _group_dict(h5[group_path])
 
 
+def read_attributes(path):
+    """The attributes of every group of a file, without reading any dataset.
+
+    Returns
+    -------
+    dict
+        ``{group_path: {name: plain value}}``, with ``""`` for the root group
+        (the task record of a sweep's file).
+    """
+    with h5py.File(path, "r") as h5:
+        groups = {"": {key: plain_value(value) for key, value in h5.attrs.items()}}
+
+        def visit(name, item):
+            if isinstance(item, h5py.Group):
+                groups[name] = {key: plain_value(value) for key, value in item.attrs.items()}
+
+        h5.visititems(visit)
+    return groups
+
+
 def _group_dict(group):
     result = {key: plain_value(value) for key, value in group.attrs.items()}
     for key, value in group.items():
@@ -282,7 +302,7 @@ def write_packing(path, name, packing):
     packing : Packing
         Its rods, box and metadata (written as attributes).
     """
-    arrays = {key: getattr(packing, key) for key in PACKING_DATASETS}
+    arrays = {key: np.asarray(getattr(packing, key), dtype=np.float64) for key in PACKING_DATASETS}
     attributes = {**packing.metadata, "n": packing.n, "alpha": packing.alpha, "phi": packing.phi,
                   "seed": -1 if packing.seed is None else int(packing.seed)}
     write_results(path, f"packings/{name}", arrays, attributes)

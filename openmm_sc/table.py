@@ -28,10 +28,9 @@ import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import h5py
 import numpy as np
 
-from openmm_sc.store import plain_value
+from openmm_sc.store import read_attributes
 
 STATE_POINT = ("alpha", "n", "target_phi", "target_pressure")
 _NOT_OBSERVABLES = {"seed", "point_seed", "version"}
@@ -56,50 +55,45 @@ class StoreTable:
     problems: list = field(default_factory=list)
 
 
-def _plain(value):
-    """A scalar attribute as a plain value (the store's converter); None for array attributes."""
-    return None if isinstance(value, np.ndarray) else plain_value(value)
-
-
-def _attributes(group, skip=("version",)):
-    return {key: value for key, value in ((k, _plain(v)) for k, v in group.attrs.items())
-            if key not in skip and value is not None}
+def _scalars(attributes, skip=("version",)):
+    """The scalar attributes of a group (array attributes and ``skip`` left out)."""
+    return {key: value for key, value in attributes.items() if key not in skip and not isinstance(value, np.ndarray)}
 
 
 def _packing_rows(path):
-    rows = []
-    with h5py.File(path, "r") as h5:
-        root = _attributes(h5)
-        status = root.get("task_status", "complete")
-        if "task_status" in root and status != "complete":
-            reason = root.get("task_error", "") if status == "failed" else "unfinished (rerun the sweep)"
-            return [], f"task {status}: {reason}" if reason else f"task {status}"
-        if "packings" not in h5 or not len(h5["packings"]):
-            return [], "no packings"
-        parameters = json.loads(root["task_parameters"]) if "task_parameters" in root else {}
-        for name, group in h5["packings"].items():
-            row = {"file": str(path), "name": name, "status": status, "version": _plain(group.attrs.get("version"))}
-            row.update(_attributes(group))
-            if "analysis" in group:
-                for key, value in _attributes(group["analysis"]).items():
-                    row[f"analysis_{key}" if key in row else key] = value
-            for kind, main in (("bulk", "K"), ("shear", "mu")):
-                path_kind = f"moduli/{kind}"
-                if path_kind in group:
-                    for key, value in _attributes(group[path_kind]).items():
-                        row[key if key.startswith(main) else f"{kind}_{key}"] = value
-            row["alpha"] = float(root.get("point_alpha", row.get("alpha", math.nan)))
-            row["n"] = int(root.get("point_n", row.get("n", 0)))
-            target_pressure = float(root.get("point_pressure", row.get("target_pressure", math.nan)))
-            if "point_phi" in root:
-                target_phi = float(root["point_phi"])
-            else:
-                target_phi = float(row.get("phi_start", math.nan)) if math.isnan(target_pressure) else math.nan
-            row["target_phi"], row["target_pressure"] = target_phi, target_pressure
-            if parameters:
-                row["platform"] = parameters.get("platform", row.get("platform"))
-            rows.append(row)
-    return rows, ""
+    groups = read_attributes(path)
+    root = _scalars(groups[""])
+    status = root.get("task_status", "complete")
+    if "task_status" in root and status != "complete":
+        reason = root.get("task_error", "") if status == "failed" else "unfinished (rerun the sweep)"
+        return [], f"task {status}: {reason}" if reason else f"task {status}"
+    names = sorted(key.split("/", 1)[1] for key in groups if key.startswith("packings/") and key.count("/") == 1)
+    if not names:
+        return [], "no packings"
+    parameters = json.loads(root["task_parameters"]) if "task_parameters" in root else {}
+    return [_packing_row(path, name, groups, root, status, parameters) for name in names], ""
+
+
+def _packing_row(path, name, groups, root, status, parameters):
+    group = f"packings/{name}"
+    row = {"file": str(path), "name": name, "status": status, "version": groups[group].get("version")}
+    row.update(_scalars(groups[group]))
+    for key, value in _scalars(groups.get(f"{group}/analysis", {})).items():
+        row[f"analysis_{key}" if key in row else key] = value
+    for kind, main in (("bulk", "K"), ("shear", "mu")):
+        for key, value in _scalars(groups.get(f"{group}/moduli/{kind}", {})).items():
+            row[key if key.startswith(main) else f"{kind}_{key}"] = value
+    row["alpha"] = float(root.get("point_alpha", row.get("alpha", math.nan)))
+    row["n"] = int(root.get("point_n", row.get("n", 0)))
+    target_pressure = float(root.get("point_pressure", row.get("target_pressure", math.nan)))
+    if "point_phi" in root:
+        target_phi = float(root["point_phi"])
+    else:
+        target_phi = float(row.get("phi_start", math.nan)) if math.isnan(target_pressure) else math.nan
+    row["target_phi"], row["target_pressure"] = target_phi, target_pressure
+    if parameters:
+        row["platform"] = parameters.get("platform", row.get("platform"))
+    return row
 
 
 def read_store(store, warn=True):
