@@ -45,6 +45,7 @@ def test_new_files_get_the_mode_of_a_plain_open(tmp_path, umask, mask):
         stream.write("x")
     packing = random_rods(40, 1.0, 0.2, 1, allow_small_box=True)
     write_packing(tmp_path / "store.h5", "a", packing)
+    write_results(tmp_path / "store.h5", "packings/a/analysis", attributes={"z": 0.0})  # a rewrite of the file
     write_json(tmp_path / "index.json", {"tasks": {}})
     assert _mode(plain) == 0o666 & ~mask
     assert _mode(tmp_path / "store.h5") == _mode(plain)
