@@ -7,6 +7,7 @@
 %import(module="openmm.openmm") "swig/OpenMMSwigHeaders.i"
 %include "swig/typemaps.i"
 %include "std_vector.i"
+%include "std_string.i"
 
 namespace std {
   %template(vectord) vector<double>;
@@ -75,6 +76,15 @@ public:
     void setParallelThreshold(double theta);
     void setUsesPeriodicBoundaryConditions(bool periodic);
     bool usesPeriodicBoundaryConditions() const;
+    void setKernelProperty(const std::string& name, const std::string& value);
+    std::string getKernelProperty(const std::string& name) const;
+    %apply int& OUTPUT {int& numBuilds};
+    %apply int& OUTPUT {int& numGrowths};
+    %apply int& OUTPUT {int& numPairs};
+    void getNeighborListStatistics(OpenMM::Context& context, int& numBuilds, int& numGrowths, int& numPairs);
+    %clear int& numBuilds;
+    %clear int& numGrowths;
+    %clear int& numPairs;
     void updateParametersInContext(OpenMM::Context& context);
     std::vector<double> findContacts(const std::vector<Vec3>& positions, const std::vector<Vec3>& boxVectors) const;
     static int getContactColumns();

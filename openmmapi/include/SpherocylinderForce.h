@@ -5,6 +5,8 @@
 #include "openmm/Force.h"
 #include "openmm/Vec3.h"
 #include "internal/windowsExportSpherocylinder.h"
+#include <map>
+#include <string>
 #include <vector>
 
 namespace OpenMMSC {
@@ -113,6 +115,45 @@ public:
         return periodicBoundaries;
     }
     /**
+     * Set a tuning option of the GPU kernels (OpenCL, CUDA); the Reference
+     * and CPU kernels ignore them. OpenMM plugins cannot add properties to
+     * OpenMM's platforms, so they live on the force (as in other plugins) and
+     * take effect when a Context is created or reinitialized. Names and values:
+     * - "NeighborListSkin": the Verlet skin in units of the largest diameter,
+     *   a positive number (default "0.25");
+     * - "GenericKernel": specialisations to leave out of the compiled program,
+     *   comma separated from "triclinic", "damping", "diameter", "energy", or
+     *   "all" (default "": every specialisation the scene allows);
+     * - "MixedGeometry": "double" (default) or "single", the arithmetic of the
+     *   pair geometry in mixed precision (single is for measurements);
+     * - "ForceAccumulation": "extended" (default) or "fixed". Extended adds each
+     *   contribution to OpenMM's 64-bit fixed-point force buffer (2^-32
+     *   kJ/mol/nm) plus a second 64-bit word for the remainder (2^-64), and
+     *   rounds each particle's sum once; "fixed" rounds every contribution.
+     *   Extended applies in mixed and double precision.
+     *
+     * @param name   the option's name
+     * @param value  its value; "" restores the default
+     */
+    void setKernelProperty(const std::string& name, const std::string& value);
+    /**
+     * Get a tuning option set with setKernelProperty().
+     *
+     * @param name   the option's name
+     * @return its value, or "" when it has not been set (the default applies)
+     */
+    std::string getKernelProperty(const std::string& name) const;
+    /**
+     * Counters of the device neighbour list of this force in a Context
+     * (OpenCL and CUDA; other platforms throw).
+     *
+     * @param context         the Context
+     * @param[out] numBuilds  how many times the list has been built
+     * @param[out] numGrowths how many times it overflowed and was enlarged
+     * @param[out] numPairs   the number of candidate pairs in the current list
+     */
+    void getNeighborListStatistics(OpenMM::Context& context, int& numBuilds, int& numGrowths, int& numPairs);
+    /**
      * Copy the rod diameters, the spring constant, the damping coefficient and
      * the parallel threshold to a Context. The rods' end particles must not change.
      *
@@ -145,6 +186,7 @@ private:
     double springConstant, dampingCoefficient, parallelThreshold;
     bool periodicBoundaries;
     std::vector<RodInfo> rods;
+    std::map<std::string, std::string> kernelProperties;
 };
 
 /** @private */

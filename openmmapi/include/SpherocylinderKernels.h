@@ -3,6 +3,7 @@
 
 #include "SpherocylinderForce.h"
 #include "openmm/KernelImpl.h"
+#include "openmm/OpenMMException.h"
 #include "openmm/Platform.h"
 #include "openmm/System.h"
 #include <string>
@@ -42,6 +43,17 @@ public:
      * @param force    the SpherocylinderForce to copy the parameters from
      */
     virtual void copyParametersToContext(OpenMM::ContextImpl& context, const SpherocylinderForce& force) = 0;
+    /**
+     * Counters of the kernel's neighbour list. Platforms without one throw.
+     *
+     * @param[out] numBuilds   how many times the list has been built
+     * @param[out] numGrowths  how many times it overflowed and was enlarged
+     * @param[out] numPairs    the number of candidate pairs in the current list
+     */
+    virtual void getNeighborListStatistics(int& numBuilds, int& numGrowths, int& numPairs) {
+        throw OpenMM::OpenMMException("SpherocylinderForce: getNeighborListStatistics is available on the OpenCL and CUDA "
+                                      "platforms only, not on "+getPlatform().getName());
+    }
 };
 
 } // namespace OpenMMSC

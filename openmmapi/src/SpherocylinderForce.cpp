@@ -63,6 +63,24 @@ void SpherocylinderForce::updateParametersInContext(Context& context) {
     dynamic_cast<SpherocylinderForceImpl&>(getImplInContext(context)).updateParametersInContext(getContextImpl(context));
 }
 
+void SpherocylinderForce::setKernelProperty(const string& name, const string& value) {
+    SpherocylinderForceImpl::validateKernelProperty(name, value);
+    if (value.empty())
+        kernelProperties.erase(name);
+    else
+        kernelProperties[name] = value;
+}
+
+string SpherocylinderForce::getKernelProperty(const string& name) const {
+    SpherocylinderForceImpl::validateKernelProperty(name, "");
+    map<string, string>::const_iterator found = kernelProperties.find(name);
+    return (found == kernelProperties.end() ? string() : found->second);
+}
+
+void SpherocylinderForce::getNeighborListStatistics(Context& context, int& numBuilds, int& numGrowths, int& numPairs) {
+    dynamic_cast<SpherocylinderForceImpl&>(getImplInContext(context)).getNeighborListStatistics(numBuilds, numGrowths, numPairs);
+}
+
 vector<double> SpherocylinderForce::findContacts(const vector<Vec3>& positions, const vector<Vec3>& boxVectors) const {
     int numParticles = positions.size();
     SpherocylinderForceImpl::validate(*this, numParticles);

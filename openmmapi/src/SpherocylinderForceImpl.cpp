@@ -1,8 +1,10 @@
 #include "internal/SpherocylinderForceImpl.h"
 #include "SpherocylinderKernels.h"
 #include "openmm/OpenMMException.h"
+#include "openmm/VirtualSite.h"
 #include "openmm/internal/ContextImpl.h"
 #include <cmath>
+#include <cstdlib>
 #include <sstream>
 
 using namespace OpenMMSC;
@@ -62,9 +64,77 @@ void SpherocylinderForceImpl::checkPeriodicBox(const Vec3* box, double reach) {
     }
 }
 
+void SpherocylinderForceImpl::validateKernelProperty(const string& name, const string& value) {
+    stringstream msg;
+    msg << "SpherocylinderForce: kernel property " << name << " = \"" << value << "\" is invalid; ";
+    if (name == "NeighborListSkin") {
+        if (value.empty())
+            return;
+        char* end;
+        double skin = strtod(value.c_str(), &end);
+        if (*end == 0 && skin > 0.0 && isfinite(skin))
+            return;
+        msg << "it must be a positive number (the skin in units of the largest diameter)";
+    }
+    else if (name == "GenericKernel") {
+        stringstream items(value);
+        string item;
+        bool ok = true;
+        while (getline(items, item, ','))
+            if (item != "triclinic" && item != "damping" && item != "diameter" && item != "energy" && item != "all")
+                ok = false;
+        if (ok)
+            return;
+        msg << "it must list, comma separated, some of triclinic, damping, diameter, energy, all";
+    }
+    else if (name == "MixedGeometry") {
+        if (value.empty() || value == "double" || value == "single")
+            return;
+        msg << "it must be double or single";
+    }
+    else if (name == "ForceAccumulation") {
+        if (value.empty() || value == "extended" || value == "fixed")
+            return;
+        msg << "it must be extended or fixed";
+    }
+    else {
+        msg.str("");
+        msg << "SpherocylinderForce: unknown kernel property \"" << name
+            << "\"; the properties are NeighborListSkin, GenericKernel, MixedGeometry, ForceAccumulation";
+    }
+    throw OpenMMException(msg.str());
+}
+
+void SpherocylinderForceImpl::checkDampingVelocitySources(const System& system, const SpherocylinderForce& force) {
+    if (force.getDampingCoefficient() == 0.0)
+        return;
+    for (int i = 0; i < force.getNumRods(); i++) {
+        int end1, end2;
+        double diameter;
+        force.getRodParameters(i, end1, end2, diameter);
+        for (int p : {end1, end2}) {
+            if (!system.isVirtualSite(p))
+                continue;
+            const TwoParticleAverageSite* site = dynamic_cast<const TwoParticleAverageSite*>(&system.getVirtualSite(p));
+            if (site == NULL || system.isVirtualSite(site->getParticle(0)) || system.isVirtualSite(site->getParticle(1))) {
+                stringstream msg;
+                msg << "SpherocylinderForce: damping (dampingCoefficient = " << force.getDampingCoefficient()
+                    << ") needs the velocity of cap centre " << p << " of rod " << i
+                    << ", which is a virtual site but not a TwoParticleAverageSite of real particles";
+                throw OpenMMException(msg.str());
+            }
+        }
+    }
+}
+
+void SpherocylinderForceImpl::getNeighborListStatistics(int& numBuilds, int& numGrowths, int& numPairs) {
+    kernel.getAs<CalcSpherocylinderForceKernel>().getNeighborListStatistics(numBuilds, numGrowths, numPairs);
+}
+
 void SpherocylinderForceImpl::initialize(ContextImpl& context) {
     const System& system = context.getSystem();
     validate(owner, system.getNumParticles());
+    checkDampingVelocitySources(system, owner);
     contextEnds = getBondedParticles();
     kernel = context.getPlatform().createKernel(CalcSpherocylinderForceKernel::Name(), context);
     kernel.getAs<CalcSpherocylinderForceKernel>().initialize(system, owner);
@@ -106,6 +176,7 @@ void SpherocylinderForceImpl::checkRodsUnchanged() const {
 void SpherocylinderForceImpl::updateParametersInContext(ContextImpl& context) {
     validate(owner, context.getSystem().getNumParticles());
     checkRodsUnchanged();
+    checkDampingVelocitySources(context.getSystem(), owner);
     kernel.getAs<CalcSpherocylinderForceKernel>().copyParametersToContext(context, owner);
     context.systemChanged();
 }

@@ -60,6 +60,25 @@ public:
      * @param reach       the longest rod length plus the largest diameter (nm)
      */
     static void checkPeriodicBox(const OpenMM::Vec3* boxVectors, double reach);
+    /**
+     * Check a kernel property name and value (see SpherocylinderForce::setKernelProperty).
+     * Throws an OpenMMException naming the property and the value. An empty value is always accepted.
+     *
+     * @param name   the property's name
+     * @param value  its value
+     */
+    static void validateKernelProperty(const std::string& name, const std::string& value);
+    /**
+     * With damping switched on, every cap centre needs a velocity: it must be
+     * a real particle or a TwoParticleAverageSite of real particles. Throws an
+     * OpenMMException naming the rod and the particle otherwise.
+     *
+     * @param system  the System
+     * @param force   the force
+     */
+    static void checkDampingVelocitySources(const OpenMM::System& system, const SpherocylinderForce& force);
+    /** The kernel's neighbour-list counters (see SpherocylinderForce::getNeighborListStatistics). */
+    void getNeighborListStatistics(int& numBuilds, int& numGrowths, int& numPairs);
 private:
     /** Check that the owner still has the rods this Context was created with. */
     void checkRodsUnchanged() const;

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <iomanip>
+#include <limits>
 #include <sstream>
 
 using namespace OpenMMSC;
@@ -35,11 +36,9 @@ double faceWidth(const Vec3* box, int k) {
     return volume/sqrt(n.dot(n));
 }
 
-bool listsOption(const char* variable, const string& option) {
-    const char* value = getenv(variable);
-    if (value == NULL)
-        return false;
-    string text = string(",")+value+",";
+/** Whether a comma-separated GenericKernel property lists an option (or "all"). */
+bool listsOption(const string& value, const string& option) {
+    string text = ","+value+",";
     return (text.find(","+option+",") != string::npos || text.find(",all,") != string::npos);
 }
 
@@ -70,6 +69,19 @@ private:
     const SpherocylinderForce& force;
 };
 
+/** Runs at the end of each force evaluation: waits for the flags of the last build and acts on them. */
+class CommonCalcSpherocylinderForceKernel::FlagCheck : public ComputeContext::ForcePostComputation {
+public:
+    FlagCheck(CommonCalcSpherocylinderForceKernel& owner) : owner(owner) {
+    }
+    double computeForceAndEnergy(bool includeForces, bool includeEnergy, int groups) {
+        owner.checkFlags();
+        return 0.0;
+    }
+private:
+    CommonCalcSpherocylinderForceKernel& owner;
+};
+
 class CommonCalcSpherocylinderForceKernel::ReorderListener : public ComputeContext::ReorderListener {
 public:
     ReorderListener(CommonCalcSpherocylinderForceKernel& owner) : owner(owner) {
@@ -83,7 +95,7 @@ private:
 
 CommonCalcSpherocylinderForceKernel::CommonCalcSpherocylinderForceKernel(string name, const Platform& platform, ComputeContext& cc) :
         CalcSpherocylinderForceKernel(name, platform), cc(cc), info(NULL), hasPlanned(false), needsCompile(true),
-        numRods(0), samplesPerRod(1), tableSize(0), maxPairs(0), numBuilds(0), numGrowths(0), numPairs(0) {
+        flagsPending(false), forceRebuild(true), numRods(0), samplesPerRod(1), tableSize(0), maxPairs(0), numBuilds(0), numGrowths(0), numPairs(0) {
 }
 
 CommonCalcSpherocylinderForceKernel::~CommonCalcSpherocylinderForceKernel() {
@@ -106,21 +118,23 @@ void CommonCalcSpherocylinderForceKernel::initialize(const System& system, const
     for (int i = 0; i < numRods; i++)
         force.getRodParameters(i, end1[i], end2[i], diameters[i]);
     periodic = force.usesPeriodicBoundaryConditions();
-    triclinic = periodic && cc.getBoxIsTriclinic();
-    genericTriclinic = listsOption("OPENMM_SC_GENERIC", "triclinic");
-    genericDamping = listsOption("OPENMM_SC_GENERIC", "damping");
-    genericDiameter = listsOption("OPENMM_SC_GENERIC", "diameter");
-    genericEnergy = listsOption("OPENMM_SC_GENERIC", "energy");
-    const char* mixedGeometry = getenv("OPENMM_SC_MIXED_GEOMETRY");
-    singleGeometry = (cc.getUseMixedPrecision() && mixedGeometry != NULL && string(mixedGeometry) == "single");
-    const char* skinText = getenv("OPENMM_SC_SKIN");
-    skinFraction = (skinText != NULL ? atof(skinText) : 0.25);
-    if (!(skinFraction > 0.0))
-        throw OpenMMException("SpherocylinderForce: OPENMM_SC_SKIN must be a positive number");
+    triclinic = false;  // compiled for a triclinic box once the box is triclinic (execute)
+    string generic = force.getKernelProperty("GenericKernel");
+    genericTriclinic = listsOption(generic, "triclinic");
+    genericDamping = listsOption(generic, "damping");
+    genericDiameter = listsOption(generic, "diameter");
+    genericEnergy = listsOption(generic, "energy");
+    singleGeometry = (cc.getUseMixedPrecision() && force.getKernelProperty("MixedGeometry") == "single");
+    string skinText = force.getKernelProperty("NeighborListSkin");
+    skinFraction = (skinText.empty() ? 0.25 : atof(skinText.c_str()));
+    bool doubleGeometry = (cc.getUseDoublePrecision() || (cc.getUseMixedPrecision() && !singleGeometry));
+    extendedForces = (force.getKernelProperty("ForceAccumulation") != "fixed" && doubleGeometry);
 
-    // Where each cap centre's velocity comes from (damping): itself, or the two particles of a TwoParticleAverageSite.
-    velocityParticles.assign(4*numRods, 0);
-    velocityWeights.assign(4*numRods, 0.0);
+    // Where each cap centre comes from: two real particles and the weights of its TwoParticleAverageSite (in
+    // double); a real cap is (itself, itself, 1, 0); any other virtual site is itself with weight 1, and OpenMM
+    // hands its force on. SpherocylinderForceImpl has checked that damping has velocities for every cap.
+    capParticles.assign(4*numRods, 0);
+    capWeights.assign(4*numRods, 0.0);
     for (int i = 0; i < numRods; i++)
         for (int end = 0; end < 2; end++) {
             int p = (end == 0 ? end1[i] : end2[i]);
@@ -128,57 +142,87 @@ void CommonCalcSpherocylinderForceKernel::initialize(const System& system, const
             double wa = 1.0, wb = 0.0;
             if (system.isVirtualSite(p)) {
                 const TwoParticleAverageSite* site = dynamic_cast<const TwoParticleAverageSite*>(&system.getVirtualSite(p));
-                if (site == NULL) {
-                    if (force.getDampingCoefficient() != 0.0) {
-                        stringstream msg;
-                        msg << "SpherocylinderForce: damping needs the velocity of cap centre " << p
-                            << ", which is a virtual site of a type other than TwoParticleAverageSite";
-                        throw OpenMMException(msg.str());
-                    }
-                }
-                else {
+                if (site != NULL && !system.isVirtualSite(site->getParticle(0)) && !system.isVirtualSite(site->getParticle(1))) {
                     a = site->getParticle(0);
                     b = site->getParticle(1);
                     wa = site->getWeight(0);
                     wb = site->getWeight(1);
                 }
             }
-            velocityParticles[4*i+2*end] = a;
-            velocityParticles[4*i+2*end+1] = b;
-            velocityWeights[4*i+2*end] = wa;
-            velocityWeights[4*i+2*end+1] = wb;
+            capParticles[4*i+2*end] = a;
+            capParticles[4*i+2*end+1] = b;
+            capWeights[4*i+2*end] = wa;
+            capWeights[4*i+2*end+1] = wb;
         }
-    bool doubleGeometry = (cc.getUseDoublePrecision() || (cc.getUseMixedPrecision() && !singleGeometry));
     bool mixedIsDouble = (cc.getUseDoublePrecision() || cc.getUseMixedPrecision());
     int n = max(numRods, 1);
-    rodEnds.initialize<mm_int2>(cc, n, "rodEnds");
-    velocityAtomArray.initialize<mm_int4>(cc, n, "rodVelocityAtoms");
+    rodSources.initialize<mm_int4>(cc, n, "rodSources");
     if (mixedIsDouble) {
+        rodOrigin.initialize<mm_double4>(cc, n, "rodOrigin");
+        rodOffset.initialize<mm_double4>(cc, n, "rodOffset");
         rodCentre.initialize<mm_double4>(cc, n, "rodCentre");
         buildPositions.initialize<mm_double4>(cc, 2*n, "rodBuildPositions");
     }
     else {
+        rodOrigin.initialize<mm_float4>(cc, n, "rodOrigin");
+        rodOffset.initialize<mm_float4>(cc, n, "rodOffset");
         rodCentre.initialize<mm_float4>(cc, n, "rodCentre");
         buildPositions.initialize<mm_float4>(cc, 2*n, "rodBuildPositions");
+    }
+    // w_a + w_b - 1 per cap, in long double; an affine average (within 4 ulp of 1) gets exactly 0, so that a cap
+    // centre is x_a + w_b (x_b - x_a) and keeps its digits far from the origin.
+    vector<double> excess(2*n, 0.0);
+    for (int i = 0; i < 2*numRods; i++) {
+        long double sum = (long double) capWeights[2*i] + (long double) capWeights[2*i+1] - 1.0L;
+        excess[i] = (fabsl(sum) <= 4*numeric_limits<double>::epsilon() ? 0.0 : (double) sum);
+    }
+    if (doubleGeometry) {
+        rodWeightExcess.initialize<mm_double2>(cc, n, "rodWeightExcess");
+        vector<mm_double2> e(n);
+        for (int i = 0; i < n; i++)
+            e[i] = mm_double2(excess[2*i], excess[2*i+1]);
+        rodWeightExcess.upload(e);
+    }
+    else {
+        rodWeightExcess.initialize<mm_float2>(cc, n, "rodWeightExcess");
+        vector<mm_float2> e(n);
+        for (int i = 0; i < n; i++)
+            e[i] = mm_float2(excess[2*i], excess[2*i+1]);
+        rodWeightExcess.upload(e);
     }
     if (doubleGeometry) {
         rodAxis.initialize<mm_double4>(cc, n, "rodAxis");
         rodDiameter.initialize<double>(cc, n, "rodDiameter");
-        velocityWeightArray.initialize<mm_double4>(cc, n, "rodVelocityWeights");
+        vector<mm_double4> w(n, mm_double4(0, 0, 0, 0));
+        for (int i = 0; i < numRods; i++)
+            w[i] = mm_double4(capWeights[4*i], capWeights[4*i+1], capWeights[4*i+2], capWeights[4*i+3]);
+        rodWeights.initialize<mm_double4>(cc, n, "rodWeights");
+        rodWeights.upload(w);
     }
     else {
         rodAxis.initialize<mm_float4>(cc, n, "rodAxis");
         rodDiameter.initialize<float>(cc, n, "rodDiameter");
-        velocityWeightArray.initialize<mm_float4>(cc, n, "rodVelocityWeights");
+        vector<mm_float4> w(n, mm_float4(0, 0, 0, 0));
+        for (int i = 0; i < numRods; i++)
+            w[i] = mm_float4(capWeights[4*i], capWeights[4*i+1], capWeights[4*i+2], capWeights[4*i+3]);
+        rodWeights.initialize<mm_float4>(cc, n, "rodWeights");
+        rodWeights.upload(w);
+    }
+    if (extendedForces) {
+        lowForces.initialize<long long>(cc, 3*cc.getPaddedNumAtoms(), "rodForceLowWords");
+        lowForces.upload(vector<long long>(3*cc.getPaddedNumAtoms(), 0));
     }
     flags.initialize<int>(cc, NUM_FLAGS, "rodFlags");
     hostFlags.assign(NUM_FLAGS, 0);
+    downloadedFlags.assign(NUM_FLAGS, 0);
     flags.upload(hostFlags);
+    flagsEvent = cc.createEvent();
     uploadIndices();
     setParameters(force);
     info = new ForceInfo(force);
     cc.addForce(info);
     cc.addReorderListener(new ReorderListener(*this));
+    cc.addPostComputation(new FlagCheck(*this));
 }
 
 void CommonCalcSpherocylinderForceKernel::uploadIndices() {
@@ -188,15 +232,12 @@ void CommonCalcSpherocylinderForceKernel::uploadIndices() {
     vector<int> current(order.size());
     for (int i = 0; i < (int) order.size(); i++)
         current[order[i]] = i;
-    vector<mm_int2> ends(numRods);
     vector<mm_int4> atoms(numRods);
     for (int i = 0; i < numRods; i++) {
-        ends[i] = mm_int2(current[end1[i]], current[end2[i]]);
-        const int* v = &velocityParticles[4*i];
+        const int* v = &capParticles[4*i];
         atoms[i] = mm_int4(current[v[0]], current[v[1]], current[v[2]], current[v[3]]);
     }
-    rodEnds.upload(ends);
-    velocityAtomArray.upload(atoms);
+    rodSources.upload(atoms);
     // Reordering may have moved rods by whole box vectors: rebuild the list.
     hostFlags.assign(NUM_FLAGS, 0);
     hostFlags[FLAG_REBUILD] = 1;
@@ -225,22 +266,10 @@ void CommonCalcSpherocylinderForceKernel::setParameters(const SpherocylinderForc
         if (diameters[i] != diameters[0])
             singleDiameter = false;
     if (numRods > 0) {
-        bool doubleGeometry = (rodAxis.getElementSize() == sizeof(mm_double4));
-        if (doubleGeometry) {
+        if (rodAxis.getElementSize() == sizeof(mm_double4))
             rodDiameter.upload(diameters);
-            vector<mm_double4> w(numRods);
-            for (int i = 0; i < numRods; i++)
-                w[i] = mm_double4(velocityWeights[4*i], velocityWeights[4*i+1], velocityWeights[4*i+2], velocityWeights[4*i+3]);
-            velocityWeightArray.upload(w);
-        }
-        else {
-            vector<float> d(diameters.begin(), diameters.end());
-            rodDiameter.upload(d);
-            vector<mm_float4> w(numRods);
-            for (int i = 0; i < numRods; i++)
-                w[i] = mm_float4(velocityWeights[4*i], velocityWeights[4*i+1], velocityWeights[4*i+2], velocityWeights[4*i+3]);
-            velocityWeightArray.upload(w);
-        }
+        else
+            rodDiameter.upload(vector<float>(diameters.begin(), diameters.end()));
     }
     // Diameters set the cell grid and the skin: plan again at the next evaluation.
     hasPlanned = false;
@@ -335,6 +364,8 @@ void CommonCalcSpherocylinderForceKernel::compile() {
     }
     if (singleGeometry)
         defines["USE_SINGLE_GEOMETRY"] = "1";
+    if (extendedForces)
+        defines["EXTENDED_FORCES"] = "1";
     ComputeProgram program = cc.compileProgram(CommonSpherocylinderKernelSources::spherocylinder, defines);
     prepareKernel = program->createKernel("prepareRods");
     clearKernel = program->createKernel("clearCells");
@@ -343,77 +374,94 @@ void CommonCalcSpherocylinderForceKernel::compile() {
     finishKernel = program->createKernel("finishBuild");
     forceKernel = program->createKernel("computeForces");
     forceEnergyKernel = program->createKernel("computeForcesAndEnergy");
+    energyKernel = program->createKernel("computeEnergy");
+    if (extendedForces)
+        carryKernel = program->createKernel("carryLowWords");
     ArrayInterface& correction = (cc.getUseMixedPrecision() ? cc.getPosqCorrection() : cc.getPosq());
+    // Each kernel's arguments in order; the positions of those set later are recorded in args.
+    int count = 0;
+    auto array = [&count](ComputeKernel& kernel, ArrayInterface& value) {
+        kernel->addArg(value);
+        return count++;
+    };
+    auto later = [&count](ComputeKernel& kernel, int number) {
+        for (int i = 0; i < number; i++)
+            kernel->addArg();
+        count += number;
+        return count-number;
+    };
 
-    prepareKernel->addArg(cc.getPosq());
-    prepareKernel->addArg(correction);
-    prepareKernel->addArg(rodEnds);
-    prepareKernel->addArg(rodCentre);
-    prepareKernel->addArg(rodAxis);
-    prepareKernel->addArg(buildPositions);
-    prepareKernel->addArg(flags);
-    prepareKernel->addArg(0);
-    for (int i = 0; i < 5; i++)
-        prepareKernel->addArg();
+    count = 0;
+    for (ArrayInterface* a : std::initializer_list<ArrayInterface*>{&cc.getPosq(), &correction, &rodSources, &rodWeights, &rodWeightExcess, &rodOrigin, &rodOffset, &rodCentre, &rodAxis,
+                              &buildPositions, &flags})
+        array(prepareKernel, *a);
+    args.prepareRebuild = later(prepareKernel, 1);
+    args.prepareBox = later(prepareKernel, 5);
 
     clearKernel->addArg(cellHead);
     clearKernel->addArg(flags);
 
-    assignKernel->addArg(rodCentre);
-    assignKernel->addArg(rodAxis);
-    assignKernel->addArg(cc.getPosq());
-    assignKernel->addArg(correction);
-    assignKernel->addArg(rodEnds);
-    assignKernel->addArg(buildPositions);
-    assignKernel->addArg(cellHead);
-    assignKernel->addArg(sampleNext);
-    assignKernel->addArg(sampleCell);
-    assignKernel->addArg(flags);
-    assignKernel->addArg(mm_int4(1, 1, 1, 0));
-    assignKernel->addArg(); // cell width
-    for (int i = 0; i < 5; i++)
-        assignKernel->addArg();
+    count = 0;
+    for (ArrayInterface* a : std::initializer_list<ArrayInterface*>{&rodCentre, &rodAxis, &buildPositions, &cellHead, &sampleNext, &sampleCell, &flags})
+        array(assignKernel, *a);
+    args.assignCells = later(assignKernel, 1);
+    args.assignWidth = later(assignKernel, 1);
+    args.assignBox = later(assignKernel, 5);
 
-    findKernel->addArg(rodCentre);
-    findKernel->addArg(rodAxis);
+    count = 0;
+    array(findKernel, rodCentre);
+    array(findKernel, rodAxis);
     if (!singleDiameter)
-        findKernel->addArg(rodDiameter);
-    findKernel->addArg(cellHead);
-    findKernel->addArg(sampleNext);
-    findKernel->addArg(sampleCell);
-    findKernel->addArg(pairs);
-    findKernel->addArg(maxPairs);
-    findKernel->addArg(flags);
-    findKernel->addArg(mm_int4(1, 1, 1, 0));
-    findKernel->addArg(); // cell width
-    findKernel->addArg(); // prefilter
-    for (int i = 0; i < 5; i++)
-        findKernel->addArg();
+        array(findKernel, rodDiameter);
+    array(findKernel, cellHead);
+    array(findKernel, sampleNext);
+    array(findKernel, sampleCell);
+    args.findPairs = array(findKernel, pairs);
+    args.findMaxPairs = later(findKernel, 1);
+    array(findKernel, flags);
+    args.findCells = later(findKernel, 1);
+    args.findWidth = later(findKernel, 1);
+    args.findPrefilter = later(findKernel, 1);
+    args.findBox = later(findKernel, 5);
 
     finishKernel->addArg(flags);
 
-    for (ComputeKernel* kernel : {&forceKernel, &forceEnergyKernel}) {
-        (*kernel)->addArg(pairs);
-        (*kernel)->addArg(flags);
-        (*kernel)->addArg(maxPairs);
-        (*kernel)->addArg(rodCentre);
-        (*kernel)->addArg(rodAxis);
+    for (ComputeKernel* kernel : {&forceKernel, &forceEnergyKernel, &energyKernel}) {
+        count = 0;
+        args.forcePairs = array(*kernel, pairs);
+        array(*kernel, flags);
+        args.forceMaxPairs = later(*kernel, 1);
+        for (ArrayInterface* a : std::initializer_list<ArrayInterface*>{&rodOrigin, &rodOffset, &rodAxis})
+            array(*kernel, *a);
         if (!singleDiameter)
-            (*kernel)->addArg(rodDiameter);
-        if (damping) {
-            (*kernel)->addArg(cc.getVelm());
-            (*kernel)->addArg(velocityAtomArray);
-            (*kernel)->addArg(velocityWeightArray);
-        }
-        (*kernel)->addArg(rodEnds);
-        (*kernel)->addArg(cc.getLongForceBuffer());
-        (*kernel)->addArg(cc.getEnergyBuffer());
-        for (int i = 0; i < 5; i++)
-            (*kernel)->addArg();
+            array(*kernel, rodDiameter);
+        if (damping)
+            array(*kernel, cc.getVelm());
+        array(*kernel, rodSources);
+        array(*kernel, rodWeights);
+        array(*kernel, cc.getLongForceBuffer());
+        if (extendedForces)
+            array(*kernel, lowForces);
+        array(*kernel, cc.getEnergyBuffer());
+        args.forceBox = later(*kernel, 5);
     }
+    if (extendedForces) {
+        carryKernel->addArg(cc.getLongForceBuffer());
+        carryKernel->addArg(lowForces);
+    }
+    setPairArgs();
     needsCompile = false;
     for (int k = 0; k < 3; k++)
         lastBox[k] = Vec3();
+}
+
+void CommonCalcSpherocylinderForceKernel::setPairArgs() {
+    findKernel->setArg(args.findPairs, pairs);
+    findKernel->setArg(args.findMaxPairs, maxPairs);
+    for (ComputeKernel* kernel : {&forceKernel, &forceEnergyKernel, &energyKernel}) {
+        (*kernel)->setArg(args.forcePairs, pairs);
+        (*kernel)->setArg(args.forceMaxPairs, maxPairs);
+    }
 }
 
 void CommonCalcSpherocylinderForceKernel::setBoxArgs(ComputeKernel& kernel, int index) {
@@ -441,39 +489,38 @@ void CommonCalcSpherocylinderForceKernel::updateCells() {
     for (int k = 0; k < 3; k++)
         numCells[k] = (periodic ? max(1, min(1 << 20, (int) floor(faceWidth(box, k)/cellWidth))) : 1);
     mm_int4 cells(numCells[0], numCells[1], numCells[2], 0);
-    assignKernel->setArg(10, cells);
-    findKernel->setArg(singleDiameter ? 8 : 9, cells);
-    bool doubleArgs = (cc.getUseDoublePrecision() || cc.getUseMixedPrecision());
-    int width = (singleDiameter ? 9 : 10);
-    if (doubleArgs) {
-        assignKernel->setArg(11, cellWidth);
-        findKernel->setArg(width, cellWidth);
-        findKernel->setArg(width+1, prefilter2);
+    assignKernel->setArg(args.assignCells, cells);
+    findKernel->setArg(args.findCells, cells);
+    if (cc.getUseDoublePrecision() || cc.getUseMixedPrecision()) {
+        assignKernel->setArg(args.assignWidth, cellWidth);
+        findKernel->setArg(args.findWidth, cellWidth);
+        findKernel->setArg(args.findPrefilter, prefilter2);
     }
     else {
-        assignKernel->setArg(11, (float) cellWidth);
-        findKernel->setArg(width, (float) cellWidth);
-        findKernel->setArg(width+1, (float) prefilter2);
+        assignKernel->setArg(args.assignWidth, (float) cellWidth);
+        findKernel->setArg(args.findWidth, (float) cellWidth);
+        findKernel->setArg(args.findPrefilter, (float) prefilter2);
     }
-    setBoxArgs(prepareKernel, 8);
-    setBoxArgs(assignKernel, 12);
-    setBoxArgs(findKernel, width+2);
-    int forceBox = 8+(singleDiameter ? 0 : 1)+(damping ? 3 : 0);
-    setBoxArgs(forceKernel, forceBox);
-    setBoxArgs(forceEnergyKernel, forceBox);
+    setBoxArgs(prepareKernel, args.prepareBox);
+    setBoxArgs(assignKernel, args.assignBox);
+    setBoxArgs(findKernel, args.findBox);
+    for (ComputeKernel* kernel : {&forceKernel, &forceEnergyKernel, &energyKernel})
+        setBoxArgs(*kernel, args.forceBox);
     for (int k = 0; k < 3; k++)
         lastBox[k] = box[k];
 }
 
 double CommonCalcSpherocylinderForceKernel::execute(ContextImpl& context, bool includeForces, bool includeEnergy) {
-    if (numRods == 0)
+    if (numRods == 0 || !(includeForces || includeEnergy))
         return 0.0;
     ContextSelector selector(cc);
-    if (periodic && !triclinic && cc.getBoxIsTriclinic()) {
+    // A rectangular box gets the rectangular program; a box that becomes triclinic (a shear) recompiles once.
+    Vec3 box[3];
+    cc.getPeriodicBoxVectors(box[0], box[1], box[2]);
+    if (periodic && !triclinic && (box[1][0] != 0 || box[2][0] != 0 || box[2][1] != 0)) {
         triclinic = true;
         needsCompile = true;
     }
-    bool forceRebuild = false;
     if (!hasPlanned) {
         plan(context);
         forceRebuild = true;
@@ -482,71 +529,79 @@ double CommonCalcSpherocylinderForceKernel::execute(ContextImpl& context, bool i
         compile();
         forceRebuild = true;
     }
-    Vec3 box[3];
-    cc.getPeriodicBoxVectors(box[0], box[1], box[2]);
-    if (periodic) {
-        if (!triclinic && (box[1][0] != 0 || box[2][0] != 0 || box[2][1] != 0)) {
-            triclinic = true;
-            compile();
-            forceRebuild = true;
-        }
+    if (periodic)
         SpherocylinderForceImpl::checkPeriodicBox(box, maxLength+maxDiameter);
-    }
     if (numRods < 2)
         return 0.0;
     if (box[0] != lastBox[0] || box[1] != lastBox[1] || box[2] != lastBox[2]) {
         updateCells();
         forceRebuild = true;
     }
+    prepareKernel->setArg(args.prepareRebuild, forceRebuild ? 1 : 0);
+    prepareKernel->execute(numRods);
+    clearKernel->execute(tableSize);
+    assignKernel->execute(numRods*samplesPerRod);
+    findKernel->execute(numRods*samplesPerRod);
+    finishKernel->execute(1);
+    forceRebuild = false;
+    // The flags come back while the pair kernel runs; FlagCheck looks at them at the end of the evaluation.
+    flags.download(&downloadedFlags[0], false);
+    flagsEvent->enqueue();
+    flagsPending = true;
     int threads = cc.getNumThreadBlocks()*ComputeContext::ThreadBlockSize;
-    while (true) {
-        prepareKernel->setArg(7, forceRebuild ? 1 : 0);
-        prepareKernel->execute(numRods);
-        clearKernel->execute(tableSize);
-        assignKernel->execute(numRods*samplesPerRod);
-        findKernel->execute(numRods*samplesPerRod);
-        finishKernel->execute(1);
-        flags.download(hostFlags);
-        if (hostFlags[FLAG_NOT_FINITE]) {
-            int rod = hostFlags[FLAG_BAD_ROD];
-            hostFlags.assign(NUM_FLAGS, 0);
-            flags.upload(hostFlags);
-            stringstream msg;
-            msg << "SpherocylinderForce: position of a cap centre of rod " << rod << " (particle " << end1[rod] << " or "
-                << end2[rod] << ") is not finite";
-            throw OpenMMException(msg.str());
-        }
-        if (hostFlags[FLAG_REBUILT])
-            numBuilds++;
-        numPairs = hostFlags[FLAG_PAIR_COUNT];
-        if (hostFlags[FLAG_LENGTH_EXCEEDED]) {
-            // A rod is longer than the grid was made for: plan again.
-            hostFlags.assign(NUM_FLAGS, 0);
-            flags.upload(hostFlags);
-            plan(context);
-            if (needsCompile)
-                compile();
-            updateCells();
-            forceRebuild = true;
-            continue;
-        }
-        if (numPairs <= maxPairs)
-            break;
-        // The list overflowed: grow it and build again.
-        numGrowths++;
-        maxPairs = (int) (1.2*numPairs)+64;
-        pairs.resize(maxPairs);
-        findKernel->setArg(singleDiameter ? 5 : 6, pairs);
-        findKernel->setArg(singleDiameter ? 6 : 7, maxPairs);
-        for (ComputeKernel* kernel : {&forceKernel, &forceEnergyKernel}) {
-            (*kernel)->setArg(0, pairs);
-            (*kernel)->setArg(2, maxPairs);
-        }
-        forceRebuild = true;
-    }
-    if (includeEnergy || genericEnergy)
+    if (!includeForces)
+        energyKernel->execute(threads);
+    else if (includeEnergy || genericEnergy)
         forceEnergyKernel->execute(threads);
     else
         forceKernel->execute(threads);
+    if (includeForces && extendedForces)
+        carryKernel->execute(3*cc.getPaddedNumAtoms());
     return 0.0;
+}
+
+void CommonCalcSpherocylinderForceKernel::checkFlags() {
+    if (!flagsPending)
+        return;
+    ContextSelector selector(cc);
+    flagsEvent->wait();
+    flagsPending = false;
+    const vector<int>& f = downloadedFlags;
+    if (f[FLAG_NOT_FINITE] || f[FLAG_LENGTH_EXCEEDED]) {
+        hostFlags.assign(NUM_FLAGS, 0);
+        hostFlags[FLAG_PAIR_COUNT] = f[FLAG_PAIR_COUNT];
+        flags.upload(hostFlags);
+    }
+    if (f[FLAG_NOT_FINITE]) {
+        int rod = f[FLAG_BAD_ROD];
+        stringstream msg;
+        msg << "SpherocylinderForce: position of a cap centre of rod " << rod << " (particle " << end1[rod] << " or "
+            << end2[rod] << ") is not finite";
+        throw OpenMMException(msg.str());
+    }
+    if (f[FLAG_REBUILT])
+        numBuilds++;
+    numPairs = f[FLAG_PAIR_COUNT];
+    if (f[FLAG_LENGTH_EXCEEDED]) {
+        // A rod is longer than the grid was made for: plan again, and evaluate the forces again.
+        hasPlanned = false;
+        forceRebuild = true;
+        cc.setForcesValid(false);
+        return;
+    }
+    if (numPairs > maxPairs) {
+        // The list overflowed: grow it, build it again and evaluate the forces again.
+        numGrowths++;
+        maxPairs = (int) (1.2*numPairs)+64;
+        pairs.resize(maxPairs);
+        setPairArgs();
+        forceRebuild = true;
+        cc.setForcesValid(false);
+    }
+}
+
+void CommonCalcSpherocylinderForceKernel::getNeighborListStatistics(int& builds, int& growths, int& pairCount) {
+    builds = numBuilds;
+    growths = numGrowths;
+    pairCount = numPairs;
 }

@@ -4,6 +4,7 @@
 #include "SpherocylinderKernels.h"
 #include "openmm/common/ComputeArray.h"
 #include "openmm/common/ComputeContext.h"
+#include "openmm/common/ComputeEvent.h"
 #include "openmm/common/ComputeKernel.h"
 #include <map>
 #include <string>
@@ -15,18 +16,24 @@ namespace OpenMMSC {
  * SpherocylinderForce on OpenMM's common compute framework: one kernel source
  * (kernels/spherocylinder.cc) that OpenMM compiles for OpenCL and for CUDA.
  *
- * Per force evaluation it prepares the rods' backbones, rebuilds the rod
- * neighbour list on the device when some cap centre has moved more than half
- * the skin since the last build (or the box has changed), and evaluates every
- * listed pair. Forces accumulate in OpenMM's fixed-point force buffer. The
- * program is compiled for the scene: periodic or not, triclinic or not,
+ * Per force evaluation it places each rod's cap centres from the particles
+ * behind them (in double weights), rebuilds the rod neighbour list on the
+ * device when some cap centre has moved more than half the skin since the
+ * last build (or the box has changed), and evaluates every listed pair; the
+ * forces go to the particles the caps are placed from. Forces accumulate in
+ * OpenMM's fixed-point force buffer, in mixed and double precision with a
+ * second word for the remainder (see SpherocylinderForce::setKernelProperty).
+ * The program is compiled for the scene: periodic or not, triclinic or not,
  * damping, one diameter or several, the near-parallel band on or off.
  *
- * Environment variables (for measurements): OPENMM_SC_SKIN sets the skin in
- * units of the largest diameter (default 0.25); OPENMM_SC_GENERIC lists the
- * specialisations to switch off, comma separated, from "triclinic",
- * "damping", "diameter", "energy", or "all"; OPENMM_SC_MIXED_GEOMETRY=single
- * evaluates the pair geometry in single precision in mixed mode.
+ * The neighbour list's flags (rebuilt, pair count, errors) are downloaded
+ * without blocking after the build; a ForcePostComputation waits for them at
+ * the end of the force evaluation and, when the list overflowed or a rod grew
+ * longer than planned, enlarges it and marks the forces invalid so that
+ * OpenMM evaluates them again.
+ *
+ * Tuning knobs are SpherocylinderForce kernel properties: NeighborListSkin,
+ * GenericKernel, MixedGeometry, ForceAccumulation.
  */
 class CommonCalcSpherocylinderForceKernel : public CalcSpherocylinderForceKernel {
 public:
@@ -35,45 +42,49 @@ public:
     void initialize(const OpenMM::System& system, const SpherocylinderForce& force);
     double execute(OpenMM::ContextImpl& context, bool includeForces, bool includeEnergy);
     void copyParametersToContext(OpenMM::ContextImpl& context, const SpherocylinderForce& force);
-    /** Statistics of the neighbour list: builds, overflows (growths) and the current number of candidate pairs. */
-    int getNumBuilds() const {
-        return numBuilds;
-    }
-    int getNumGrowths() const {
-        return numGrowths;
-    }
-    int getNumPairs() const {
-        return numPairs;
-    }
+    void getNeighborListStatistics(int& numBuilds, int& numGrowths, int& numPairs);
 private:
     class ForceInfo;
     class ReorderListener;
+    class FlagCheck;
+    /** Argument positions recorded when the kernels are created in compile(). */
+    struct ArgIndices {
+        int prepareRebuild, prepareBox, assignCells, assignWidth, assignBox, findPairs, findMaxPairs, findCells,
+            findWidth, findPrefilter, findBox, forcePairs, forceMaxPairs, forceBox;
+    };
     /** Look at the rods (lengths, diameters) and size the neighbour list and the cell grid. */
     void plan(OpenMM::ContextImpl& context);
     void compile();
     /** Copy the rods' diameters and the force's parameters; the program is recompiled at the next evaluation. */
     void setParameters(const SpherocylinderForce& force);
     void updateCells();
+    /** Point the list-building and pair kernels at the pair array and its capacity. */
+    void setPairArgs();
     void uploadIndices();
     void setBoxArgs(OpenMM::ComputeKernel& kernel, int index);
+    /** Wait for the flags downloaded after the last build and act on them (FlagCheck calls it). */
+    void checkFlags();
     std::string literal(double value) const;
     OpenMM::ComputeContext& cc;
     ForceInfo* info;
-    bool hasPlanned, needsCompile, periodic, triclinic, damping, singleDiameter, useBand, singleGeometry;
-    bool genericTriclinic, genericDamping, genericDiameter, genericEnergy;
+    bool hasPlanned, needsCompile, periodic, triclinic, damping, singleDiameter, useBand, singleGeometry, extendedForces;
+    bool genericTriclinic, genericDamping, genericDiameter, genericEnergy, flagsPending, forceRebuild;
     int numRods, samplesPerRod, tableSize, maxPairs, numBuilds, numGrowths, numPairs;
     double springConstant, dampingCoefficient, sin2Threshold, skinFraction, skin, maxLength, maxDiameter, halfLengthLimit;
     double cellWidth, prefilter2;
     OpenMM::Vec3 lastBox[3];
     int numCells[3];
+    ArgIndices args;
     std::vector<int> end1, end2;
     std::vector<double> diameters;
-    std::vector<int> velocityParticles;   // 4 per rod: end1's two source particles, end2's two
-    std::vector<double> velocityWeights;  // 4 per rod
-    OpenMM::ComputeArray rodEnds, rodCentre, rodAxis, rodDiameter, buildPositions, flags, cellHead, sampleNext, sampleCell, pairs;
-    OpenMM::ComputeArray velocityAtomArray, velocityWeightArray;
+    std::vector<int> capParticles;     // 4 per rod: end1's two source particles, end2's two
+    std::vector<double> capWeights;    // 4 per rod
+    OpenMM::ComputeArray rodSources, rodWeights, rodWeightExcess, rodOrigin, rodOffset, rodCentre, rodAxis, rodDiameter, buildPositions, flags;
+    OpenMM::ComputeArray cellHead, sampleNext, sampleCell, pairs, lowForces;
     OpenMM::ComputeKernel prepareKernel, clearKernel, assignKernel, findKernel, finishKernel, forceKernel, forceEnergyKernel;
-    std::vector<int> hostFlags;
+    OpenMM::ComputeKernel energyKernel, carryKernel;
+    OpenMM::ComputeEvent flagsEvent;
+    std::vector<int> hostFlags, downloadedFlags;
 };
 
 } // namespace OpenMMSC

@@ -9,8 +9,25 @@
  *   NUM_RODS, SAMPLES_PER_ROD, TABLE_MASK, PADDED_NUM_ATOMS, SPRING_CONSTANT,
  *   PARALLEL_SIN2, SPHERE_LENGTH2, SKIN, HALF_SKIN2, MAX_HALF_LENGTH,
  *   USE_PERIODIC, TRICLINIC, USE_BAND (+ SIN2_THRESHOLD), USE_DAMPING (+ DAMPING),
- *   SINGLE_DIAMETER (+ DIAMETER), USE_SINGLE_GEOMETRY.
+ *   SINGLE_DIAMETER (+ DIAMETER), USE_SINGLE_GEOMETRY, EXTENDED_FORCES.
  * OpenMM defines USE_MIXED_PRECISION / USE_DOUBLE_PRECISION, real* and mixed*.
+ *
+ * Cap centres: each cap centre is w_a x_a + w_b x_b of two particles (the
+ * real particles behind a TwoParticleAverageSite, with its weights in double;
+ * a real cap centre is (x, x, 1, 0); any other virtual site is itself with
+ * weight 1). The kernel places the caps itself from those particles and puts
+ * its forces on them by the same weights, so OpenMM's virtual-site placement
+ * (float weights in mixed precision) and its fixed-point hand-over of site
+ * forces are not in the path; the virtual sites stay for output. Each rod is
+ * held as an origin (its first cap's first particle, absolute) and the offset
+ * of its centre from that origin, formed from differences of positions, so a
+ * separation of two rods keeps its digits far from the coordinate origin.
+ *
+ * EXTENDED_FORCES: every force contribution goes to OpenMM's 64-bit
+ * fixed-point buffer (units 2^-32) and its remainder to a second 64-bit word
+ * (units 2^-64); carryLowWords() rounds each particle's remainder sum into
+ * OpenMM's buffer once, so a particle's force is its exact sum rounded once
+ * to 2^-32 instead of once per contribution.
  *
  * Geometry type: separations, closest points and forces are evaluated in
  * `geom`. It is `real` in single and double precision and `mixed` (double) in
@@ -23,12 +40,14 @@
 typedef mixed geom;
 typedef mixed3 geom3;
 typedef mixed4 geom4;
+typedef mixed2 geom2;
 #define make_geom3 make_mixed3
 #define make_geom4 make_mixed4
 #else
 typedef real geom;
 typedef real3 geom3;
 typedef real4 geom4;
+typedef real2 geom2;
 #define make_geom3 make_real3
 #define make_geom4 make_real4
 #endif
@@ -92,29 +111,44 @@ DEVICE geom clampGeom(geom v, geom lo, geom hi) {
 }
 
 /**
- * Per rod: centre (mixed, absolute), unit axis and half length, as
- * Backbone<double> in SpherocylinderGeometry.h. Flags a rebuild of the
- * neighbour list when a cap centre has moved more than half the skin since
- * the last build, and flags rods longer than the planned maximum.
+ * Per rod: origin (mixed, absolute: the first particle of its first cap),
+ * offset of the centre from it (mixed), centre (absolute, for the neighbour
+ * list only), unit axis and half length, as Backbone<double> in
+ * SpherocylinderGeometry.h. Flags a rebuild of the neighbour list when a cap
+ * centre has moved more than half the skin since the last build, and flags
+ * rods longer than the planned maximum.
  */
 KERNEL void prepareRods(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT posqCorrection,
-        GLOBAL const int2* RESTRICT rodEnds, GLOBAL mixed4* RESTRICT rodCentre, GLOBAL geom4* RESTRICT rodAxis,
+        GLOBAL const int4* RESTRICT rodSources, GLOBAL const geom4* RESTRICT rodWeights,
+        GLOBAL const geom2* RESTRICT rodWeightExcess, GLOBAL mixed4* RESTRICT rodOrigin,
+        GLOBAL mixed4* RESTRICT rodOffset, GLOBAL mixed4* RESTRICT rodCentre, GLOBAL geom4* RESTRICT rodAxis,
         GLOBAL const mixed4* RESTRICT buildPositions, GLOBAL int* RESTRICT flags, int forceRebuild, BOX_ARGS) {
     if (GLOBAL_ID == 0 && forceRebuild)
         flags[FLAG_REBUILD] = 1;
     for (int rod = GLOBAL_ID; rod < NUM_RODS; rod += GLOBAL_SIZE) {
-        int2 ends = rodEnds[rod];
-        mixed3 p = loadPosition(posq, posqCorrection, ends.x);
-        mixed3 q = loadPosition(posq, posqCorrection, ends.y);
-        if (!(isfinite(p.x) && isfinite(p.y) && isfinite(p.z) && isfinite(q.x) && isfinite(q.y) && isfinite(q.z))) {
+        int4 src = rodSources[rod];
+        geom4 w = rodWeights[rod];
+        mixed3 o = loadPosition(posq, posqCorrection, src.x);
+        mixed3 xb = loadPosition(posq, posqCorrection, src.y);
+        mixed3 xc = loadPosition(posq, posqCorrection, src.z);
+        mixed3 xd = loadPosition(posq, posqCorrection, src.w);
+        if (!(isfinite(o.x) && isfinite(o.y) && isfinite(o.z) && isfinite(xb.x) && isfinite(xb.y) && isfinite(xb.z) &&
+              isfinite(xc.x) && isfinite(xc.y) && isfinite(xc.z) && isfinite(xd.x) && isfinite(xd.y) && isfinite(xd.z))) {
             flags[FLAG_NOT_FINITE] = 1;
             flags[FLAG_BAD_ROD] = rod;
-            p = make_mixed3(0, 0, 0);
-            q = p;
+            o = make_mixed3(0, 0, 0);
+            xb = o;
+            xc = o;
+            xd = o;
         }
-        mixed3 e = minimumImage(q-p, boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
+        // Cap centres relative to the origin: p - o = (w_a + w_b - 1) o + w_b (x_b - o), and likewise q - o.
+        // The excess w_a + w_b - 1 is 0 for an affine average (the host sets it to 0 within rounding).
+        geom2 excess = rodWeightExcess[rod];
+        mixed3 pOff = o*(mixed) excess.x + (xb-o)*(mixed) w.y;
+        mixed3 qOff = o*(mixed) excess.y + (xc-o)*(mixed) w.z + (xd-o)*(mixed) w.w;
+        mixed3 e = minimumImage(qOff-pOff, boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
         mixed length2 = dot(e, e);
-        mixed3 centre = p+e*0.5f;
+        mixed3 offset = pOff+e*0.5f;
         geom4 axis;
         if (length2 > SPHERE_LENGTH2) {
             mixed length = sqrt(length2);
@@ -123,10 +157,14 @@ KERNEL void prepareRods(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* R
         }
         else
             axis = make_geom4(1, 0, 0, 0);
+        rodOrigin[rod] = make_mixed4(o.x, o.y, o.z, 0);
+        rodOffset[rod] = make_mixed4(offset.x, offset.y, offset.z, 0);
+        mixed3 centre = o+offset;
         rodCentre[rod] = make_mixed4(centre.x, centre.y, centre.z, 0);
         rodAxis[rod] = axis;
         if (axis.w > MAX_HALF_LENGTH)
             flags[FLAG_LENGTH_EXCEEDED] = 1;
+        mixed3 p = o+pOff, q = p+e;
         mixed4 p0 = buildPositions[2*rod], q0 = buildPositions[2*rod+1];
         mixed3 dp = p-make_mixed3(p0.x, p0.y, p0.z), dq = q-make_mixed3(q0.x, q0.y, q0.z);
         if (dot(dp, dp) > HALF_SKIN2 || dot(dq, dq) > HALF_SKIN2)
@@ -184,7 +222,6 @@ KERNEL void clearCells(GLOBAL int* RESTRICT cellHead, GLOBAL int* RESTRICT flags
 }
 
 KERNEL void assignSamples(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom4* RESTRICT rodAxis,
-        GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT posqCorrection, GLOBAL const int2* RESTRICT rodEnds,
         GLOBAL mixed4* RESTRICT buildPositions, GLOBAL int* RESTRICT cellHead, GLOBAL int* RESTRICT sampleNext,
         GLOBAL int4* RESTRICT sampleCell, GLOBAL const int* RESTRICT flags, int4 numCells, mixed cellWidth, BOX_ARGS) {
     if (flags[FLAG_REBUILD] == 0)
@@ -197,11 +234,12 @@ KERNEL void assignSamples(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const 
         sampleCell[sample] = cell;
         sampleNext[sample] = ATOMIC_EXCH_INT(&cellHead[hashCell(cell.x, cell.y, cell.z)], sample);
         if (k == 0) {
-            int2 ends = rodEnds[rod];
-            mixed3 p = loadPosition(posq, posqCorrection, ends.x);
-            mixed3 q = loadPosition(posq, posqCorrection, ends.y);
-            buildPositions[2*rod] = make_mixed4(p.x, p.y, p.z, 0);
-            buildPositions[2*rod+1] = make_mixed4(q.x, q.y, q.z, 0);
+            // The cap centres at this build (as prepareRods compares them).
+            mixed4 c = rodCentre[rod];
+            geom4 a = rodAxis[rod];
+            mixed3 halfAxis = make_mixed3((mixed) (a.x*a.w), (mixed) (a.y*a.w), (mixed) (a.z*a.w));
+            buildPositions[2*rod] = make_mixed4(c.x-halfAxis.x, c.y-halfAxis.y, c.z-halfAxis.z, 0);
+            buildPositions[2*rod+1] = make_mixed4(c.x+halfAxis.x, c.y+halfAxis.y, c.z+halfAxis.z, 0);
         }
     }
 }
@@ -450,10 +488,59 @@ DEVICE geom3 crossingNormal(geom3 ui, geom3 uj) {
     return n*(1/sqrt(dot(n, n)));
 }
 
-DEVICE void addForce(GLOBAL mm_ulong* RESTRICT forceBuffer, int atom, geom3 f) {
-    ATOMIC_ADD(&forceBuffer[atom], (mm_ulong) ((mm_long) rint(f.x*(geom) 0x100000000)));
-    ATOMIC_ADD(&forceBuffer[atom+PADDED_NUM_ATOMS], (mm_ulong) ((mm_long) rint(f.y*(geom) 0x100000000)));
-    ATOMIC_ADD(&forceBuffer[atom+2*PADDED_NUM_ATOMS], (mm_ulong) ((mm_long) rint(f.z*(geom) 0x100000000)));
+#ifdef EXTENDED_FORCES
+#define LOW_ARG , GLOBAL mm_ulong* RESTRICT lowBuffer
+#define LOW_PASS , lowBuffer
+DEVICE void addComponent(GLOBAL mm_ulong* RESTRICT forceBuffer, GLOBAL mm_ulong* RESTRICT lowBuffer, int index, geom f) {
+    geom scaled = f*(geom) 0x100000000;
+    geom high = rint(scaled);
+    ATOMIC_ADD(&forceBuffer[index], (mm_ulong) ((mm_long) high));
+    geom rest = (scaled-high)*(geom) 0x100000000;  // exact: |scaled - high| <= 1/2
+    if (rest != 0)
+        ATOMIC_ADD(&lowBuffer[index], (mm_ulong) ((mm_long) rint(rest)));
+}
+#else
+#define LOW_ARG
+#define LOW_PASS
+DEVICE void addComponent(GLOBAL mm_ulong* RESTRICT forceBuffer, int index, geom f) {
+    ATOMIC_ADD(&forceBuffer[index], (mm_ulong) ((mm_long) rint(f*(geom) 0x100000000)));
+}
+#endif
+
+DEVICE void addForce(GLOBAL mm_ulong* RESTRICT forceBuffer LOW_ARG, int atom, geom3 f) {
+    addComponent(forceBuffer LOW_PASS, atom, f.x);
+    addComponent(forceBuffer LOW_PASS, atom+PADDED_NUM_ATOMS, f.y);
+    addComponent(forceBuffer LOW_PASS, atom+2*PADDED_NUM_ATOMS, f.z);
+}
+
+/**
+ * The forces on a rod's two cap centres, handed to the particles they are
+ * placed from (the lever rule of the site weights). When both caps come from
+ * the same two particles (add_rods), the two particles get one sum each.
+ */
+DEVICE void addRodForces(GLOBAL mm_ulong* RESTRICT forceBuffer LOW_ARG, int4 src, geom4 w, geom3 fp, geom3 fq) {
+    if (src.x == src.z && src.y == src.w) {
+        geom3 fa = fp*w.x+fq*w.z, fb = fp*w.y+fq*w.w;
+        if (src.x == src.y)
+            addForce(forceBuffer LOW_PASS, src.x, fa+fb);
+        else {
+            addForce(forceBuffer LOW_PASS, src.x, fa);
+            addForce(forceBuffer LOW_PASS, src.y, fb);
+        }
+        return;
+    }
+    if (src.x == src.y)
+        addForce(forceBuffer LOW_PASS, src.x, fp*(w.x+w.y));
+    else {
+        addForce(forceBuffer LOW_PASS, src.x, fp*w.x);
+        addForce(forceBuffer LOW_PASS, src.y, fp*w.y);
+    }
+    if (src.z == src.w)
+        addForce(forceBuffer LOW_PASS, src.z, fq*(w.z+w.w));
+    else {
+        addForce(forceBuffer LOW_PASS, src.z, fq*w.z);
+        addForce(forceBuffer LOW_PASS, src.w, fq*w.w);
+    }
 }
 
 /** The component of v normal to the unit vector u. */
@@ -474,17 +561,21 @@ DEVICE geom3 capVelocity(GLOBAL const mixed4* RESTRICT velm, int particle1, int 
  * centres. Outside the band the force is k delta r_hat at the contact, shared
  * by the lever rule; inside, it is the full gradient of the band's energy.
  */
-DEVICE geom pairForce(int i, int j, GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom4* RESTRICT rodAxis,
+DEVICE geom pairForce(int i, int j, bool addForces, GLOBAL const mixed4* RESTRICT rodOrigin, GLOBAL const mixed4* RESTRICT rodOffset,
+        GLOBAL const geom4* RESTRICT rodAxis,
 #ifndef SINGLE_DIAMETER
         GLOBAL const geom* RESTRICT rodDiameter,
 #endif
 #ifdef USE_DAMPING
-        GLOBAL const mixed4* RESTRICT velm, GLOBAL const int4* RESTRICT velocityAtoms, GLOBAL const geom4* RESTRICT velocityWeights,
+        GLOBAL const mixed4* RESTRICT velm,
 #endif
-        GLOBAL const int2* RESTRICT rodEnds, GLOBAL mm_ulong* RESTRICT forceBuffer, BOX_ARGS) {
-    mixed4 ci = rodCentre[i], cj = rodCentre[j];
+        GLOBAL const int4* RESTRICT rodSources, GLOBAL const geom4* RESTRICT rodWeights,
+        GLOBAL mm_ulong* RESTRICT forceBuffer LOW_ARG, BOX_ARGS) {
+    // R_i - R_j from the origins' difference (exact for nearby origins) and the small centre offsets.
+    mixed4 oi = rodOrigin[i], oj = rodOrigin[j], fi = rodOffset[i], fj = rodOffset[j];
     geom4 ai = rodAxis[i], aj = rodAxis[j];
-    mixed3 dm = minimumImage(make_mixed3(ci.x-cj.x, ci.y-cj.y, ci.z-cj.z), boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
+    mixed3 dm = minimumImage(make_mixed3((oi.x-oj.x)+(fi.x-fj.x), (oi.y-oj.y)+(fi.y-fj.y), (oi.z-oj.z)+(fi.z-fj.z)),
+                             boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
     geom3 D = make_geom3((geom) dm.x, (geom) dm.y, (geom) dm.z);
     geom hi = ai.w, hj = aj.w;
     geom contactDistance = CONTACT_DISTANCE(i, j);
@@ -512,6 +603,8 @@ DEVICE geom pairForce(int i, int j, GLOBAL const mixed4* RESTRICT rodCentre, GLO
     if (distance >= contactDistance)
         return 0;
     geom overlap = contactDistance-distance;
+    if (!addForces)
+        return 0.5f*(geom) SPRING_CONSTANT*overlap*overlap;
     geom weightI = (hi > 0 ? 0.5f+0.5f*s/hi : 0.5f);
     geom weightJ = (hj > 0 ? 0.5f+0.5f*t/hj : 0.5f);
     geom3 normal = (distance > 0 ? r*(1/distance) : crossingNormal(ui, uj));
@@ -544,9 +637,9 @@ DEVICE geom pairForce(int i, int j, GLOBAL const mixed4* RESTRICT rodCentre, GLO
 #endif
 #ifdef USE_DAMPING
     {
-        // velocityAtoms[rod] = (end1 particle 1, end1 particle 2, end2 particle 1, end2 particle 2).
-        int4 ai4 = velocityAtoms[i], bi4 = velocityAtoms[j];
-        geom4 wi = velocityWeights[i], wj = velocityWeights[j];
+        // rodSources[rod] = (end1 particle 1, end1 particle 2, end2 particle 1, end2 particle 2).
+        int4 ai4 = rodSources[i], bi4 = rodSources[j];
+        geom4 wi = rodWeights[i], wj = rodWeights[j];
         geom3 vp = capVelocity(velm, ai4.x, ai4.y, wi.x, wi.y), vq = capVelocity(velm, ai4.z, ai4.w, wi.z, wi.w);
         geom3 vpj = capVelocity(velm, bi4.x, bi4.y, wj.x, wj.y), vqj = capVelocity(velm, bi4.z, bi4.w, wj.z, wj.w);
         geom3 vI = vp*(1-weightI)+vq*weightI, vJ = vpj*(1-weightJ)+vqj*weightJ;
@@ -557,11 +650,8 @@ DEVICE geom pairForce(int i, int j, GLOBAL const mixed4* RESTRICT rodCentre, GLO
         fp[3] -= f*weightJ;
     }
 #endif
-    int2 endsI = rodEnds[i], endsJ = rodEnds[j];
-    addForce(forceBuffer, endsI.x, fp[0]);
-    addForce(forceBuffer, endsI.y, fp[1]);
-    addForce(forceBuffer, endsJ.x, fp[2]);
-    addForce(forceBuffer, endsJ.y, fp[3]);
+    addRodForces(forceBuffer LOW_PASS, rodSources[i], rodWeights[i], fp[0], fp[1]);
+    addRodForces(forceBuffer LOW_PASS, rodSources[j], rodWeights[j], fp[2], fp[3]);
     return 0.5f*(geom) SPRING_CONSTANT*overlap*overlap;
 }
 
@@ -573,35 +663,64 @@ DEVICE geom pairForce(int i, int j, GLOBAL const mixed4* RESTRICT rodCentre, GLO
 #define DIAMETER_PASS rodDiameter,
 #endif
 #ifdef USE_DAMPING
-#define DAMPING_ARG GLOBAL const mixed4* RESTRICT velm, GLOBAL const int4* RESTRICT velocityAtoms, GLOBAL const geom4* RESTRICT velocityWeights,
-#define DAMPING_PASS velm, velocityAtoms, velocityWeights,
+#define DAMPING_ARG GLOBAL const mixed4* RESTRICT velm,
+#define DAMPING_PASS velm,
 #else
 #define DAMPING_ARG
 #define DAMPING_PASS
 #endif
+#define PAIR_ARGS GLOBAL const int2* RESTRICT pairs, GLOBAL const int* RESTRICT flags, int maxPairs, \
+        GLOBAL const mixed4* RESTRICT rodOrigin, GLOBAL const mixed4* RESTRICT rodOffset, GLOBAL const geom4* RESTRICT rodAxis, \
+        DIAMETER_ARG DAMPING_ARG GLOBAL const int4* RESTRICT rodSources, GLOBAL const geom4* RESTRICT rodWeights, \
+        GLOBAL mm_ulong* RESTRICT forceBuffer LOW_ARG, GLOBAL mixed* RESTRICT energyBuffer, BOX_ARGS
+#define PAIR_PASS rodOrigin, rodOffset, rodAxis, DIAMETER_PASS DAMPING_PASS rodSources, rodWeights, forceBuffer LOW_PASS, \
+        boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ
 
 /** Forces of every listed pair; the energy is not accumulated. */
-KERNEL void computeForces(GLOBAL const int2* RESTRICT pairs, GLOBAL const int* RESTRICT flags, int maxPairs,
-        GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom4* RESTRICT rodAxis, DIAMETER_ARG DAMPING_ARG
-        GLOBAL const int2* RESTRICT rodEnds, GLOBAL mm_ulong* RESTRICT forceBuffer, GLOBAL mixed* RESTRICT energyBuffer, BOX_ARGS) {
+KERNEL void computeForces(PAIR_ARGS) {
     int numPairs = min(flags[FLAG_PAIR_COUNT], maxPairs);
     for (int index = GLOBAL_ID; index < numPairs; index += GLOBAL_SIZE) {
         int2 pair = pairs[index];
-        pairForce(pair.x, pair.y, rodCentre, rodAxis, DIAMETER_PASS DAMPING_PASS rodEnds, forceBuffer,
-                  boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
+        pairForce(pair.x, pair.y, true, PAIR_PASS);
     }
 }
 
 /** Forces and energy of every listed pair. */
-KERNEL void computeForcesAndEnergy(GLOBAL const int2* RESTRICT pairs, GLOBAL const int* RESTRICT flags, int maxPairs,
-        GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom4* RESTRICT rodAxis, DIAMETER_ARG DAMPING_ARG
-        GLOBAL const int2* RESTRICT rodEnds, GLOBAL mm_ulong* RESTRICT forceBuffer, GLOBAL mixed* RESTRICT energyBuffer, BOX_ARGS) {
+KERNEL void computeForcesAndEnergy(PAIR_ARGS) {
     int numPairs = min(flags[FLAG_PAIR_COUNT], maxPairs);
     mixed energy = 0;
     for (int index = GLOBAL_ID; index < numPairs; index += GLOBAL_SIZE) {
         int2 pair = pairs[index];
-        energy += pairForce(pair.x, pair.y, rodCentre, rodAxis, DIAMETER_PASS DAMPING_PASS rodEnds, forceBuffer,
-                            boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
+        energy += pairForce(pair.x, pair.y, true, PAIR_PASS);
     }
     energyBuffer[GLOBAL_ID] += energy;
 }
+
+/** The energy of every listed pair, no forces (includeForces = false). */
+KERNEL void computeEnergy(PAIR_ARGS) {
+    int numPairs = min(flags[FLAG_PAIR_COUNT], maxPairs);
+    mixed energy = 0;
+    for (int index = GLOBAL_ID; index < numPairs; index += GLOBAL_SIZE) {
+        int2 pair = pairs[index];
+        energy += pairForce(pair.x, pair.y, false, PAIR_PASS);
+    }
+    energyBuffer[GLOBAL_ID] += energy;
+}
+
+#ifdef EXTENDED_FORCES
+/**
+ * Round each particle's remainder sum (units 2^-64) to the nearest 2^-32 and
+ * add it to OpenMM's force buffer; clear the remainders for the next evaluation.
+ */
+KERNEL void carryLowWords(GLOBAL mm_ulong* RESTRICT forceBuffer, GLOBAL mm_ulong* RESTRICT lowBuffer) {
+    const mm_long unit = (mm_long) 0x100000000, halfUnit = (mm_long) 0x80000000;
+    for (int index = GLOBAL_ID; index < 3*PADDED_NUM_ATOMS; index += GLOBAL_SIZE) {
+        mm_long low = (mm_long) lowBuffer[index];
+        if (low == 0)
+            continue;
+        mm_long carry = (low >= 0 ? (low+halfUnit)/unit : -((halfUnit-low-1)/unit));
+        forceBuffer[index] += (mm_ulong) carry;
+        lowBuffer[index] = 0;
+    }
+}
+#endif
