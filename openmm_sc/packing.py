@@ -132,6 +132,29 @@ def random_rods(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, allo
                    {"phi_start": float(phi)})
 
 
+def _triclinic_ready_context(system, integrator, platform, properties, box):
+    """A Context whose box may later be made triclinic (a shear), on every platform.
+
+    OpenMM's OpenCL and CUDA contexts made from a rectangular default box refuse
+    a triclinic box later ("The box shape has changed from rectangular to
+    triclinic"). The Context is therefore created from the same box with a
+    vanishing tilt ``b_x = 2^-40 a_x``, which marks it triclinic; the System's
+    default box and the Context's box are then set back to ``box`` exactly.
+    The plugin's kernel is compiled for a triclinic box only once the box is
+    triclinic.
+    """
+    vectors = [openmm.Vec3(*row) for row in box]
+    rectangular = np.count_nonzero(np.asarray(box)[np.tril_indices(3, -1)]) == 0
+    if rectangular and platform in ("OpenCL", "CUDA", "HIP"):
+        system.setDefaultPeriodicBoxVectors(vectors[0], openmm.Vec3(box[0][0] * 2.0**-40, box[1][1], 0), vectors[2])
+    try:
+        context = openmm.Context(system, integrator, openmm.Platform.getPlatformByName(platform), properties)
+    finally:
+        system.setDefaultPeriodicBoxVectors(*vectors)
+    context.setPeriodicBoxVectors(*vectors)
+    return context
+
+
 class RodSimulation:
     """An OpenMM System and Context for a packing, minimised with FIRE.
 
@@ -169,8 +192,7 @@ class RodSimulation:
         if precision is not None and platform in ("OpenCL", "CUDA", "HIP"):
             properties["Precision"] = precision
         self.platform_name, self.precision = platform, precision or "double"
-        self.context = openmm.Context(self.system, self.integrator, openmm.Platform.getPlatformByName(platform),
-                                      properties)
+        self.context = _triclinic_ready_context(self.system, self.integrator, platform, properties, packing.box)
         self.context.setPositions(positions)
         self.context.computeVirtualSites()
 
