@@ -6,10 +6,13 @@ precision:
 - force evaluations per second and FIRE steps per second at N = 1000, 4000
   and 16000 rods (alpha = 10, phi = 0.3), and at alpha = 10, 20, 40 with
   phi alpha = 3 fixed (N = 4000);
-- the error of the energy and of the pressure against Reference (double) at
-  a near-jamming packing (a random start relaxed with FIRE);
-- what each compile-time specialisation of the GPU kernel saves
-  (OPENMM_SC_GENERIC switches one off at a time).
+- the error of the energy, the pressure and the forces against Reference
+  (double) at a near-jamming packing (a random start relaxed with FIRE),
+  with the cap-centre sites placed by each platform (computeVirtualSites, as
+  every integrator step does), for both ForceAccumulation modes of the GPU
+  kernel;
+- what each compile-time specialisation of the GPU kernel saves (the
+  GenericKernel kernel property switches one off at a time).
 
 Writes JSON (default benchmarks/results/platforms.json) and prints a
 Markdown table. ``--quick`` uses smaller sizes and fewer repetitions.
@@ -76,10 +79,12 @@ def build(packing, damping=0.0):
 
 
 def make_context(system, positions, name, precision, integrator=None):
+    """A Context at ``positions`` with the virtual sites placed by the platform (as after every step)."""
     properties = {} if precision is None else {"Precision": precision}
     integrator = integrator if integrator is not None else openmm.VerletIntegrator(0.001)
     context = openmm.Context(system, integrator, openmm.Platform.getPlatformByName(name), properties)
     context.setPositions(positions)
+    context.computeVirtualSites()
     return context
 
 
@@ -120,10 +125,12 @@ def pressure_by_volume(context, positions, centers_of, box, rel=1e-5):
         moved = positions + (scale - 1) * centers_of
         context.setPeriodicBoxVectors(*[openmm.Vec3(*row) for row in box * scale])
         context.setPositions(moved)
+        context.computeVirtualSites()
         energies.append(context.getState(getEnergy=True).getPotentialEnergy()._value)
     volume = np.linalg.det(box)
     context.setPeriodicBoxVectors(*[openmm.Vec3(*row) for row in box])
     context.setPositions(positions)
+    context.computeVirtualSites()
     return -(energies[0] - energies[1]) / (2 * rel * volume)
 
 
@@ -140,18 +147,27 @@ def accuracy(packing, pairs, args):
     centres = np.array([relaxed[rods == k][:2].mean(axis=0) for k in range(force.getNumRods())])
     centers_of = centres[rods]
     results = {}
-    for name, precision in pairs:
+    real = np.array([i for i in range(system.getNumParticles()) if not system.isVirtualSite(i)])
+    variants = [(n, p, None) for n, p in pairs]
+    variants += [(n, p, "fixed") for n, p in pairs if n in ("CUDA", "OpenCL") and p != "single"]
+    for name, precision, accumulation in variants:
+        force.setKernelProperty("ForceAccumulation", accumulation or "")
         context = make_context(system, relaxed, name, precision)
-        energy = context.getState(getEnergy=True).getPotentialEnergy()._value
+        state = context.getState(getEnergy=True, getForces=True)
+        forces = state.getForces(asNumpy=True)._value[real]
         pressure = pressure_by_volume(context, relaxed, centers_of, packing.box)
-        results[f"{name}-{precision or 'double'}"] = {"energy": energy, "pressure": pressure}
+        key = f"{name}-{precision or 'double'}" + (f" ({accumulation})" if accumulation else "")
+        results[key] = {"energy": state.getPotentialEnergy()._value, "pressure": pressure, "forces": forces}
         del context
+    force.setKernelProperty("ForceAccumulation", "")
     ref = results["Reference-double"]
     if not (ref["energy"] > 0 and ref["pressure"] != 0):
         raise RuntimeError("bench_platforms: the relaxed packing has no overlaps; use a denser packing")
     for entry in results.values():
         entry["energy_error"] = abs(entry["energy"] - ref["energy"]) / abs(ref["energy"])
         entry["pressure_error"] = abs(entry["pressure"] - ref["pressure"]) / abs(ref["pressure"])
+        entry["max_force_error"] = float(np.max(np.abs(entry.pop("forces") - ref["forces"])))
+    ref.pop("forces", None)
     return {"relax_steps": args.relax_steps, "relaxed_on": "-".join(str(x) for x in relax_platform),
             "n": len(packing.lengths), "results": results}
 
@@ -163,14 +179,14 @@ def specialisation(packing, pairs, args):
         return {}
     name, precision = gpu[-1]
     mono = random_rods(len(packing.lengths), packing.alpha, 0.3, seed=11, diameters=(1.0,), allow_small_box=True)
-    system, _, positions = build(mono)
+    system, force, positions = build(mono)
     out = {"platform": f"{name}-{precision}", "n": len(mono.lengths)}
     for option in ("none", "triclinic", "damping", "diameter", "energy", "all"):
-        os.environ["OPENMM_SC_GENERIC"] = "" if option == "none" else option
+        force.setKernelProperty("GenericKernel", "" if option == "none" else option)
         context = make_context(system, positions, name, precision)
         out[option] = rate(lambda c=context: c.getState(getForces=True), args.min_time, args.max_repeats)
         del context
-    os.environ.pop("OPENMM_SC_GENERIC", None)
+    force.setKernelProperty("GenericKernel", "")
     return out
 
 
@@ -179,9 +195,10 @@ def table(report):
     for row in report["speed"]:
         lines.append(f"| {row['platform']} | {row['precision'] or 'double'} | {row['n']} | {row['alpha']} | "
                      f"{row['force_evaluations_per_s']:.3g} | {row['fire_steps_per_s']:.3g} |")
-    lines += ["", "| platform | energy error | pressure error |", "|---|---|---|"]
+    lines += ["", "| platform | energy error | pressure error | max force error |", "|---|---|---|---|"]
     for key, entry in report["accuracy"]["results"].items():
-        lines.append(f"| {key} | {entry['energy_error']:.2g} | {entry['pressure_error']:.2g} |")
+        lines.append(f"| {key} | {entry['energy_error']:.2g} | {entry['pressure_error']:.2g} | "
+                     f"{entry.get('max_force_error', float('nan')):.2g} |")
     spec = report.get("specialisation", {})
     if spec:
         base = spec["none"]
@@ -204,14 +221,23 @@ def main(argv=None):
                         help="what to measure; the others are kept from an existing --output file")
     parser.add_argument("--jamming-phi", dest="jamming_phi", type=float, default=0.45,
                         help="phi of the packing for the accuracy test (alpha = 10; jammed after relaxation)")
+    parser.add_argument("--platforms", nargs="*", default=None,
+                        help="measure only these platforms (Reference is always measured for the accuracy)")
+    parser.add_argument("--alpha-n", dest="alpha_n", type=int, default=None,
+                        help="N of the alpha = 20, 40 points (default 4000, 2000 with --quick)")
     parser.add_argument("--skip-reference-above", type=int, default=4000,
                         help="measure Reference and CPU only up to this N (they are slow)")
     args = parser.parse_args(argv)
     sizes = args.sizes or ([1000] if args.quick else [1000, 4000, 16000])
-    alpha_n = 2000 if args.quick else 4000
+    alpha_n = args.alpha_n or (2000 if args.quick else 4000)
     if args.quick:
         args.min_time, args.max_repeats, args.relax_steps = 0.3, 20, 200
     pairs = available_platforms()
+    if args.platforms:
+        missing = set(args.platforms) - {name for name, _ in pairs}
+        if missing:
+            raise SystemExit(f"bench_platforms: platform(s) {sorted(missing)} not available here")
+        pairs = [(n, p) for n, p in pairs if n in args.platforms or n == "Reference"]
     output = Path(args.output)
     report = json.loads(output.read_text()) if output.exists() else {}
     report["devices"] = {name: device_name(name) for name, _ in pairs}

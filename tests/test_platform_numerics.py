@@ -17,11 +17,11 @@ from decimal import Decimal, getcontext
 import numpy as np
 import openmm
 import pytest
+from test_platforms import FORCE_UNIT, GPU_PARAMS, Scene
 
 import openmm_sc
 from openmm_sc.contacts import find_contacts
 from openmm_sc.fire import FIREIntegrator
-from test_platforms import FORCE_UNIT, GPU_PARAMS, Scene
 
 MIXED_AND_DOUBLE = [p for p in GPU_PARAMS if p.values[1] != "single"]
 HALF_UNIT = 2.0**-33  # half the fixed-point unit: one rounding to 2^-32
