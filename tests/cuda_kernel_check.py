@@ -92,6 +92,9 @@ def kernel_defines(precision, scene):
                "SKIN": "0.35" + suffix, "HALF_SKIN2": "0.030625" + suffix, "MAX_HALF_LENGTH": "7.0" + suffix}
     for key, value in SCENES[scene].items():
         defines[key] = value + suffix if value[0].isdigit() and "." in value else value
+    # Extended force accumulation is the default in mixed and double; the first scene keeps the fixed path.
+    if precision != "single" and scene != "open-several-diameters":
+        defines["EXTENDED_FORCES"] = "1"
     return defines
 
 
