@@ -42,6 +42,15 @@ def start_packing(args):
     return sim.packing(), f"main job packing (N = 300, alpha = 3, phi = 0.66, seed 1), Reference, {result.steps} steps"
 
 
+def perturbed(packing, size, seed=12):
+    """The packing with every centre moved by a Gaussian of standard deviation ``size`` (nm)."""
+    if size == 0:
+        return packing
+    moved = np.random.default_rng(seed).normal(scale=size, size=packing.centers.shape)
+    return type(packing)(packing.centers + moved, packing.axes, packing.lengths, packing.diameters, packing.box,
+                         packing.alpha, packing.seed, dict(packing.metadata))
+
+
 def measure(packing, platform, precision, accumulation, max_steps):
     sim = RodSimulation(packing, platform=platform, precision=precision)
     if accumulation is not None:
@@ -62,14 +71,18 @@ def main(argv=None):
     parser.add_argument("--packing", help="HDF5 file with the start (default: make the main job's on Reference)")
     parser.add_argument("--name", help="packing in the file (default: the first)")
     parser.add_argument("--max-steps", type=int, default=50_000)
+    parser.add_argument("--perturb", type=float, default=0.0,
+                        help="move every centre by a Gaussian of this standard deviation first (nm)")
     parser.add_argument("--variants", nargs="*", help="platform-precision-accumulation keys to run (default all)")
     parser.add_argument("--output", default=str(Path(__file__).parent / "results" / "fixed_point_floor.json"))
     args = parser.parse_args(argv)
     packing, source = start_packing(args)
+    packing = perturbed(packing, args.perturb)
+    source += f", centres perturbed by {args.perturb:g}" if args.perturb else ""
     output = Path(args.output)
     report = json.loads(output.read_text()) if output.exists() else {}
+    rows = {row["key"]: row for row in report.get("rows", []) if report.get("start") == source}
     report.update({"start": source, "max_steps": args.max_steps, "criterion": "residual, 1e-9"})
-    rows = {row["key"]: row for row in report.get("rows", [])}
     for platform, precision, accumulation in VARIANTS:
         key = f"{platform}-{precision or 'double'}-{accumulation or 'n/a'}"
         if args.variants and key not in args.variants:
