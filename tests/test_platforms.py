@@ -13,11 +13,12 @@ as ``|F_gpu,i - F_ref,i| <= tol S_i + floor`` with ``S_i = sum_c |f_c|`` the
 contact forces on the particle's rod: a particle's net force can be a near
 cancellation of its contacts' forces, and rounding then scales with ``S_i``,
 not with the net force. OpenMM accumulates forces in 64-bit fixed point
-with a resolution of 2^-32 = 2.3e-10 kJ/mol/nm, and distributes the forces on
-the cap-centre virtual sites to the real particles in that format too; so a
-force is exact only to an absolute floor of a few 1e-10 (``FIXED_POINT_FLOOR``
-per particle), whatever the precision. In double precision that floor, not
-the kernel's arithmetic (energies agree to 1e-15), is the larger term.
+with a resolution of 2^-32 = 2.3e-10 kJ/mol/nm. The kernel puts its forces
+on the real particles itself; in mixed and double precision it keeps each
+contribution's remainder in a second word and rounds a particle's sum once
+(``FIXED_POINT_FLOOR`` sqrt(3) 2^-33 per particle), in single it rounds every
+contribution (a few 2^-32). In double precision that floor, not the kernel's
+arithmetic (energies agree to 1e-15), is the larger term.
 """
 
 import numpy as np
@@ -28,7 +29,7 @@ import openmm_sc
 from openmm_sc.contacts import find_contacts, pressure_tensor
 
 PRECISIONS = {"double": 1e-10, "mixed": 1e-6, "single": 1e-4}
-FIXED_POINT_FLOOR = 8 * 2.0**-32
+FIXED_POINT_FLOOR = {"double": 1.01 * 3**0.5 * 2.0**-33, "mixed": 1.01 * 3**0.5 * 2.0**-33, "single": 8 * 2.0**-32}
 POSITION_ROUNDING = 8  # float position rounding errors per contact, in units of k eps_pos (see error_bound)
 FORCE_UNIT = openmm.unit.kilojoule_per_mole / openmm.unit.nanometer
 
@@ -143,7 +144,7 @@ class Scene:
             condition = 1 + np.divide(contacts.overlap, distance, out=np.zeros_like(distance), where=distance > 0)
             rounding = per_rod(POSITION_ROUNDING * self.force.getSpringConstant() * eps_pos * condition)
         rod = self._rod_of_particles()[self.real]
-        rounding = rounding[rod] + FIXED_POINT_FLOOR
+        rounding = rounding[rod] + FIXED_POINT_FLOOR[precision]
         return PRECISIONS[precision] * scale[rod] + rounding, rounding
 
     def compare(self, platform, precision):
