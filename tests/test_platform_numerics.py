@@ -17,7 +17,7 @@ from decimal import Decimal, getcontext
 import numpy as np
 import openmm
 import pytest
-from test_platforms import FORCE_UNIT, GPU_PARAMS, Scene
+from test_platforms import FORCE_UNIT, GPU_PARAMS, Scene, without_axial
 
 import openmm_sc
 from openmm_sc.contacts import find_contacts
@@ -110,7 +110,7 @@ def _far_pair(overlap):
     return system, force, positions
 
 
-def _check_against_exact(context, system, force, energy_tolerance):
+def _check_against_exact(context, system, force, energy_tolerance, precision):
     state = context.getState(getEnergy=True, getForces=True, getPositions=True)
     positions = state.getPositions(asNumpy=True).value_in_unit(openmm.unit.nanometer)
     expected_energy, expected_forces = exact_pair(system, force, positions)
@@ -119,9 +119,12 @@ def _check_against_exact(context, system, force, energy_tolerance):
     real = [i for i in range(system.getNumParticles()) if not system.isVirtualSite(i)]
     assert expected_energy > 0
     assert energy == pytest.approx(expected_energy, rel=energy_tolerance, abs=0)
-    error = np.abs(forces[real] - expected_forces[real])
+    expected_forces, forces = expected_forces[real], forces[real]
+    if precision == "mixed":
+        expected_forces = without_axial(expected_forces, positions[real])
+    error = np.abs(forces - expected_forces)
     # One rounding to 2^-32 per component, plus the arithmetic (relative 1e-6 of the force k delta ~ 1e-8).
-    assert np.all(error <= HALF_UNIT + 1e-6 * np.abs(expected_forces[real])), error
+    assert np.all(error <= HALF_UNIT + 1e-6 * np.abs(expected_forces)), error
     return energy
 
 
@@ -138,9 +141,9 @@ def test_tiny_overlap_after_placing_sites(platform, precision):
                              {"Precision": precision})
     context.setPositions(positions)
     context.computeVirtualSites()
-    _check_against_exact(context, system, force, 1e-6)
+    _check_against_exact(context, system, force, 1e-6, precision)
     context.getIntegrator().step(20)  # FIRE accelerates: after about 40 steps the rods have come apart
-    energy = _check_against_exact(context, system, force, 1e-6)
+    energy = _check_against_exact(context, system, force, 1e-6, precision)
     assert energy > 1e-17  # still overlapping by more than 4e-9
 
 
@@ -155,13 +158,15 @@ def test_forces_rounded_once_per_particle(platform, precision):
     centers = rng.normal(scale=0.2, size=(n, 3))
     axes = rng.normal(size=(n, 3))
     errors = {}
-    for mode in ("extended", "fixed"):
+    for mode in ("extended", "fixed") if precision == "double" else ("extended",):
         scene = Scene(centers, axes, 8.0, 1.0, perturbations=0, seed=9)
         scene.force.setKernelProperty("ForceAccumulation", mode)
         (_, f_ref), = scene.results("Reference")
         (_, f_gpu), = scene.results(platform, precision)
+        if precision == "mixed":  # the kernel removes the constraint-cancelled part itself there
+            f_ref = without_axial(f_ref, scene.configurations[0][scene.real])
         # In mixed precision OpenMM reports forces as floats: half a float spacing more.
-        reported = 0.5 * np.spacing(np.abs(f_ref).astype(np.float32)) if precision == "mixed" else 0.0
+        reported = 0.5 * np.spacing(np.abs(f_gpu).astype(np.float32)) if precision == "mixed" else 0.0
         errors[mode] = np.max(np.abs(f_gpu - f_ref) - reported - 1e-12 * _contact_scale(scene)[:, None])
     assert errors["extended"] <= HALF_UNIT, errors
     if precision == "double":

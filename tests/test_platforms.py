@@ -152,6 +152,8 @@ class Scene:
         reference = self.results("Reference")
         found = self.results(platform, precision)
         for positions, (e_ref, f_ref), (e_gpu, f_gpu) in zip(self.configurations, reference, found, strict=True):
+            if precision == "mixed":  # the kernel's default there: AxialForce = remove (see without_axial)
+                f_ref, f_gpu = (without_axial(f, positions[self.real]) for f in (f_ref, f_gpu))
             bound, rounding = self.error_bound(positions, precision)
             assert e_ref > 0
             assert abs(e_gpu - e_ref) <= tolerance * e_ref, (e_gpu, e_ref)
@@ -159,6 +161,25 @@ class Scene:
             assert np.linalg.norm(error) <= tolerance * np.linalg.norm(f_ref) + np.linalg.norm(rounding)
             worst = np.argmax(error - bound)
             assert error[worst] <= bound[worst], (worst, error[worst], bound[worst])
+
+
+def without_axial(forces, positions):
+    """Real-particle forces of add_rods rods without the part the rod's constraint cancels.
+
+    Rows ``2k, 2k + 1`` are rod k's two real particles ``a, b`` (bond unit
+    vector ``u``): ``f_a -= T u``, ``f_b += T u`` with ``T = (f_a - f_b).u / 2``.
+    ``f_a + f_b`` and the torque are unchanged. In mixed precision the GPU
+    kernel removes this part itself (kernel property ``AxialForce``), since
+    OpenMM rounds each particle's force to float there.
+    """
+    forces = np.array(forces, dtype=float)
+    a, b = np.arange(0, len(forces), 2), np.arange(1, len(forces), 2)
+    bond = positions[b] - positions[a]
+    u = bond / np.linalg.norm(bond, axis=1)[:, None]
+    tension = 0.5 * np.sum((forces[a] - forces[b]) * u, axis=1)[:, None]
+    forces[a] -= tension * u
+    forces[b] += tension * u
+    return forces
 
 
 def _random_rods(rng, n, edge, alpha_range=(1.0, 40.0)):

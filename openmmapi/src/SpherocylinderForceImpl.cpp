@@ -97,10 +97,15 @@ void SpherocylinderForceImpl::validateKernelProperty(const string& name, const s
             return;
         msg << "it must be extended or fixed";
     }
+    else if (name == "AxialForce") {
+        if (value.empty() || value == "keep" || value == "remove")
+            return;
+        msg << "it must be keep or remove";
+    }
     else {
         msg.str("");
         msg << "SpherocylinderForce: unknown kernel property \"" << name
-            << "\"; the properties are NeighborListSkin, GenericKernel, MixedGeometry, ForceAccumulation";
+            << "\"; the properties are NeighborListSkin, GenericKernel, MixedGeometry, ForceAccumulation, AxialForce";
     }
     throw OpenMMException(msg.str());
 }

@@ -11,6 +11,7 @@
 #include <cstdlib>
 #include <iomanip>
 #include <limits>
+#include <set>
 #include <sstream>
 
 using namespace OpenMMSC;
@@ -129,6 +130,8 @@ void CommonCalcSpherocylinderForceKernel::initialize(const System& system, const
     skinFraction = (skinText.empty() ? 0.25 : atof(skinText.c_str()));
     bool doubleGeometry = (cc.getUseDoublePrecision() || (cc.getUseMixedPrecision() && !singleGeometry));
     extendedForces = (force.getKernelProperty("ForceAccumulation") != "fixed" && doubleGeometry);
+    string axial = force.getKernelProperty("AxialForce");
+    removeAxial = extendedForces && (axial == "remove" || (axial.empty() && cc.getUseMixedPrecision()));
 
     // Where each cap centre comes from: two real particles and the weights of its TwoParticleAverageSite (in
     // double); a real cap is (itself, itself, 1, 0); any other virtual site is itself with weight 1, and OpenMM
@@ -209,8 +212,13 @@ void CommonCalcSpherocylinderForceKernel::initialize(const System& system, const
         rodWeights.upload(w);
     }
     if (extendedForces) {
-        lowForces.initialize<long long>(cc, 3*cc.getPaddedNumAtoms(), "rodForceLowWords");
-        lowForces.upload(vector<long long>(3*cc.getPaddedNumAtoms(), 0));
+        vector<long long> zeros(3*cc.getPaddedNumAtoms(), 0);
+        highForces.initialize<long long>(cc, zeros.size(), "rodForceHighWords");
+        lowForces.initialize<long long>(cc, zeros.size(), "rodForceLowWords");
+        highForces.upload(zeros);
+        lowForces.upload(zeros);
+        planForceGroups(system);
+        forceGroupArray.initialize<mm_int4>(cc, max(1, (int) forceGroups.size()), "rodForceGroups");
     }
     flags.initialize<int>(cc, NUM_FLAGS, "rodFlags");
     hostFlags.assign(NUM_FLAGS, 0);
@@ -223,6 +231,38 @@ void CommonCalcSpherocylinderForceKernel::initialize(const System& system, const
     cc.addForce(info);
     cc.addReorderListener(new ReorderListener(*this));
     cc.addPostComputation(new FlagCheck(*this));
+}
+
+void CommonCalcSpherocylinderForceKernel::planForceGroups(const System& system) {
+    // Every particle the kernel puts forces on belongs to one group: the two particles both caps of a rod come
+    // from, when no other rod uses them (with a flag when the System constrains their distance), or itself.
+    map<int, int> uses;
+    for (int i = 0; i < numRods; i++) {
+        set<int> mine(capParticles.begin()+4*i, capParticles.begin()+4*i+4);
+        for (int p : mine)
+            uses[p]++;
+    }
+    set<pair<int, int> > constrained;
+    for (int c = 0; c < system.getNumConstraints(); c++) {
+        int p1, p2;
+        double distance;
+        system.getConstraintParameters(c, p1, p2, distance);
+        constrained.insert(make_pair(min(p1, p2), max(p1, p2)));
+    }
+    forceGroups.clear();
+    set<int> grouped;
+    for (int i = 0; i < numRods; i++) {
+        const int* v = &capParticles[4*i];
+        if (v[0] == v[2] && v[1] == v[3] && v[0] != v[1] && uses[v[0]] == 1 && uses[v[1]] == 1) {
+            bool bond = (constrained.count(make_pair(min(v[0], v[1]), max(v[0], v[1]))) > 0);
+            forceGroups.push_back(mm_int4(v[0], v[1], bond ? 1 : 0, 0));
+            grouped.insert(v[0]);
+            grouped.insert(v[1]);
+        }
+    }
+    for (auto& use : uses)
+        if (grouped.count(use.first) == 0)
+            forceGroups.push_back(mm_int4(use.first, -1, 0, 0));
 }
 
 void CommonCalcSpherocylinderForceKernel::uploadIndices() {
@@ -238,6 +278,14 @@ void CommonCalcSpherocylinderForceKernel::uploadIndices() {
         atoms[i] = mm_int4(current[v[0]], current[v[1]], current[v[2]], current[v[3]]);
     }
     rodSources.upload(atoms);
+    if (extendedForces && !forceGroups.empty()) {
+        vector<mm_int4> groups(forceGroups.size());
+        for (size_t g = 0; g < forceGroups.size(); g++) {
+            const mm_int4& f = forceGroups[g];
+            groups[g] = mm_int4(current[f.x], f.y < 0 ? -1 : current[f.y], f.z, 0);
+        }
+        forceGroupArray.upload(groups);
+    }
     // Reordering may have moved rods by whole box vectors: rebuild the list.
     hostFlags.assign(NUM_FLAGS, 0);
     hostFlags[FLAG_REBUILD] = 1;
@@ -364,8 +412,12 @@ void CommonCalcSpherocylinderForceKernel::compile() {
     }
     if (singleGeometry)
         defines["USE_SINGLE_GEOMETRY"] = "1";
-    if (extendedForces)
+    if (extendedForces) {
         defines["EXTENDED_FORCES"] = "1";
+        defines["NUM_FORCE_GROUPS"] = cc.intToString(forceGroups.size());
+        if (removeAxial)
+            defines["REMOVE_AXIAL"] = "1";
+    }
     ComputeProgram program = cc.compileProgram(CommonSpherocylinderKernelSources::spherocylinder, defines);
     prepareKernel = program->createKernel("prepareRods");
     clearKernel = program->createKernel("clearCells");
@@ -376,7 +428,7 @@ void CommonCalcSpherocylinderForceKernel::compile() {
     forceEnergyKernel = program->createKernel("computeForcesAndEnergy");
     energyKernel = program->createKernel("computeEnergy");
     if (extendedForces)
-        carryKernel = program->createKernel("carryLowWords");
+        finishForcesKernel = program->createKernel("finishForces");
     ArrayInterface& correction = (cc.getUseMixedPrecision() ? cc.getPosqCorrection() : cc.getPosq());
     // Each kernel's arguments in order; the positions of those set later are recorded in args.
     int count = 0;
@@ -439,16 +491,19 @@ void CommonCalcSpherocylinderForceKernel::compile() {
             array(*kernel, cc.getVelm());
         array(*kernel, rodSources);
         array(*kernel, rodWeights);
-        array(*kernel, cc.getLongForceBuffer());
-        if (extendedForces)
+        if (extendedForces) {
+            array(*kernel, highForces);
             array(*kernel, lowForces);
+        }
+        else
+            array(*kernel, cc.getLongForceBuffer());
         array(*kernel, cc.getEnergyBuffer());
         args.forceBox = later(*kernel, 5);
     }
-    if (extendedForces) {
-        carryKernel->addArg(cc.getLongForceBuffer());
-        carryKernel->addArg(lowForces);
-    }
+    if (extendedForces)
+        for (ArrayInterface* a : std::initializer_list<ArrayInterface*>{&cc.getLongForceBuffer(), &highForces, &lowForces,
+                                                                       &forceGroupArray, &cc.getPosq(), &correction})
+            finishForcesKernel->addArg(*a);
     setPairArgs();
     needsCompile = false;
     for (int k = 0; k < 3; k++)
@@ -555,8 +610,8 @@ double CommonCalcSpherocylinderForceKernel::execute(ContextImpl& context, bool i
         forceEnergyKernel->execute(threads);
     else
         forceKernel->execute(threads);
-    if (includeForces && extendedForces)
-        carryKernel->execute(3*cc.getPaddedNumAtoms());
+    if (includeForces && extendedForces && !forceGroups.empty())
+        finishForcesKernel->execute(forceGroups.size());
     return 0.0;
 }
 

@@ -61,13 +61,15 @@ private:
     /** Point the list-building and pair kernels at the pair array and its capacity. */
     void setPairArgs();
     void uploadIndices();
+    /** Group the particles the kernel puts forces on for finishForces (extended accumulation). */
+    void planForceGroups(const OpenMM::System& system);
     void setBoxArgs(OpenMM::ComputeKernel& kernel, int index);
     /** Wait for the flags downloaded after the last build and act on them (FlagCheck calls it). */
     void checkFlags();
     std::string literal(double value) const;
     OpenMM::ComputeContext& cc;
     ForceInfo* info;
-    bool hasPlanned, needsCompile, periodic, triclinic, damping, singleDiameter, useBand, singleGeometry, extendedForces;
+    bool hasPlanned, needsCompile, periodic, triclinic, damping, singleDiameter, useBand, singleGeometry, extendedForces, removeAxial;
     bool genericTriclinic, genericDamping, genericDiameter, genericEnergy, flagsPending, forceRebuild;
     int numRods, samplesPerRod, tableSize, maxPairs, numBuilds, numGrowths, numPairs;
     double springConstant, dampingCoefficient, sin2Threshold, skinFraction, skin, maxLength, maxDiameter, halfLengthLimit;
@@ -79,10 +81,11 @@ private:
     std::vector<double> diameters;
     std::vector<int> capParticles;     // 4 per rod: end1's two source particles, end2's two
     std::vector<double> capWeights;    // 4 per rod
+    std::vector<OpenMM::mm_int4> forceGroups;  // (a, b or -1, constrained, 0): see planForceGroups()
     OpenMM::ComputeArray rodSources, rodWeights, rodWeightExcess, rodOrigin, rodOffset, rodCentre, rodAxis, rodDiameter, buildPositions, flags;
-    OpenMM::ComputeArray cellHead, sampleNext, sampleCell, pairs, lowForces;
+    OpenMM::ComputeArray cellHead, sampleNext, sampleCell, pairs, highForces, lowForces, forceGroupArray;
     OpenMM::ComputeKernel prepareKernel, clearKernel, assignKernel, findKernel, finishKernel, forceKernel, forceEnergyKernel;
-    OpenMM::ComputeKernel energyKernel, carryKernel;
+    OpenMM::ComputeKernel energyKernel, finishForcesKernel;
     OpenMM::ComputeEvent flagsEvent;
     std::vector<int> hostFlags, downloadedFlags;
 };

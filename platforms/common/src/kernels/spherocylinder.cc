@@ -23,11 +23,10 @@
  * of its centre from that origin, formed from differences of positions, so a
  * separation of two rods keeps its digits far from the coordinate origin.
  *
- * EXTENDED_FORCES: every force contribution goes to OpenMM's 64-bit
- * fixed-point buffer (units 2^-32) and its remainder to a second 64-bit word
- * (units 2^-64); carryLowWords() rounds each particle's remainder sum into
- * OpenMM's buffer once, so a particle's force is its exact sum rounded once
- * to 2^-32 instead of once per contribution.
+ * EXTENDED_FORCES: every force contribution goes to a private 64-bit
+ * fixed-point word (units 2^-32) and its remainder to a second one (units
+ * 2^-64); finishForces() adds each particle's sum, rounded once to 2^-32, to
+ * OpenMM's buffer, instead of one rounding per contribution.
  *
  * Geometry type: separations, closest points and forces are evaluated in
  * `geom`. It is `real` in single and double precision and `mixed` (double) in
@@ -708,19 +707,56 @@ KERNEL void computeEnergy(PAIR_ARGS) {
 }
 
 #ifdef EXTENDED_FORCES
+/** A particle's force from the two private words (units 2^-32 and 2^-64), which are cleared. */
+DEVICE mixed3 takeForce(GLOBAL mm_ulong* RESTRICT high, GLOBAL mm_ulong* RESTRICT low, int atom) {
+    const mixed scaleHigh = 1/(mixed) 0x100000000, scaleLow = scaleHigh*scaleHigh;
+    mixed f[3];
+    for (int k = 0; k < 3; k++) {
+        int index = atom+k*PADDED_NUM_ATOMS;
+        f[k] = (mixed) ((mm_long) high[index])*scaleHigh + (mixed) ((mm_long) low[index])*scaleLow;
+        high[index] = 0;
+        low[index] = 0;
+    }
+    return make_mixed3(f[0], f[1], f[2]);
+}
+
+/** Add a force, rounded once to 2^-32, to OpenMM's buffer (one force group per particle: no atomics needed). */
+DEVICE void putForce(GLOBAL mm_ulong* RESTRICT forceBuffer, int atom, mixed3 f) {
+    forceBuffer[atom] += (mm_ulong) ((mm_long) rint(f.x*(mixed) 0x100000000));
+    forceBuffer[atom+PADDED_NUM_ATOMS] += (mm_ulong) ((mm_long) rint(f.y*(mixed) 0x100000000));
+    forceBuffer[atom+2*PADDED_NUM_ATOMS] += (mm_ulong) ((mm_long) rint(f.z*(mixed) 0x100000000));
+}
+
 /**
- * Round each particle's remainder sum (units 2^-64) to the nearest 2^-32 and
- * add it to OpenMM's force buffer; clear the remainders for the next evaluation.
+ * Hand the kernel's forces to OpenMM, each particle's sum rounded once.
+ * forceGroups[g] = (a, b, constrained, 0): the two particles both caps of a
+ * rod come from (b = -1 for a particle on its own). With REMOVE_AXIAL and a
+ * constraint between a and b, the part of the relative force along the bond,
+ * which the constraint cancels, is removed: f_a + f_b and the torque stay,
+ * and the particle forces are then of the size of the rod's residual.
  */
-KERNEL void carryLowWords(GLOBAL mm_ulong* RESTRICT forceBuffer, GLOBAL mm_ulong* RESTRICT lowBuffer) {
-    const mm_long unit = (mm_long) 0x100000000, halfUnit = (mm_long) 0x80000000;
-    for (int index = GLOBAL_ID; index < 3*PADDED_NUM_ATOMS; index += GLOBAL_SIZE) {
-        mm_long low = (mm_long) lowBuffer[index];
-        if (low == 0)
-            continue;
-        mm_long carry = (low >= 0 ? (low+halfUnit)/unit : -((halfUnit-low-1)/unit));
-        forceBuffer[index] += (mm_ulong) carry;
-        lowBuffer[index] = 0;
+KERNEL void finishForces(GLOBAL mm_ulong* RESTRICT forceBuffer, GLOBAL mm_ulong* RESTRICT high, GLOBAL mm_ulong* RESTRICT low,
+        GLOBAL const int4* RESTRICT forceGroups, GLOBAL const real4* RESTRICT posq, GLOBAL const real4* RESTRICT posqCorrection) {
+    for (int g = GLOBAL_ID; g < NUM_FORCE_GROUPS; g += GLOBAL_SIZE) {
+        int4 group = forceGroups[g];
+        mixed3 fa = takeForce(high, low, group.x);
+        if (group.y >= 0) {
+            mixed3 fb = takeForce(high, low, group.y);
+#ifdef REMOVE_AXIAL
+            if (group.z != 0) {
+                mixed3 d = loadPosition(posq, posqCorrection, group.y)-loadPosition(posq, posqCorrection, group.x);
+                mixed d2 = dot(d, d);
+                if (d2 > 0) {
+                    mixed3 u = d*(1/sqrt(d2));
+                    mixed tension = 0.5f*dot(fa-fb, u);
+                    fa -= u*tension;
+                    fb += u*tension;
+                }
+            }
+#endif
+            putForce(forceBuffer, group.y, fb);
+        }
+        putForce(forceBuffer, group.x, fa);
     }
 }
 #endif
