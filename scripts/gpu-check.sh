@@ -4,7 +4,7 @@
 #   scripts/gpu-check.sh                  # CUDA (needs an NVIDIA GPU, nvcc and the openmm-cuda-13 wheel)
 #   GPU_CHECK_PLATFORM=OpenCL GPU_CHECK_QUICK=1 scripts/gpu-check.sh   # a dry run of the script on OpenCL
 #
-# Stages (each under its own time limit, so the whole stays under 8 minutes):
+# Stages (each under its own time limit: 60 + 120 + 120 + 165 s, so the whole stays under 8 minutes):
 #   1. the CUDA tests: CTest TestCudaSpherocylinderForce and CudaKernelCompileCheck; pytest
 #      tests/test_platforms.py and tests/test_platform_numerics.py on the platform (other platforms deselected);
 #   2. benchmarks/bench_platforms.py on the platform: N = 1000 and 6144 (alpha = 10, phi = 0.3) and
@@ -80,22 +80,22 @@ stage_detail() {
 }
 
 if [ "$PLATFORM" = CUDA ]; then
-    stage ctest 90 bash -c "cd build/cmake && ctest --output-on-failure -R 'Cuda'"
+    stage ctest 60 bash -c "cd build/cmake && ctest --output-on-failure -R 'Cuda'"
 fi
 DESELECT=$([ "$PLATFORM" = CUDA ] && echo "OpenCL" || echo "CUDA")
-stage pytest 150 "$PY" -m pytest -q -x tests/test_platforms.py tests/test_platform_numerics.py -k "$PLATFORM and not $DESELECT"
+stage pytest 120 "$PY" -m pytest -q -x tests/test_platforms.py tests/test_platform_numerics.py -k "$PLATFORM and not $DESELECT"
 
 if [ "$QUICK" = 1 ]; then
     BENCH=(--quick --sizes 500 --alpha-n 500)
-    PACK=(--n 200 --alpha 3 --phi 0.66 --pressure 3e-3 --allow-small-box)
+    PACK=(--n 100 --alpha 3 --phi 0.66 --allow-small-box)
 else
     BENCH=(--sizes 1000 6144 --alpha-n 6144 --min-time 1 --max-repeats 100)
     PACK=(--n 1000 --alpha 10 --phi 0.45 --pressure 1e-3 --allow-small-box)
 fi
-stage bench 150 "$PY" benchmarks/bench_platforms.py --platforms "$PLATFORM" --output "$OUT/platforms.json" \
+stage bench 120 "$PY" benchmarks/bench_platforms.py --platforms "$PLATFORM" --output "$OUT/platforms.json" \
     --skip-reference-above 1000 "${BENCH[@]}"
 rm -f "$OUT/pack.h5"
-stage pack 170 .venv/bin/openmm-sc pack "${PACK[@]}" --seed 1 --platform "$PLATFORM" --precision mixed \
+stage pack 165 .venv/bin/openmm-sc pack "${PACK[@]}" --seed 1 --platform "$PLATFORM" --precision mixed \
     --out "$OUT/pack.h5"
 if [ -f "$OUT/pack.h5" ]; then
     "$PY" - "$OUT/pack.h5" >>"$OUT/pack.log" 2>&1 <<'EOF'
