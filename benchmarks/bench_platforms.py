@@ -134,8 +134,24 @@ def pressure_by_volume(context, positions, centers_of, box, rel=1e-5):
     return -(energies[0] - energies[1]) / (2 * rel * volume)
 
 
+def without_axial(forces, positions):
+    """Forces on each rod's two real particles (consecutive rows) without the part along the bond that the
+    constraint cancels (the GPU kernel drops it in mixed precision; AxialForce): f_a -= T u, f_b += T u."""
+    forces = np.array(forces, dtype=float)
+    a, b = np.arange(0, len(forces), 2), np.arange(1, len(forces), 2)
+    u = positions[b] - positions[a]
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    tension = 0.5 * np.sum((forces[a] - forces[b]) * u, axis=1)[:, None]
+    forces[a] -= tension * u
+    forces[b] += tension * u
+    return forces
+
+
 def accuracy(packing, pairs, args):
-    """Energy and pressure errors against Reference (double) at a near-jamming packing."""
+    """Energy, pressure and force errors against Reference (double) at a near-jamming packing.
+
+    Forces are compared on the real particles, without the constraint-cancelled axial part (max absolute error,
+    kJ/mol/nm; OpenMM's fixed-point unit is 2^-32 = 2.3e-10)."""
     system, force, positions = build(packing)
     fire = FIREIntegrator()
     relax_platform = next(((n, p) for n, p in pairs if n in ("CUDA", "OpenCL") and p == "mixed"), ("Reference", None))
@@ -160,14 +176,16 @@ def accuracy(packing, pairs, args):
         results[key] = {"energy": state.getPotentialEnergy()._value, "pressure": pressure, "forces": forces}
         del context
     force.setKernelProperty("ForceAccumulation", "")
+    for entry in results.values():
+        entry["forces"] = without_axial(entry["forces"], relaxed[real])
     ref = results["Reference-double"]
+    ref_forces = ref["forces"]
     if not (ref["energy"] > 0 and ref["pressure"] != 0):
         raise RuntimeError("bench_platforms: the relaxed packing has no overlaps; use a denser packing")
     for entry in results.values():
         entry["energy_error"] = abs(entry["energy"] - ref["energy"]) / abs(ref["energy"])
         entry["pressure_error"] = abs(entry["pressure"] - ref["pressure"]) / abs(ref["pressure"])
-        entry["max_force_error"] = float(np.max(np.abs(entry.pop("forces") - ref["forces"])))
-    ref.pop("forces", None)
+        entry["max_force_error"] = float(np.max(np.abs(entry.pop("forces") - ref_forces)))
     return {"relax_steps": args.relax_steps, "relaxed_on": "-".join(str(x) for x in relax_platform),
             "n": len(packing.lengths), "results": results}
 
