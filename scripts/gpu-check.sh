@@ -2,7 +2,7 @@
 # The GPU check: what only a machine with a GPU can prove, in at most 8 minutes, with one summary table.
 #
 #   scripts/gpu-check.sh                  # CUDA (needs an NVIDIA GPU, nvcc and the openmm-cuda-13 wheel)
-#   GPU_CHECK_PLATFORM=OpenCL GPU_CHECK_QUICK=1 scripts/gpu-check.sh   # a dry run of the script on OpenCL
+#   GPU_CHECK_PLATFORM=OpenCL GPU_CHECK_QUICK=1 GPU_CHECK_TIME_SCALE=4 scripts/gpu-check.sh   # dry run on OpenCL
 #
 # Stages (each under its own time limit: 60 + 120 + 120 + 165 s, so the whole stays under 8 minutes):
 #   1. the CUDA tests: CTest TestCudaSpherocylinderForce and CudaKernelCompileCheck; pytest
@@ -17,6 +17,7 @@ cd "$(dirname "$0")/.."
 PLATFORM="${GPU_CHECK_PLATFORM:-CUDA}"
 QUICK="${GPU_CHECK_QUICK:-0}"
 OUT="${GPU_CHECK_OUT:-results/gpu-check}"
+SCALE="${GPU_CHECK_TIME_SCALE:-1}"   # multiplies every stage's time limit (a dry run on a slow CPU device)
 PY=.venv/bin/python
 mkdir -p "$OUT"
 START=$(date +%s)
@@ -58,7 +59,7 @@ DEVICE=$(tail -1 "$OUT/probe.log")
 declare -a ROWS
 status=0
 stage() {  # stage NAME LIMIT_S COMMAND...: run under a time limit, record status and time
-    local name=$1 limit=$2
+    local name=$1 limit=$(( $2 * SCALE ))
     shift 2
     local t0=$(date +%s)
     timeout "$limit" "$@" >"$OUT/$name.log" 2>&1
