@@ -95,6 +95,9 @@ def kernel_defines(precision, scene):
     # Extended force accumulation is the default in mixed and double; the first scene keeps the fixed path.
     if precision != "single" and scene != "open-several-diameters":
         defines["EXTENDED_FORCES"] = "1"
+        defines["NUM_FORCE_GROUPS"] = "1000"
+        if precision == "mixed":
+            defines["REMOVE_AXIAL"] = "1"
     return defines
 
 
