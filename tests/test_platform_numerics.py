@@ -17,7 +17,7 @@ from decimal import Decimal, getcontext
 import numpy as np
 import openmm
 import pytest
-from test_platforms import FORCE_UNIT, GPU_PARAMS, Scene, without_axial
+from test_platforms import FORCE_UNIT, GPU_PARAMS, Scene, fire_start, without_axial  # noqa: F401 (fixture)
 
 import openmm_sc
 from openmm_sc.contacts import find_contacts
@@ -302,3 +302,16 @@ def test_other_virtual_site_caps_match_reference(platform, precision):
     assert e_ref > 0
     assert e_gpu == pytest.approx(e_ref, rel=tolerance)
     assert np.max(np.abs(f_gpu - f_ref)) <= tolerance * np.max(np.abs(f_ref)) + 8 * 2.0**-32
+
+
+@pytest.mark.parametrize(("platform", "precision"), MIXED_AND_DOUBLE)
+def test_fire_reaches_default_criterion(platform, precision, fire_start):  # noqa: F811 (the imported fixture)
+    """Past the fixed-point floor: FIRE on the GPU platform reaches the default residual criterion (net force and
+    torque per rod below 1e-9) from a start near a jammed minimum (60 rods, about 300 contacts)."""
+    from openmm_sc.minimize import minimize
+    from openmm_sc.packing import RodSimulation
+
+    sim = RodSimulation(fire_start, platform=platform, precision=precision)
+    result = minimize(sim.context, max_steps=40_000, check_interval=500)
+    assert result.converged, result
+    assert result.max_force < 1e-9 and result.max_torque < 1e-9
