@@ -242,6 +242,8 @@ def test_neighbour_list_overflow_grows(platform, precision):
     axes = rng.normal(size=(n, 3))
     scene = Scene(centers, axes, 8.0, 1.0, perturbations=1, seed=9)
     scene.compare(platform, precision)
+    builds, growths, pairs = scene.force.getNeighborListStatistics(scene._contexts[(platform, precision)])
+    assert growths >= 1 and pairs == 4950 and builds >= 2, (builds, growths, pairs)
 
 
 @pytest.mark.parametrize(("platform", "precision"), [p for p in GPU_PARAMS if p.values[1] != "single"])
