@@ -136,7 +136,7 @@ def pressure_by_volume(context, positions, centers_of, box, rel=1e-5):
 
 def without_axial(forces, positions):
     """Forces on each rod's two real particles (consecutive rows) without the part along the bond that the
-    constraint cancels (the GPU kernel drops it in mixed precision; AxialForce): f_a -= T u, f_b += T u."""
+    constraint cancels (the GPU kernel drops it on OpenCL in mixed precision; AxialForce): f_a -= T u, f_b += T u."""
     forces = np.array(forces, dtype=float)
     a, b = np.arange(0, len(forces), 2), np.arange(1, len(forces), 2)
     u = positions[b] - positions[a]

@@ -17,7 +17,7 @@ from decimal import Decimal, getcontext
 import numpy as np
 import openmm
 import pytest
-from test_platforms import FORCE_UNIT, GPU_PARAMS, Scene, fire_start, without_axial  # noqa: F401 (fixture)
+from test_platforms import FLOAT_FORCES, FORCE_UNIT, GPU_PARAMS, Scene, fire_start, without_axial  # noqa: F401 (fixture)
 
 import openmm_sc
 from openmm_sc.contacts import find_contacts
@@ -110,7 +110,7 @@ def _far_pair(overlap):
     return system, force, positions
 
 
-def _check_against_exact(context, system, force, energy_tolerance, precision):
+def _check_against_exact(context, system, force, energy_tolerance, float_forces):
     state = context.getState(getEnergy=True, getForces=True, getPositions=True)
     positions = state.getPositions(asNumpy=True).value_in_unit(openmm.unit.nanometer)
     expected_energy, expected_forces = exact_pair(system, force, positions)
@@ -120,7 +120,7 @@ def _check_against_exact(context, system, force, energy_tolerance, precision):
     assert expected_energy > 0
     assert energy == pytest.approx(expected_energy, rel=energy_tolerance, abs=0)
     expected_forces, forces = expected_forces[real], forces[real]
-    if precision == "mixed":
+    if float_forces:
         expected_forces = without_axial(expected_forces, positions[real])
     error = np.abs(forces - expected_forces)
     # One rounding to 2^-32 per component, plus the arithmetic (relative 1e-6 of the force k delta ~ 1e-8).
@@ -141,9 +141,9 @@ def test_tiny_overlap_after_placing_sites(platform, precision):
                              {"Precision": precision})
     context.setPositions(positions)
     context.computeVirtualSites()
-    _check_against_exact(context, system, force, 1e-6, precision)
+    _check_against_exact(context, system, force, 1e-6, FLOAT_FORCES(platform, precision))
     context.getIntegrator().step(20)  # FIRE accelerates: after about 40 steps the rods have come apart
-    energy = _check_against_exact(context, system, force, 1e-6, precision)
+    energy = _check_against_exact(context, system, force, 1e-6, FLOAT_FORCES(platform, precision))
     assert energy > 1e-17  # still overlapping by more than 4e-9
 
 
@@ -163,10 +163,10 @@ def test_forces_rounded_once_per_particle(platform, precision):
         scene.force.setKernelProperty("ForceAccumulation", mode)
         (_, f_ref), = scene.results("Reference")
         (_, f_gpu), = scene.results(platform, precision)
-        if precision == "mixed":  # the kernel removes the constraint-cancelled part itself there
+        if FLOAT_FORCES(platform, precision):  # the kernel removes the constraint-cancelled part itself there
             f_ref = without_axial(f_ref, scene.configurations[0][scene.real])
         # In mixed precision OpenMM reports forces as floats: half a float spacing more.
-        reported = 0.5 * np.spacing(np.abs(f_gpu).astype(np.float32)) if precision == "mixed" else 0.0
+        reported = 0.5 * np.spacing(np.abs(f_gpu).astype(np.float32)) if FLOAT_FORCES(platform, precision) else 0.0
         errors[mode] = np.max(np.abs(f_gpu - f_ref) - reported - 1e-12 * _contact_scale(scene)[:, None])
     assert errors["extended"] <= HALF_UNIT, errors
     if precision == "double":

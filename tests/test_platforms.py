@@ -30,6 +30,12 @@ from openmm_sc.contacts import find_contacts, pressure_tensor
 
 PRECISIONS = {"double": 1e-10, "mixed": 1e-6, "single": 1e-4}
 FIXED_POINT_FLOOR = {"double": 1.01 * 3**0.5 * 2.0**-33, "mixed": 1.01 * 3**0.5 * 2.0**-33, "single": 8 * 2.0**-32}
+def FLOAT_FORCES(platform, precision):  # noqa: N802 - a named condition
+    """OpenMM's OpenCL platform rounds particle forces to float in mixed precision (the kernel then drops the
+    constraint-cancelled axial part, see without_axial)."""
+    return platform == "OpenCL" and precision == "mixed"
+
+
 POSITION_ROUNDING = 8  # float position rounding errors per contact, in units of k eps_pos (see error_bound)
 FORCE_UNIT = openmm.unit.kilojoule_per_mole / openmm.unit.nanometer
 
@@ -152,7 +158,7 @@ class Scene:
         reference = self.results("Reference")
         found = self.results(platform, precision)
         for positions, (e_ref, f_ref), (e_gpu, f_gpu) in zip(self.configurations, reference, found, strict=True):
-            if precision == "mixed":  # the kernel's default there: AxialForce = remove (see without_axial)
+            if FLOAT_FORCES(platform, precision):  # the kernel's default there: AxialForce = remove
                 f_ref, f_gpu = (without_axial(f, positions[self.real]) for f in (f_ref, f_gpu))
             bound, rounding = self.error_bound(positions, precision)
             assert e_ref > 0
@@ -169,8 +175,8 @@ def without_axial(forces, positions):
     Rows ``2k, 2k + 1`` are rod k's two real particles ``a, b`` (bond unit
     vector ``u``): ``f_a -= T u``, ``f_b += T u`` with ``T = (f_a - f_b).u / 2``.
     ``f_a + f_b`` and the torque are unchanged. In mixed precision the GPU
-    kernel removes this part itself (kernel property ``AxialForce``), since
-    OpenMM rounds each particle's force to float there.
+    kernel removes this part itself on OpenCL (kernel property ``AxialForce``),
+    since OpenMM's OpenCL platform rounds each particle's force to float there.
     """
     forces = np.array(forces, dtype=float)
     a, b = np.arange(0, len(forces), 2), np.arange(1, len(forces), 2)

@@ -131,15 +131,16 @@ public:
      *   kJ/mol/nm) plus a second 64-bit word for the remainder (2^-64), and
      *   rounds each particle's sum once; "fixed" rounds every contribution.
      *   Extended applies in mixed and double precision.
-     * - "AxialForce": "remove" (the default in mixed precision) or "keep" (the
-     *   default in double). With extended accumulation, when both caps of a rod
+     * - "AxialForce": "remove" (the default on OpenCL in mixed precision) or
+     *   "keep" (the default otherwise). With extended accumulation, when both caps of a rod
      *   are placed from the same two particles and the System constrains their
      *   distance, "remove" drops the part of their relative force along the
      *   bond, which the constraint cancels: the net force and torque on the rod
      *   and the constrained motion are unchanged, and the particle forces are
-     *   of the size of the rod's residual. OpenMM rounds each particle's force
-     *   to float in mixed precision, so this keeps that rounding below the
-     *   residual criterion. With "keep" the forces are the exact gradient.
+     *   of the size of the rod's residual. OpenMM's OpenCL platform rounds each
+     *   particle's force to float in mixed precision, so this keeps that
+     *   rounding below the residual criterion. With "keep" the forces are the
+     *   exact gradient.
      *
      * @param name   the option's name
      * @param value  its value; "" restores the default

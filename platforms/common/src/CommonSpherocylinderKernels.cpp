@@ -131,7 +131,10 @@ void CommonCalcSpherocylinderForceKernel::initialize(const System& system, const
     bool doubleGeometry = (cc.getUseDoublePrecision() || (cc.getUseMixedPrecision() && !singleGeometry));
     extendedForces = (force.getKernelProperty("ForceAccumulation") != "fixed" && doubleGeometry);
     string axial = force.getKernelProperty("AxialForce");
-    removeAxial = extendedForces && (axial == "remove" || (axial.empty() && cc.getUseMixedPrecision()));
+    // OpenMM's OpenCL platform rounds each particle's force to float in mixed precision: there the axial part is
+    // removed by default (see SpherocylinderForce::setKernelProperty).
+    bool floatForces = (cc.getUseMixedPrecision() && getPlatform().getName() == "OpenCL");
+    removeAxial = extendedForces && (axial == "remove" || (axial.empty() && floatForces));
 
     // Where each cap centre comes from: two real particles and the weights of its TwoParticleAverageSite (in
     // double); a real cap is (itself, itself, 1, 0); any other virtual site is itself with weight 1, and OpenMM
