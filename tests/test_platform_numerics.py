@@ -315,3 +315,24 @@ def test_fire_reaches_default_criterion(platform, precision, fire_start):  # noq
     result = minimize(sim.context, max_steps=40_000, check_interval=500)
     assert result.converged, result
     assert result.max_force < 1e-9 and result.max_torque < 1e-9
+
+
+@pytest.mark.parametrize(("platform", "precision"), GPU_PARAMS)
+def test_shear_on_gpu_platform(platform, precision):
+    """RodSimulation contexts on OpenCL/CUDA accept a triclinic box (they used to raise "The box shape has
+    changed from rectangular to triclinic"); the sheared energy agrees with Reference's."""
+    from openmm_sc.packing import RodSimulation, random_rods
+
+    packing = random_rods(60, 1.0, 0.3, seed=1, allow_small_box=True)
+    energies = []
+    for name, prec in (("Reference", None), (platform, precision)):
+        sim = RodSimulation(packing, platform=name, precision=prec)
+        assert np.allclose(sim.box, packing.box, rtol=0, atol=0)
+        sim.shear(1e-3)
+        sim.shear(1e-3)
+        assert sim.box[1, 0] == pytest.approx(2e-3 * packing.box[1, 1], rel=1e-12)
+        energies.append(sim.context.getState(getEnergy=True).getPotentialEnergy()
+                        .value_in_unit(openmm.unit.kilojoule_per_mole))
+    tolerance = {"single": 1e-4, "mixed": 1e-6, "double": 1e-10}[precision]
+    assert energies[0] > 0
+    assert energies[1] == pytest.approx(energies[0], rel=tolerance)
