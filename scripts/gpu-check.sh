@@ -75,7 +75,7 @@ stage_detail() {
     case $1 in
         ctest) grep -E "tests passed|Test +#" "$OUT/ctest.log" | tr '\n' ';' | sed 's/  */ /g' | cut -c1-160 ;;
         pytest) tail -1 "$OUT/pytest.log" | sed 's/=//g' ;;
-        bench) grep -E "^\| $PLATFORM" "$OUT/bench.log" | head -12 | awk -F'|' '{printf "%s %s N=%s a=%s: %s ev/s, %s FIRE/s; ", $2,$3,$4,$5,$6,$7}' ;;
+        bench) grep -E "^\| $PLATFORM \| (single|mixed|double) \|" "$OUT/bench.log" | head -12 | awk -F'|' '{printf "%s %s N=%s a=%s: %s ev/s, %s FIRE/s; ", $2,$3,$4,$5,$6,$7}' ;;
         pack) grep -E "converged|NOT CONVERGED|max_force|p =" "$OUT/pack.log" | tail -3 | tr '\n' ' ' ;;
     esac
 }
@@ -87,8 +87,8 @@ DESELECT=$([ "$PLATFORM" = CUDA ] && echo "OpenCL" || echo "CUDA")
 stage pytest 120 "$PY" -m pytest -q -x tests/test_platforms.py tests/test_platform_numerics.py -k "$PLATFORM and not $DESELECT"
 
 if [ "$QUICK" = 1 ]; then
-    BENCH=(--quick --sizes 500 --alpha-n 500)
-    PACK=(--n 100 --alpha 3 --phi 0.66 --allow-small-box)
+    BENCH=(--quick --sizes 1000 --alpha-n 2000)
+    PACK=(--n 200 --alpha 3 --phi 0.66 --allow-small-box)
 else
     BENCH=(--sizes 1000 6144 --alpha-n 6144 --min-time 1 --max-repeats 100)
     PACK=(--n 1000 --alpha 10 --phi 0.45 --pressure 1e-3 --allow-small-box)
