@@ -13,11 +13,12 @@ as ``|F_gpu,i - F_ref,i| <= tol S_i + floor`` with ``S_i = sum_c |f_c|`` the
 contact forces on the particle's rod: a particle's net force can be a near
 cancellation of its contacts' forces, and rounding then scales with ``S_i``,
 not with the net force. OpenMM accumulates forces in 64-bit fixed point
-with a resolution of 2^-32 = 2.3e-10 kJ/mol/nm, and distributes the forces on
-the cap-centre virtual sites to the real particles in that format too; so a
-force is exact only to an absolute floor of a few 1e-10 (``FIXED_POINT_FLOOR``
-per particle), whatever the precision. In double precision that floor, not
-the kernel's arithmetic (energies agree to 1e-15), is the larger term.
+with a resolution of 2^-32 = 2.3e-10 kJ/mol/nm. The kernel puts its forces
+on the real particles itself; in mixed and double precision it keeps each
+contribution's remainder in a second word and rounds a particle's sum once
+(``FIXED_POINT_FLOOR`` sqrt(3) 2^-33 per particle), in single it rounds every
+contribution (a few 2^-32). In double precision that floor, not the kernel's
+arithmetic (energies agree to 1e-15), is the larger term.
 """
 
 import numpy as np
@@ -28,7 +29,13 @@ import openmm_sc
 from openmm_sc.contacts import find_contacts, pressure_tensor
 
 PRECISIONS = {"double": 1e-10, "mixed": 1e-6, "single": 1e-4}
-FIXED_POINT_FLOOR = 8 * 2.0**-32
+FIXED_POINT_FLOOR = {"double": 1.01 * 3**0.5 * 2.0**-33, "mixed": 1.01 * 3**0.5 * 2.0**-33, "single": 8 * 2.0**-32}
+def FLOAT_FORCES(platform, precision):  # noqa: N802 - a named condition
+    """OpenMM's OpenCL platform rounds particle forces to float in mixed precision (the kernel then drops the
+    constraint-cancelled axial part, see without_axial)."""
+    return platform == "OpenCL" and precision == "mixed"
+
+
 POSITION_ROUNDING = 8  # float position rounding errors per contact, in units of k eps_pos (see error_bound)
 FORCE_UNIT = openmm.unit.kilojoule_per_mole / openmm.unit.nanometer
 
@@ -143,7 +150,7 @@ class Scene:
             condition = 1 + np.divide(contacts.overlap, distance, out=np.zeros_like(distance), where=distance > 0)
             rounding = per_rod(POSITION_ROUNDING * self.force.getSpringConstant() * eps_pos * condition)
         rod = self._rod_of_particles()[self.real]
-        rounding = rounding[rod] + FIXED_POINT_FLOOR
+        rounding = rounding[rod] + FIXED_POINT_FLOOR[precision]
         return PRECISIONS[precision] * scale[rod] + rounding, rounding
 
     def compare(self, platform, precision):
@@ -151,6 +158,8 @@ class Scene:
         reference = self.results("Reference")
         found = self.results(platform, precision)
         for positions, (e_ref, f_ref), (e_gpu, f_gpu) in zip(self.configurations, reference, found, strict=True):
+            if FLOAT_FORCES(platform, precision):  # the kernel's default there: AxialForce = remove
+                f_ref, f_gpu = (without_axial(f, positions[self.real]) for f in (f_ref, f_gpu))
             bound, rounding = self.error_bound(positions, precision)
             assert e_ref > 0
             assert abs(e_gpu - e_ref) <= tolerance * e_ref, (e_gpu, e_ref)
@@ -158,6 +167,25 @@ class Scene:
             assert np.linalg.norm(error) <= tolerance * np.linalg.norm(f_ref) + np.linalg.norm(rounding)
             worst = np.argmax(error - bound)
             assert error[worst] <= bound[worst], (worst, error[worst], bound[worst])
+
+
+def without_axial(forces, positions):
+    """Real-particle forces of add_rods rods without the part the rod's constraint cancels.
+
+    Rows ``2k, 2k + 1`` are rod k's two real particles ``a, b`` (bond unit
+    vector ``u``): ``f_a -= T u``, ``f_b += T u`` with ``T = (f_a - f_b).u / 2``.
+    ``f_a + f_b`` and the torque are unchanged. In mixed precision the GPU
+    kernel removes this part itself on OpenCL (kernel property ``AxialForce``),
+    since OpenMM's OpenCL platform rounds each particle's force to float there.
+    """
+    forces = np.array(forces, dtype=float)
+    a, b = np.arange(0, len(forces), 2), np.arange(1, len(forces), 2)
+    bond = positions[b] - positions[a]
+    u = bond / np.linalg.norm(bond, axis=1)[:, None]
+    tension = 0.5 * np.sum((forces[a] - forces[b]) * u, axis=1)[:, None]
+    forces[a] -= tension * u
+    forces[b] += tension * u
+    return forces
 
 
 def _random_rods(rng, n, edge, alpha_range=(1.0, 40.0)):
@@ -220,6 +248,8 @@ def test_neighbour_list_overflow_grows(platform, precision):
     axes = rng.normal(size=(n, 3))
     scene = Scene(centers, axes, 8.0, 1.0, perturbations=1, seed=9)
     scene.compare(platform, precision)
+    builds, growths, pairs = scene.force.getNeighborListStatistics(scene._contexts[(platform, precision)])
+    assert growths >= 1 and pairs == 4950 and builds >= 2, (builds, growths, pairs)
 
 
 @pytest.mark.parametrize(("platform", "precision"), [p for p in GPU_PARAMS if p.values[1] != "single"])
