@@ -11,16 +11,28 @@ where the force acts) only at the end of each step, so forces may be used only
 before the positions change within a step. One integrator step therefore
 *finishes* the previous velocity-Verlet step and then starts a new one:
 
-1. second half kick ``v += dt_old f/(2m)`` and RATTLE on the velocities;
-2. uphill guard: if the potential energy rose over the last drift, the drift
+1. uphill guard: if the potential energy rose over the last drift, the drift
    is undone (``x <- x_before``), ``v <- 0`` and the step treated as ``P <= 0``;
-3. ``P = sum f.v``; mixing ``v <- (1-a) v + a |v| F/|F|``, with ``F`` the
-   force projected on the constraint manifold (constrained acceleration
-   times m); if ``P > 0`` for more than ``N_min`` steps,
-   ``dt <- min(dt f_inc, dt_max)`` and ``a <- a f_a``; if ``P < 0``,
+2. second half kick ``v += dt_old f/(2m)``, RATTLE on the velocities, and
+   ``P = sum F.v``, with ``F`` the force projected on the constraint manifold
+   (constrained acceleration times m);
+3. mixing ``v <- (1-a) v + a |v| F/|F|``; if ``P > 0`` for more than ``N_min``
+   steps, ``dt <- min(dt f_inc, dt_max)`` and ``a <- a f_a``; if ``P < 0``,
    ``dt <- max(dt f_dec, dt_min)``, ``v <- 0``, ``a <- a_start`` (FIRE 2.0
    instead steps back ``x <- x - dt v/2`` and drifts no further this step);
 4. first half kick ``v += dt f/(2m)``, drift ``x += dt v`` and RATTLE.
+
+What a step costs besides the force evaluation is its per-DOF passes (OpenMM's
+Reference ``CustomIntegrator`` draws two random numbers for every degree of
+freedom of every pass, used or not, and copies every per-DOF variable), so the
+step is written with as few as the rule allows: 9 passes and 3 constraint
+projections, one per-DOF variable. RATTLE's velocity projection is linear at
+fixed positions, so the drift velocity is projected once at the start of the
+next step and the half-kicked velocity ``proj(v) + dt_old/2 proj(f/m)`` is never
+stored: it is ``saved + kick*v`` while ``v`` holds the projected acceleration.
+Mixing, reset and the first half kick are one pass, and the per-DOF variable
+holds ``x_before`` between steps. The trajectory equals the pre-issue-10 rule
+to rounding (``tests/test_fire_restructured.py``).
 
 Massless particles (the virtual sites) are skipped by every per-DOF step.
 """
@@ -85,56 +97,54 @@ class FIREIntegrator(openmm.CustomIntegrator):
             self.addGlobalVariable(name, float(values[name]))
         for name, value in (("a", values["alpha_start"]), ("n_positive", 0.0), ("power", 0.0),
                             ("v_norm", 0.0), ("f_norm", 0.0), ("energy_before", 0.0), ("dt_drift", 0.0),
-                            ("drifted", 0.0), ("uphill", 0.0), ("resets", 0.0), ("moving", 0.0)):
+                            ("drifted", 0.0), ("uphill", 0.0), ("resets", 0.0), ("kick", 0.0),
+                            ("keep", 0.0), ("steer", 0.0)):
             self.addGlobalVariable(name, value)
-        for name in ("x_before", "x_constrained", "v_saved", "f_projected"):
-            self.addPerDofVariable(name, 0.0)
+        # The one per-DOF variable: x before the last drift (for the uphill guard), then this
+        # step's velocity before the forces are projected.
+        self.addPerDofVariable("saved", 0.0)
         self.addUpdateContextState()
-        self._add_second_half_kick()
         self._add_uphill_guard()
         self.beginIfBlock("uphill = 0")
-        self._add_power_and_mixing()
+        self._add_power()
         self._add_step_control()
-        self.beginIfBlock("moving > 0")
-        self._add_drift()
-        self.endBlock()
         self.endBlock()
 
-    def _add_second_half_kick(self):
-        self.beginIfBlock("drifted > 0")
-        self.addComputePerDof("v", "v + 0.5*dt_drift*f/m")
-        self.addConstrainVelocities()
-        self.endBlock()
+    # The half-kicked velocity of the last step, proj(v_drift) + dt_drift/2 proj(f/m): `saved` holds
+    # the projected drift velocity and `v` the projected acceleration (RATTLE's projection is linear).
+    KICKED = "(saved + kick*v)"
 
     def _add_uphill_guard(self):
         self.addComputeGlobal(
             "uphill",
             "drifted*step(uphill_tolerance)"
             "*step(energy - energy_before - uphill_tolerance*abs(energy_before) - 1e-300)")
+        self.addComputeGlobal("kick", "0.5*dt_drift*drifted")
         self.addComputeGlobal("drifted", "0")
         self.beginIfBlock("uphill > 0")
-        self.addComputePerDof("x", "x_before")
+        self.addComputePerDof("x", "saved")
         self._add_reset()
         self.endBlock()
 
-    def _add_power_and_mixing(self):
-        # Project the force on the constraint manifold: constrain the acceleration like a velocity.
-        self.addComputePerDof("v_saved", "v")
+    def _add_power(self):
+        # RATTLE on the drift velocity (projected at the positions the drift ended at), then the
+        # force projected on the constraint manifold: the acceleration constrained like a velocity.
+        self.beginIfBlock("kick > 0")
+        self.addConstrainVelocities()
+        self.endBlock()
+        self.addComputePerDof("saved", "v")
         self.addComputePerDof("v", "f/m")
         self.addConstrainVelocities()
-        self.addComputePerDof("f_projected", "v*m")
-        self.addComputePerDof("v", "v_saved")
-        self.addComputeSum("power", "f_projected*v")
-        self.addComputeSum("v_norm", "v*v")
-        self.addComputeSum("f_norm", "f_projected*f_projected")
+        self.addComputeSum("power", f"m*v*{self.KICKED}")
+        self.addComputeSum("v_norm", f"{self.KICKED}^2")
+        self.addComputeSum("f_norm", "(m*v)^2")
         self.addComputeGlobal("v_norm", "sqrt(v_norm)")
         self.addComputeGlobal("f_norm", "sqrt(f_norm)")
-        self.beginIfBlock("power > 0")
-        self.addComputePerDof("v", "(1-a)*v + a*v_norm*f_projected/max(f_norm, 1e-300)")
-        self.endBlock()
+        # Mixing v <- (1-a) v + a |v| F/|F| for P > 0, v <- 0 for P < 0, v kept for P = 0.
+        self.addComputeGlobal("keep", "1 - a*(1 - step(-power)) - (1 - step(power))")
+        self.addComputeGlobal("steer", "a*v_norm/max(f_norm, 1e-300)*(1 - step(-power))")
 
     def _add_step_control(self):
-        self.addComputeGlobal("moving", "1")
         self.beginIfBlock("power > 0")
         self.addComputeGlobal("n_positive", "n_positive + 1")
         self.beginIfBlock("n_positive > n_min")
@@ -144,30 +154,39 @@ class FIREIntegrator(openmm.CustomIntegrator):
         self.endBlock()
         # P = 0 (at rest, or no forces) neither accelerates nor resets, so FIRE 2.0's
         # step back with v = 0 cannot repeat forever.
-        self.beginIfBlock("power < 0")
         if self.variant == "fire2":
-            self.addComputePerDof("x", "x - 0.5*dt*v")
+            self.beginIfBlock("power < 0")
+            self.addComputePerDof("x", f"x - 0.5*dt*{self.KICKED}")
             self.addConstrainPositions()
-            self.addComputeGlobal("moving", "0")
-        self._add_reset()
+            self._add_reset()
+            self.endBlock()
+            self.beginIfBlock("power >= 0")
+            self._add_drift()
+            self.endBlock()
+            return
+        self.beginIfBlock("power < 0")
+        self._add_reset(zero_velocities=False)
         self.endBlock()
+        self._add_drift()
 
-    def _add_reset(self):
+    def _add_reset(self, zero_velocities=True):
         self.addComputeGlobal("dt", "max(dt*f_dec, dt_min)")
         self.addComputeGlobal("a", "alpha_start")
         self.addComputeGlobal("n_positive", "0")
         self.addComputeGlobal("resets", "resets + 1")
-        self.addComputePerDof("v", "0")
+        if zero_velocities:
+            self.addComputePerDof("v", "0")
 
     def _add_drift(self):
-        self.addComputePerDof("v", "v + 0.5*dt*f/m")
+        # Mixing (or the reset's v = 0) and the first half kick in one pass; then the drift, RATTLE
+        # on the positions, and the velocity the drift implies (projected at the next step's start).
+        self.addComputePerDof("v", f"keep*{self.KICKED} + steer*m*v + 0.5*dt*f/m")
         self.addComputeGlobal("energy_before", "energy")
-        self.addComputePerDof("x_before", "x")
         self.addComputeGlobal("dt_drift", "dt")
+        self.addComputePerDof("saved", "x")
         self.addComputePerDof("x", "x + dt*v")
-        self.addComputePerDof("x_constrained", "x")
         self.addConstrainPositions()
-        self.addComputePerDof("v", "v + (x - x_constrained)/dt")
+        self.addComputePerDof("v", "(x - saved)/dt")
         self.addComputeGlobal("drifted", "1")
 
     @property

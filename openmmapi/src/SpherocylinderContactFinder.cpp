@@ -2,8 +2,11 @@
 #include "internal/SpherocylinderForceImpl.h"
 #include "internal/SpherocylinderGeometry.h"
 #include "openmm/OpenMMException.h"
+#include "openmm/internal/ThreadPool.h"
 #include <algorithm>
 #include <cmath>
+#include <atomic>
+#include <functional>
 #include <sstream>
 
 using namespace OpenMMSC;
@@ -11,6 +14,8 @@ using namespace OpenMM;
 using namespace std;
 
 const double SpherocylinderContactFinder::END_TOLERANCE = 1e-9;
+const int SpherocylinderContactFinder::CELL_SUBDIVISIONS = 2;
+const double SpherocylinderContactFinder::SKIN_FACTOR = 0.6;
 
 namespace {
 
@@ -54,21 +59,23 @@ int endFlag(double sClosest, double halfLength) {
 }
 
 /**
- * A cell list over rod centres. Cells are at least `width` wide in every
- * direction (the perpendicular distance between cell faces), so two centres
- * closer than `width` lie in the same or in adjacent cells.
+ * A cell list over rod centres. Cells are at least `width`/`subdivisions` wide
+ * in every direction (the perpendicular distance between cell faces), so two
+ * centres closer than `width` lie at most `subdivisions` cells apart along
+ * each box vector. Members are stored sorted by cell.
  */
 class CentreCells {
 public:
-    CentreCells(const vector<Vec3>& centres, const Vec3* box, double width) {
+    CentreCells(const vector<Vec3>& centres, const Vec3* box, double width, int subdivisions) : reachCells(subdivisions) {
         int n = centres.size();
         vector<Vec3> fractional(n);
+        double cellWidth = width/subdivisions;
         if (box != NULL)
-            periodicFractions(centres, box, width, fractional);
+            periodicFractions(centres, box, cellWidth, fractional);
         else
-            boundedFractions(centres, width, fractional);
+            boundedFractions(centres, cellWidth, fractional);
         wraps = (box != NULL);
-        cellOf.resize(n);
+        vector<int> cellOf(n);
         vector<int> count(numCells[0]*numCells[1]*numCells[2]+1, 0);
         for (int i = 0; i < n; i++) {
             int c[3];
@@ -83,30 +90,61 @@ public:
         members.resize(n);
         for (int i = 0; i < n; i++)
             members[count[cellOf[i]]++] = i;
+        for (int k = 0; k < 3; k++)
+            neighbourRows(k);
     }
 
-    /** Call visit(i, j) once for every pair i < j in the same or adjacent cells. */
-    template <class Visitor>
-    void forEachPair(Visitor& visit) const {
-        int total = numCells[0]*numCells[1]*numCells[2];
-        vector<int> neighbours;
-        for (int cell = 0; cell < total; cell++) {
-            if (cellStart[cell] == cellStart[cell+1])
-                continue;
-            neighbourCells(cell, neighbours);
-            for (int a = cellStart[cell]; a < cellStart[cell+1]; a++) {
-                int i = members[a];
-                for (int other : neighbours)
-                    for (int b = cellStart[other]; b < cellStart[other+1]; b++)
-                        if (members[b] > i)
-                            visit(i, members[b]);
-            }
-        }
+    int getNumCells() const {
+        return numCells[0]*numCells[1]*numCells[2];
+    }
+
+    /** The rods of each cell: members()[cellStart(c) .. cellStart(c+1)). */
+    const vector<int>& getMembers() const {
+        return members;
+    }
+    int getCellStart(int cell) const {
+        return cellStart[cell];
+    }
+
+    /**
+     * The cells within reach of `cell` whose index is not below it, each once
+     * (the stencil is deduplicated per box vector where it wraps onto itself).
+     */
+    void upperNeighbours(int cell, vector<int>& neighbours) const {
+        int c[3] = {cell%numCells[0], (cell/numCells[0])%numCells[1], cell/(numCells[0]*numCells[1])};
+        neighbours.clear();
+        for (int z : rows[2][c[2]])
+            for (int y : rows[1][c[1]])
+                for (int x : rows[0][c[0]]) {
+                    int other = index(x, y, z);
+                    if (other >= cell)
+                        neighbours.push_back(other);
+                }
     }
 
 private:
     int index(int x, int y, int z) const {
         return x + numCells[0]*(y + numCells[1]*z);
+    }
+
+    /** For each cell index along box vector k, the distinct indices within reachCells of it. */
+    void neighbourRows(int k) {
+        int n = numCells[k];
+        rows[k].assign(n, vector<int>());
+        for (int c = 0; c < n; c++) {
+            vector<bool> seen(n, false);
+            for (int d = -reachCells; d <= reachCells; d++) {
+                int other = c+d;
+                if (wraps)
+                    other = ((other%n)+n)%n;
+                else if (other < 0 || other >= n)
+                    continue;
+                if (!seen[other]) {
+                    seen[other] = true;
+                    rows[k][c].push_back(other);
+                }
+            }
+        }
     }
 
     void periodicFractions(const vector<Vec3>& centres, const Vec3* box, double width, vector<Vec3>& fractional) {
@@ -142,10 +180,10 @@ private:
                 fractional[i][k] = (extent[k] > 0 ? (centres[i][k]-lower[k])/extent[k] : 0.0);
     }
 
-    /** Keep at most about 8 cells per rod: wider cells stay correct, and a sparse system stays small. */
+    /** Keep at most about 2 cells per rod: wider cells stay correct, and a sparse system stays small. */
     void limitCellCount(size_t numRods) {
         double total = (double) numCells[0]*numCells[1]*numCells[2];
-        double allowed = 8.0*numRods+27.0;
+        double allowed = 2.0*numRods+27.0;
         if (total <= allowed)
             return;
         double shrink = cbrt(total/allowed);
@@ -153,35 +191,27 @@ private:
             numCells[k] = max(1, (int) floor(numCells[k]/shrink));
     }
 
-    void neighbourCells(int cell, vector<int>& neighbours) const {
-        int c[3] = {cell%numCells[0], (cell/numCells[0])%numCells[1], cell/(numCells[0]*numCells[1])};
-        neighbours.clear();
-        for (int dz = -1; dz <= 1; dz++)
-            for (int dy = -1; dy <= 1; dy++)
-                for (int dx = -1; dx <= 1; dx++) {
-                    int n[3] = {c[0]+dx, c[1]+dy, c[2]+dz};
-                    bool inside = true;
-                    for (int k = 0; k < 3; k++) {
-                        if (wraps)
-                            n[k] = (n[k]+numCells[k])%numCells[k];
-                        else if (n[k] < 0 || n[k] >= numCells[k])
-                            inside = false;
-                    }
-                    int other = index(n[0], n[1], n[2]);
-                    if (inside && find(neighbours.begin(), neighbours.end(), other) == neighbours.end())
-                        neighbours.push_back(other);
-                }
-    }
-
-    int numCells[3];
+    int numCells[3], reachCells;
     bool wraps;
-    vector<int> cellOf, cellStart, members;
+    vector<int> cellStart, members;
+    vector<vector<int> > rows[3];
 };
+
+/**
+ * Round to the nearest integer for |x| < 2^51 without a library call (the
+ * add-and-subtract trick; round half to even, which only differs from
+ * floor(x + 1/2) at exact halves).
+ */
+inline double nearestInteger(double x) {
+    const double shifter = 6755399441055744.0; // 1.5 * 2^52
+    double shifted = x+shifter;
+    return shifted-shifter;
+}
 
 } // namespace
 
 SpherocylinderContactFinder::SpherocylinderContactFinder(const SpherocylinderForce& force) :
-        skin(0.0), listValid(false), numListBuilds(0) {
+        skin(0.0), listValid(false), numListBuilds(0), threadPool(NULL) {
     int numRods = force.getNumRods();
     end1.resize(numRods);
     end2.resize(numRods);
@@ -193,7 +223,7 @@ SpherocylinderContactFinder::SpherocylinderContactFinder(const SpherocylinderFor
     double largest = 0.0;
     for (double d : diameter)
         largest = max(largest, d);
-    setSkin(0.3*largest);
+    setSkin(SKIN_FACTOR*largest);
 }
 
 void SpherocylinderContactFinder::setSkin(double newSkin) {
@@ -248,13 +278,25 @@ void SpherocylinderContactFinder::findContacts(const vector<Vec3>& positions, co
         SpherocylinderForceImpl::checkPeriodicBox(box, maxLength+maxDiameter);
     if (listIsStale(box))
         buildNeighbourList(box, maxLength+maxDiameter);
+    // Chunks of the list in order, so that the contacts come out in the same order on any number of threads.
+    int numPairs = neighbourPairs.size();
+    int numChunks = max(1, min(numPairs/64, 8*numThreads()));
+    chunkContacts.resize(numChunks);
+    forEachChunk(numChunks, [&](int chunk) {
+        vector<RodPairContact>& found = chunkContacts[chunk];
+        found.clear();
+        int first = (int) ((long long) numPairs*chunk/numChunks), last = (int) ((long long) numPairs*(chunk+1)/numChunks);
+        for (int k = first; k < last; k++) {
+            const pair<int, int>& p = neighbourPairs[k];
+            Vec3 separation = centre[p.first]-centre[p.second];
+            if (box != NULL)
+                separation = minimumImage(separation, box);
+            evaluatePair(p.first, p.second, (centre[p.first]-separation)-centre[p.second], found);
+        }
+    });
     contacts.clear();
-    for (const pair<int, int>& p : neighbourPairs) {
-        Vec3 separation = centre[p.first]-centre[p.second];
-        if (box != NULL)
-            separation = minimumImage(separation, box);
-        evaluatePair(p.first, p.second, (centre[p.first]-separation)-centre[p.second], contacts);
-    }
+    for (const vector<RodPairContact>& found : chunkContacts)
+        contacts.insert(contacts.end(), found.begin(), found.end());
 }
 
 bool SpherocylinderContactFinder::listIsStale(const Vec3* box) const {
@@ -275,24 +317,43 @@ bool SpherocylinderContactFinder::listIsStale(const Vec3* box) const {
 }
 
 void SpherocylinderContactFinder::buildNeighbourList(const Vec3* box, double reach) const {
+    int numRods = end1.size();
+    CentreCells cells(centre, box, max(reach+skin, 1e-6), CELL_SUBDIVISIONS);
+    const vector<int>& members = cells.getMembers();
+    // The rods in cell order, as separate arrays so that the inner loop is a plain sweep.
+    sortedRods.resize(numRods);
+    for (int a = 0; a < numRods; a++) {
+        int i = members[a];
+        SortedRod& rod = sortedRods[a];
+        rod.index = i;
+        rod.centre = centre[i];
+        rod.axis = (halfLength[i] > 0 ? (capEnd[i]-capStart[i])/(2*halfLength[i]) : Vec3(1, 0, 0));
+        rod.halfLength = halfLength[i];
+        rod.radius = 0.5*diameter[i];
+    }
+    int numCells = cells.getNumCells();
+    int numChunks = min(numCells, 16*numThreads());
+    vector<vector<pair<int, int> > > chunkPairs(numChunks);
+    forEachChunk(numChunks, [&](int chunk) {
+        vector<int> neighbours;
+        vector<pair<int, int> >& found = chunkPairs[chunk];
+        found.clear();
+        int first = (int) ((long long) numCells*chunk/numChunks), last = (int) ((long long) numCells*(chunk+1)/numChunks);
+        for (int cell = first; cell < last; cell++) {
+            int begin = cells.getCellStart(cell), end = cells.getCellStart(cell+1);
+            if (begin == end)
+                continue;
+            cells.upperNeighbours(cell, neighbours);
+            for (int a = begin; a < end; a++)
+                for (int other : neighbours) {
+                    int from = (other == cell ? a+1 : cells.getCellStart(other)), to = cells.getCellStart(other+1);
+                    listCandidates(a, from, to, box, found);
+                }
+        }
+    });
     neighbourPairs.clear();
-    CentreCells cells(centre, box, max(reach+skin, 1e-6));
-    auto visit = [&](int i, int j) {
-        Vec3 separation = centre[i]-centre[j];
-        if (box != NULL)
-            separation = minimumImage(separation, box);
-        double range = 0.5*(diameter[i]+diameter[j])+skin;
-        double sphere = halfLength[i]+halfLength[j]+range;
-        if (separation.dot(separation) >= sphere*sphere)
-            return;
-        Vec3 shift = (centre[i]-separation)-centre[j];
-        Backbone<double> bi(toVec3T(capStart[i]), toVec3T(capEnd[i]));
-        Backbone<double> bj(toVec3T(capStart[j]+shift), toVec3T(capEnd[j]+shift));
-        PairGeometry<double> g(bi, bj, 0.0);
-        if (g.r.dot(g.r) < range*range)
-            neighbourPairs.push_back(make_pair(i, j));
-    };
-    cells.forEachPair(visit);
+    for (const vector<pair<int, int> >& found : chunkPairs)
+        neighbourPairs.insert(neighbourPairs.end(), found.begin(), found.end());
     listStart = capStart;
     listEnd = capEnd;
     if (box != NULL)
@@ -300,6 +361,64 @@ void SpherocylinderContactFinder::buildNeighbourList(const Vec3* box, double rea
             listBox[k] = box[k];
     listValid = true;
     numListBuilds++;
+}
+
+void SpherocylinderContactFinder::listCandidates(int a, int from, int to, const Vec3* box, vector<pair<int, int> >& found) const {
+    const SortedRod& ri = sortedRods[a];
+    // Conservative filters first (bounding spheres, then the distance of each centre from the other's
+    // axis line), relaxed by a relative 1e-10 so that rounding never drops a pair; the exact test last.
+    const double slack = 1.0+1e-10;
+    double inverseBox[3] = {0, 0, 0};
+    if (box != NULL)
+        for (int k = 0; k < 3; k++)
+            inverseBox[k] = 1.0/box[k][k];
+    for (int b = from; b < to; b++) {
+        const SortedRod& rj = sortedRods[b];
+        Vec3 d = ri.centre-rj.centre;
+        if (box != NULL) {
+            d -= box[2]*nearestInteger(d[2]*inverseBox[2]);
+            d -= box[1]*nearestInteger(d[1]*inverseBox[1]);
+            d -= box[0]*nearestInteger(d[0]*inverseBox[0]);
+        }
+        double range = ri.radius+rj.radius+skin;
+        double sphere = (ri.halfLength+rj.halfLength+range)*slack;
+        double d2 = d.dot(d);
+        if (d2 >= sphere*sphere)
+            continue;
+        double alongI = d.dot(ri.axis), alongJ = d.dot(rj.axis);
+        double lineI = (rj.halfLength+range)*slack, lineJ = (ri.halfLength+range)*slack;
+        if (d2-alongI*alongI >= lineI*lineI*slack || d2-alongJ*alongJ >= lineJ*lineJ*slack)
+            continue;
+        int i = ri.index, j = rj.index;
+        if (i > j) {
+            swap(i, j);
+            d = -d;
+        }
+        Vec3 shift = (centre[i]-d)-centre[j];
+        Backbone<double> bi(toVec3T(capStart[i]), toVec3T(capEnd[i]));
+        Backbone<double> bj(toVec3T(capStart[j]+shift), toVec3T(capEnd[j]+shift));
+        PairGeometry<double> g(bi, bj, 0.0);
+        if (g.r.dot(g.r) < range*range)
+            found.push_back(make_pair(i, j));
+    }
+}
+
+void SpherocylinderContactFinder::forEachChunk(int numChunks, const function<void (int)>& work) const {
+    if (threadPool == NULL || threadPool->getNumThreads() < 2 || numChunks < 2) {
+        for (int chunk = 0; chunk < numChunks; chunk++)
+            work(chunk);
+        return;
+    }
+    atomic<int> next(0);
+    threadPool->execute([&](ThreadPool& pool, int thread) {
+        for (int chunk = next++; chunk < numChunks; chunk = next++)
+            work(chunk);
+    });
+    threadPool->waitForThreads();
+}
+
+int SpherocylinderContactFinder::numThreads() const {
+    return (threadPool == NULL ? 1 : threadPool->getNumThreads());
 }
 
 void SpherocylinderContactFinder::evaluatePair(int i, int j, const Vec3& shift, vector<RodPairContact>& contacts) const {

@@ -3,7 +3,13 @@
 
 #include "SpherocylinderForce.h"
 #include "openmm/Vec3.h"
+#include <functional>
+#include <utility>
 #include <vector>
+
+namespace OpenMM {
+class ThreadPool;
+}
 
 namespace OpenMMSC {
 
@@ -36,16 +42,25 @@ struct RodPairContact {
  * Finds the overlapping pairs of rods and evaluates each with
  * SpherocylinderGeometry. Candidates come from a Verlet list of the pairs
  * whose backbones lie within d_ij + skin of each other; it is built with a
- * cell list over the rod centres (cells at least l_max + d_max + skin wide, a
- * bounding-sphere test first) and rebuilt only when the box changes or some
- * cap centre has moved more than skin/2 since the last build. It is shared by the
- * Reference kernel and by SpherocylinderForce::findContacts(), so the project
- * has one contact routine.
+ * cell list over the rod centres (cells at least (l_max + d_max + skin)/2 wide
+ * and a stencil of two cells each way; a bounding-sphere test, then the
+ * distance of each centre from the other rod's axis line, then the exact
+ * backbone distance) and rebuilt only when the box changes or some cap centre
+ * has moved more than skin/2 since the last build. It is shared by the
+ * Reference and CPU kernels and by SpherocylinderForce::findContacts(), so the
+ * project has one contact routine. Given a thread pool (the CPU platform's), it
+ * builds the list and evaluates the pairs in chunks on all its threads; the
+ * chunks are joined in order, so the list and the contacts are the same on any
+ * number of threads.
  */
 class OPENMM_EXPORT_SC SpherocylinderContactFinder {
 public:
     /** A closest point within this fraction of the half length from an end counts as clamped there. */
     static const double END_TOLERANCE;
+    /** Cells are (l_max + d_max + skin)/CELL_SUBDIVISIONS wide; the stencil reaches this many cells. */
+    static const int CELL_SUBDIVISIONS;
+    /** The default skin in units of the largest diameter (measured: 0.6 beats 0.3 and 1.0 for FIRE at alpha = 10 and 40). */
+    static const double SKIN_FACTOR;
     /**
      * @param force  the force whose rods and parameters are copied
      */
@@ -56,6 +71,14 @@ public:
      * @param skin  the skin (nm), not negative; 0 rebuilds the list at every call
      */
     void setSkin(double skin);
+    /**
+     * Run the list build and the pair evaluation on a thread pool.
+     *
+     * @param pool  the pool (not owned; it must outlive this object), or NULL for the calling thread only
+     */
+    void setThreadPool(OpenMM::ThreadPool* pool) {
+        threadPool = pool;
+    }
     /** The number of times the Verlet list has been built. */
     long long getNumListBuilds() const {
         return numListBuilds;
@@ -79,7 +102,16 @@ public:
 private:
     bool listIsStale(const OpenMM::Vec3* box) const;
     void buildNeighbourList(const OpenMM::Vec3* box, double reach) const;
+    void listCandidates(int a, int from, int to, const OpenMM::Vec3* box, std::vector<std::pair<int, int> >& found) const;
     void evaluatePair(int i, int j, const OpenMM::Vec3& shift, std::vector<RodPairContact>& contacts) const;
+    void forEachChunk(int numChunks, const std::function<void (int)>& work) const;
+    int numThreads() const;
+    /** A rod as the list build sweeps it: in cell order, with its unit axis. */
+    struct SortedRod {
+        OpenMM::Vec3 centre, axis;
+        double halfLength, radius;
+        int index;
+    };
     std::vector<int> end1, end2;
     std::vector<double> diameter;
     double springConstant, sin2Threshold;
@@ -94,6 +126,9 @@ private:
     mutable OpenMM::Vec3 listBox[3];
     mutable bool listValid;
     mutable long long numListBuilds;
+    mutable std::vector<SortedRod> sortedRods;
+    mutable std::vector<std::vector<RodPairContact> > chunkContacts;
+    OpenMM::ThreadPool* threadPool;
 };
 
 } // namespace OpenMMSC
