@@ -36,6 +36,8 @@ target_link_libraries(OpenMMSpherocylinder OpenMM)
 install(TARGETS OpenMMSpherocylinder LIBRARY DESTINATION lib)
 
 add_subdirectory(platforms/reference)
+# The CPU platform: the same kernel on OpenMM's CPU thread pool (libOpenMMCPU from the wheel's plugins).
+add_subdirectory(platforms/cpu)
 
 option(OPENMM_SC_BUILD_OPENCL "Build the OpenCL platform library" ON)
 option(OPENMM_SC_BUILD_CUDA "Build the CUDA platform library (needs nvcc and openmm-cuda-13)" ON)

@@ -15,6 +15,7 @@ import openmm
 LIBRARY_DIR = Path(__file__).resolve().parent / "lib"
 PLATFORM_LIBRARIES = {
     "Reference": "libOpenMMSpherocylinderReference.so",
+    "CPU": "libOpenMMSpherocylinderCPU.so",
     "OpenCL": "libOpenMMSpherocylinderOpenCL.so",
     "CUDA": "libOpenMMSpherocylinderCUDA.so",
 }

@@ -1,4 +1,4 @@
-/* Runs the shared SpherocylinderForce tests on the Reference platform and on the CPU platform, which the Reference kernel serves. */
+/* Runs the shared SpherocylinderForce tests on the Reference platform (the CPU platform has TestCpuSpherocylinderForce). */
 #include "SpherocylinderForceTests.h"
 #include "openmm/Platform.h"
 
@@ -12,7 +12,7 @@ int main() {
     try {
         Platform::loadPluginsFromDirectory(OPENMM_PLUGIN_DIR);
         registerSpherocylinderReferenceKernelFactories();
-        for (string name : {"Reference", "CPU"}) {
+        for (string name : {"Reference"}) {
             try {
                 platform = &Platform::getPlatformByName(name);
             }

@@ -7,7 +7,7 @@ namespace OpenMMSC {
 
 /**
  * Creates the Reference kernel for SpherocylinderForce. It is registered on the
- * Reference platform and on the CPU platform (which shares Reference's data).
+ * Reference platform; the CPU platform has its own library (platforms/cpu).
  */
 class ReferenceSpherocylinderKernelFactory : public OpenMM::KernelFactory {
 public:

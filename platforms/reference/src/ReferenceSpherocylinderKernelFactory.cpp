@@ -11,10 +11,11 @@ extern "C" OPENMM_EXPORT void registerPlatforms() {
 }
 
 extern "C" OPENMM_EXPORT void registerKernelFactories() {
-    // The CPU platform derives from ReferencePlatform and keeps Reference's data, so it is served too.
+    // Only the Reference platform itself: the CPU platform (a ReferencePlatform too) has its own library,
+    // platforms/cpu, whichever order the two are loaded in.
     for (int i = 0; i < Platform::getNumPlatforms(); i++) {
         Platform& platform = Platform::getPlatform(i);
-        if (dynamic_cast<ReferencePlatform*>(&platform) != NULL)
+        if (dynamic_cast<ReferencePlatform*>(&platform) != NULL && platform.getName() == "Reference")
             platform.registerKernelFactory(CalcSpherocylinderForceKernel::Name(), new ReferenceSpherocylinderKernelFactory());
     }
 }

@@ -15,6 +15,7 @@ static ReferencePlatform::PlatformData& platformData(ContextImpl& context) {
 
 void ReferenceCalcSpherocylinderForceKernel::initialize(const System& system, const SpherocylinderForce& force) {
     finder.reset(new SpherocylinderContactFinder(force));
+    finder->setThreadPool(threadPool);
     dampingCoefficient = force.getDampingCoefficient();
     capVelocities.assign(system.getNumParticles(), CapVelocity());
     for (int p = 0; p < system.getNumParticles(); p++) {

@@ -6,12 +6,17 @@
 #include <memory>
 #include <vector>
 
+namespace OpenMM {
+class ThreadPool;
+}
+
 namespace OpenMMSC {
 
 /**
  * The Reference implementation of SpherocylinderForce: plain double precision,
  * a cell list over rod centres, and the shared pair geometry. It is the oracle
- * that the GPU kernels are tested against.
+ * that the GPU kernels are tested against. The CPU platform's kernel is this
+ * one with a thread pool (see platforms/cpu).
  */
 class ReferenceCalcSpherocylinderForceKernel : public CalcSpherocylinderForceKernel {
 public:
@@ -20,6 +25,9 @@ public:
     void initialize(const OpenMM::System& system, const SpherocylinderForce& force);
     double execute(OpenMM::ContextImpl& context, bool includeForces, bool includeEnergy);
     void copyParametersToContext(OpenMM::ContextImpl& context, const SpherocylinderForce& force);
+protected:
+    /** Build the neighbour list and evaluate the pairs on this pool (not owned; NULL: the calling thread). */
+    OpenMM::ThreadPool* threadPool = NULL;
 private:
     /** The velocity of a cap centre: a real particle, or a TwoParticleAverageSite of two. */
     struct CapVelocity {

@@ -1,0 +1,28 @@
+#include "CpuSpherocylinderKernels.h"
+#include "openmm/OpenMMException.h"
+#include "openmm/cpu/CpuPlatform.h"
+#include "openmm/internal/ContextImpl.h"
+
+using namespace OpenMMSC;
+using namespace OpenMM;
+
+extern "C" OPENMM_EXPORT void registerPlatforms() {
+}
+
+extern "C" OPENMM_EXPORT void registerKernelFactories() {
+    for (int i = 0; i < Platform::getNumPlatforms(); i++) {
+        Platform& platform = Platform::getPlatform(i);
+        if (dynamic_cast<CpuPlatform*>(&platform) != NULL)
+            platform.registerKernelFactory(CalcSpherocylinderForceKernel::Name(), new CpuSpherocylinderKernelFactory());
+    }
+}
+
+extern "C" OPENMM_EXPORT void registerSpherocylinderCpuKernelFactories() {
+    registerKernelFactories();
+}
+
+KernelImpl* CpuSpherocylinderKernelFactory::createKernelImpl(std::string name, const Platform& platform, ContextImpl& context) const {
+    if (name == CalcSpherocylinderForceKernel::Name())
+        return new CpuCalcSpherocylinderForceKernel(name, platform, CpuPlatform::getPlatformData(context).threads);
+    throw OpenMMException((std::string("Tried to create kernel with illegal kernel name '")+name+"'").c_str());
+}

@@ -1,0 +1,34 @@
+/* Runs the shared SpherocylinderForce tests on the CPU platform with 1, 2 and 3 threads. */
+#include "SpherocylinderForceTests.h"
+#include "openmm/Platform.h"
+
+extern "C" void registerSpherocylinderCpuKernelFactories();
+
+Platform* platform;
+map<string, string> platformProperties;
+double tolerance = 1e-10;
+
+int main() {
+    try {
+        Platform::loadPluginsFromDirectory(OPENMM_PLUGIN_DIR);
+        registerSpherocylinderCpuKernelFactories();
+        try {
+            platform = &Platform::getPlatformByName("CPU");
+        }
+        catch (const exception& e) {
+            cout << "SKIPPED: OpenMM has no CPU platform here (" << e.what() << ")" << endl;
+            return 77;
+        }
+        for (string threads : {"1", "2", "3"}) {
+            platformProperties["Threads"] = threads;
+            runSpherocylinderForceTests();
+            cout << "CPU, " << threads << " threads: all tests passed" << endl;
+        }
+    }
+    catch (const exception& e) {
+        cout << "exception: " << e.what() << endl;
+        return 1;
+    }
+    cout << "Done" << endl;
+    return 0;
+}
