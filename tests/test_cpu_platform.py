@@ -25,7 +25,7 @@ def random_scene(rng, box):
     """About 700 rods: random overlapping rods, near-parallel pairs, and rods across the box faces."""
     centres, axes = [], []
     lengths = rng.choice([2.0, 5.0], size=500)
-    for k in range(500):
+    for _ in range(500):
         centres.append(rng.random(3) @ box)
         axes.append(random_unit_vectors(rng, 1)[0])
     for _ in range(100):  # pairs inside the band: angle < THRESHOLD, side by side, overlapping
