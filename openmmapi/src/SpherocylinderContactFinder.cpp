@@ -59,6 +59,21 @@ int endFlag(double sClosest, double halfLength) {
 }
 
 /**
+ * Round to the nearest integer for |x| < 2^51 without a library call (the
+ * add-and-subtract trick; round half to even, which only differs from
+ * floor(x + 1/2) at exact halves).
+ */
+inline double nearestInteger(double x) {
+    const double shifter = 6755399441055744.0; // 1.5 * 2^52
+    double shifted = x+shifter;
+    return shifted-shifter;
+}
+
+} // namespace
+
+namespace OpenMMSC {
+
+/**
  * A cell list over rod centres. Cells are at least `width`/`subdivisions` wide
  * in every direction (the perpendicular distance between cell faces), so two
  * centres closer than `width` lie at most `subdivisions` cells apart along
@@ -107,17 +122,17 @@ public:
     }
 
     /**
-     * The cells within reach of `cell` whose index is not below it, each once
+     * The cells within reach of `cell` whose index is not below it, each once, `cell` first
      * (the stencil is deduplicated per box vector where it wraps onto itself).
      */
     void upperNeighbours(int cell, vector<int>& neighbours) const {
         int c[3] = {cell%numCells[0], (cell/numCells[0])%numCells[1], cell/(numCells[0]*numCells[1])};
-        neighbours.clear();
+        neighbours.assign(1, cell);
         for (int z : rows[2][c[2]])
             for (int y : rows[1][c[1]])
                 for (int x : rows[0][c[0]]) {
                     int other = index(x, y, z);
-                    if (other >= cell)
+                    if (other > cell)
                         neighbours.push_back(other);
                 }
     }
@@ -197,18 +212,7 @@ private:
     vector<vector<int> > rows[3];
 };
 
-/**
- * Round to the nearest integer for |x| < 2^51 without a library call (the
- * add-and-subtract trick; round half to even, which only differs from
- * floor(x + 1/2) at exact halves).
- */
-inline double nearestInteger(double x) {
-    const double shifter = 6755399441055744.0; // 1.5 * 2^52
-    double shifted = x+shifter;
-    return shifted-shifter;
-}
-
-} // namespace
+} // namespace OpenMMSC
 
 SpherocylinderContactFinder::SpherocylinderContactFinder(const SpherocylinderForce& force) :
         skin(0.0), listValid(false), numListBuilds(0), threadPool(NULL) {
@@ -320,22 +324,31 @@ void SpherocylinderContactFinder::buildNeighbourList(const Vec3* box, double rea
     int numRods = end1.size();
     CentreCells cells(centre, box, max(reach+skin, 1e-6), CELL_SUBDIVISIONS);
     const vector<int>& members = cells.getMembers();
-    // The rods in cell order, as separate arrays so that the inner loop is a plain sweep.
-    sortedRods.resize(numRods);
+    // The rods in cell order, as separate arrays so that the filter loop is a plain sweep the compiler vectorises.
+    SweepArrays& r = sweep;
+    for (vector<double>* v : {&r.x, &r.y, &r.z, &r.ux, &r.uy, &r.uz, &r.halfLength, &r.radius})
+        v->resize(numRods);
+    r.index.resize(numRods);
     for (int a = 0; a < numRods; a++) {
         int i = members[a];
-        SortedRod& rod = sortedRods[a];
-        rod.index = i;
-        rod.centre = centre[i];
-        rod.axis = (halfLength[i] > 0 ? (capEnd[i]-capStart[i])/(2*halfLength[i]) : Vec3(1, 0, 0));
-        rod.halfLength = halfLength[i];
-        rod.radius = 0.5*diameter[i];
+        Vec3 axis = (halfLength[i] > 0 ? (capEnd[i]-capStart[i])/(2*halfLength[i]) : Vec3(1, 0, 0));
+        r.index[a] = i;
+        r.x[a] = centre[i][0];
+        r.y[a] = centre[i][1];
+        r.z[a] = centre[i][2];
+        r.ux[a] = axis[0];
+        r.uy[a] = axis[1];
+        r.uz[a] = axis[2];
+        r.halfLength[a] = halfLength[i];
+        r.radius[a] = 0.5*diameter[i];
     }
     int numCells = cells.getNumCells();
     int numChunks = min(numCells, 16*numThreads());
     vector<vector<pair<int, int> > > chunkPairs(numChunks);
     forEachChunk(numChunks, [&](int chunk) {
         vector<int> neighbours;
+        vector<double> candidate;
+        SweepArrays near;
         vector<pair<int, int> >& found = chunkPairs[chunk];
         found.clear();
         int first = (int) ((long long) numCells*chunk/numChunks), last = (int) ((long long) numCells*(chunk+1)/numChunks);
@@ -343,12 +356,22 @@ void SpherocylinderContactFinder::buildNeighbourList(const Vec3* box, double rea
             int begin = cells.getCellStart(cell), end = cells.getCellStart(cell+1);
             if (begin == end)
                 continue;
+            // The rods of this cell (first) and of the cells above it within reach, in one array, so that
+            // each rod of the cell sweeps one long run.
             cells.upperNeighbours(cell, neighbours);
-            for (int a = begin; a < end; a++)
-                for (int other : neighbours) {
-                    int from = (other == cell ? a+1 : cells.getCellStart(other)), to = cells.getCellStart(other+1);
-                    listCandidates(a, from, to, box, found);
-                }
+            gatherRods(cells, neighbours, near);
+            int count = near.index.size();
+            candidate.resize(count);
+            for (int a = begin; a < end; a++) {
+                int from = a-begin+1;
+                if (box != NULL)
+                    filterCandidates<true>(a, near, from, count, box, &candidate[0]);
+                else
+                    filterCandidates<false>(a, near, from, count, box, &candidate[0]);
+                for (int b = from; b < count; b++)
+                    if (candidate[b] != 0.0)
+                        testCandidate(sweep.index[a], near.index[b], box, found);
+            }
         }
     });
     neighbourPairs.clear();
@@ -363,44 +386,99 @@ void SpherocylinderContactFinder::buildNeighbourList(const Vec3* box, double rea
     numListBuilds++;
 }
 
-void SpherocylinderContactFinder::listCandidates(int a, int from, int to, const Vec3* box, vector<pair<int, int> >& found) const {
-    const SortedRod& ri = sortedRods[a];
-    // Conservative filters first (bounding spheres, then the distance of each centre from the other's
-    // axis line), relaxed by a relative 1e-10 so that rounding never drops a pair; the exact test last.
-    const double slack = 1.0+1e-10;
-    double inverseBox[3] = {0, 0, 0};
-    if (box != NULL)
-        for (int k = 0; k < 3; k++)
-            inverseBox[k] = 1.0/box[k][k];
-    for (int b = from; b < to; b++) {
-        const SortedRod& rj = sortedRods[b];
-        Vec3 d = ri.centre-rj.centre;
-        if (box != NULL) {
-            d -= box[2]*nearestInteger(d[2]*inverseBox[2]);
-            d -= box[1]*nearestInteger(d[1]*inverseBox[1]);
-            d -= box[0]*nearestInteger(d[0]*inverseBox[0]);
-        }
-        double range = ri.radius+rj.radius+skin;
-        double sphere = (ri.halfLength+rj.halfLength+range)*slack;
-        double d2 = d.dot(d);
-        if (d2 >= sphere*sphere)
-            continue;
-        double alongI = d.dot(ri.axis), alongJ = d.dot(rj.axis);
-        double lineI = (rj.halfLength+range)*slack, lineJ = (ri.halfLength+range)*slack;
-        if (d2-alongI*alongI >= lineI*lineI*slack || d2-alongJ*alongJ >= lineJ*lineJ*slack)
-            continue;
-        int i = ri.index, j = rj.index;
-        if (i > j) {
-            swap(i, j);
-            d = -d;
-        }
-        Vec3 shift = (centre[i]-d)-centre[j];
-        Backbone<double> bi(toVec3T(capStart[i]), toVec3T(capEnd[i]));
-        Backbone<double> bj(toVec3T(capStart[j]+shift), toVec3T(capEnd[j]+shift));
-        PairGeometry<double> g(bi, bj, 0.0);
-        if (g.r.dot(g.r) < range*range)
-            found.push_back(make_pair(i, j));
+/** The slack of the conservative filters: relative 1e-10, so that rounding never drops a pair. */
+
+static const double FILTER_SLACK = 1.0+1e-10;
+
+template <bool PERIODIC>
+void SpherocylinderContactFinder::filterCandidates(int a, const SweepArrays& near, int from, int to, const Vec3* box, double* candidate) const {
+    // Bounding spheres, then the distance of each centre from the other rod's axis line
+    // (|d x u|^2 = d^2 - (d.u)^2 must be below (h + range)^2): both necessary for backbones within range.
+    const SweepArrays& r = sweep;
+    const double xi = r.x[a], yi = r.y[a], zi = r.z[a], uxi = r.ux[a], uyi = r.uy[a], uzi = r.uz[a];
+    const double hi = r.halfLength[a], reachI = r.radius[a]+skin;
+    double b0x = 0, b1x = 0, b1y = 0, b2x = 0, b2y = 0, b2z = 0, inv0 = 0, inv1 = 0, inv2 = 0;
+    if (PERIODIC) {
+        b0x = box[0][0];
+        b1x = box[1][0];
+        b1y = box[1][1];
+        b2x = box[2][0];
+        b2y = box[2][1];
+        b2z = box[2][2];
+        inv0 = 1.0/b0x;
+        inv1 = 1.0/b1y;
+        inv2 = 1.0/b2z;
     }
+    const double* __restrict x = &near.x[0];
+    const double* __restrict y = &near.y[0];
+    const double* __restrict z = &near.z[0];
+    const double* __restrict ux = &near.ux[0];
+    const double* __restrict uy = &near.uy[0];
+    const double* __restrict uz = &near.uz[0];
+    const double* __restrict h = &near.halfLength[0];
+    const double* __restrict radius = &near.radius[0];
+    double* __restrict flag = candidate;
+    for (int b = from; b < to; b++) {
+        double dx = xi-x[b], dy = yi-y[b], dz = zi-z[b];
+        if (PERIODIC) {
+            double nz = nearestInteger(dz*inv2);
+            dx -= nz*b2x;
+            dy -= nz*b2y;
+            dz -= nz*b2z;
+            double ny = nearestInteger(dy*inv1);
+            dx -= ny*b1x;
+            dy -= ny*b1y;
+            dx -= nearestInteger(dx*inv0)*b0x;
+        }
+        double range = reachI+radius[b];
+        double sphere = (hi+h[b]+range)*FILTER_SLACK;
+        double lineI = (h[b]+range)*FILTER_SLACK, lineJ = (hi+range)*FILTER_SLACK;
+        double d2 = dx*dx+dy*dy+dz*dz;
+        double alongI = dx*uxi+dy*uyi+dz*uzi, alongJ = dx*ux[b]+dy*uy[b]+dz*uz[b];
+        // The distance between the two axis lines, |d.n|/|n| with n = u_i x u_j, bounds the backbones' too.
+        double nx = uyi*uz[b]-uzi*uy[b], ny = uzi*ux[b]-uxi*uz[b], nz = uxi*uy[b]-uyi*ux[b];
+        double across = dx*nx+dy*ny+dz*nz, n2 = nx*nx+ny*ny+nz*nz;
+        double rangeSlack = range*FILTER_SLACK;
+        bool near = (d2 < sphere*sphere) & (d2-alongI*alongI < lineI*lineI*FILTER_SLACK)
+                & (d2-alongJ*alongJ < lineJ*lineJ*FILTER_SLACK) & (across*across <= rangeSlack*rangeSlack*n2*FILTER_SLACK);
+        flag[b] = (near ? 1.0 : 0.0);
+    }
+}
+
+void SpherocylinderContactFinder::gatherRods(const CentreCells& cells, const vector<int>& cellList, SweepArrays& near) const {
+    for (vector<double>* v : {&near.x, &near.y, &near.z, &near.ux, &near.uy, &near.uz, &near.halfLength, &near.radius})
+        v->clear();
+    near.index.clear();
+    for (int other : cellList)
+        for (int b = cells.getCellStart(other); b < cells.getCellStart(other+1); b++) {
+            near.x.push_back(sweep.x[b]);
+            near.y.push_back(sweep.y[b]);
+            near.z.push_back(sweep.z[b]);
+            near.ux.push_back(sweep.ux[b]);
+            near.uy.push_back(sweep.uy[b]);
+            near.uz.push_back(sweep.uz[b]);
+            near.halfLength.push_back(sweep.halfLength[b]);
+            near.radius.push_back(sweep.radius[b]);
+            near.index.push_back(sweep.index[b]);
+        }
+}
+
+void SpherocylinderContactFinder::testCandidate(int i, int j, const Vec3* box, vector<pair<int, int> >& found) const {
+    if (i > j)
+        swap(i, j);
+    Vec3 d = centre[i]-centre[j];
+    if (box != NULL) {
+        d -= box[2]*nearestInteger(d[2]/box[2][2]);
+        d -= box[1]*nearestInteger(d[1]/box[1][1]);
+        d -= box[0]*nearestInteger(d[0]/box[0][0]);
+    }
+    double range = 0.5*(diameter[i]+diameter[j])+skin;
+    Vec3 shift = (centre[i]-d)-centre[j];
+    Backbone<double> bi(toVec3T(capStart[i]), toVec3T(capEnd[i]));
+    Backbone<double> bj(toVec3T(capStart[j]+shift), toVec3T(capEnd[j]+shift));
+    PairGeometry<double> g(bi, bj, 0.0);
+    if (g.r.dot(g.r) < range*range)
+        found.push_back(make_pair(i, j));
 }
 
 void SpherocylinderContactFinder::forEachChunk(int numChunks, const function<void (int)>& work) const {

@@ -13,6 +13,8 @@ class ThreadPool;
 
 namespace OpenMMSC {
 
+class CentreCells;
+
 /** One contact between rods i and j, in double precision. */
 struct RodPairContact {
     int rodI, rodJ;
@@ -102,15 +104,18 @@ public:
 private:
     bool listIsStale(const OpenMM::Vec3* box) const;
     void buildNeighbourList(const OpenMM::Vec3* box, double reach) const;
-    void listCandidates(int a, int from, int to, const OpenMM::Vec3* box, std::vector<std::pair<int, int> >& found) const;
+    struct SweepArrays;
+    template <bool PERIODIC>
+    void filterCandidates(int a, const SweepArrays& near, int from, int to, const OpenMM::Vec3* box, double* candidate) const;
+    void gatherRods(const CentreCells& cells, const std::vector<int>& cellList, SweepArrays& near) const;
+    void testCandidate(int i, int j, const OpenMM::Vec3* box, std::vector<std::pair<int, int> >& found) const;
     void evaluatePair(int i, int j, const OpenMM::Vec3& shift, std::vector<RodPairContact>& contacts) const;
     void forEachChunk(int numChunks, const std::function<void (int)>& work) const;
     int numThreads() const;
-    /** A rod as the list build sweeps it: in cell order, with its unit axis. */
-    struct SortedRod {
-        OpenMM::Vec3 centre, axis;
-        double halfLength, radius;
-        int index;
+    /** The rods as the list build sweeps them: in cell order, centre, unit axis, half length, radius. */
+    struct SweepArrays {
+        std::vector<double> x, y, z, ux, uy, uz, halfLength, radius;
+        std::vector<int> index;
     };
     std::vector<int> end1, end2;
     std::vector<double> diameter;
@@ -126,7 +131,7 @@ private:
     mutable OpenMM::Vec3 listBox[3];
     mutable bool listValid;
     mutable long long numListBuilds;
-    mutable std::vector<SortedRod> sortedRods;
+    mutable SweepArrays sweep;
     mutable std::vector<std::vector<RodPairContact> > chunkContacts;
     OpenMM::ThreadPool* threadPool;
 };
