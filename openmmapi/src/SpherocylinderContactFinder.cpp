@@ -253,6 +253,13 @@ void SpherocylinderContactFinder::updateParameters(const SpherocylinderForce& fo
 }
 
 void SpherocylinderContactFinder::findContacts(const vector<Vec3>& positions, const Vec3* boxVectors, vector<RodPairContact>& contacts) const {
+    const vector<vector<RodPairContact> >& chunks = findContactChunks(positions, boxVectors);
+    contacts.clear();
+    for (const vector<RodPairContact>& found : chunks)
+        contacts.insert(contacts.end(), found.begin(), found.end());
+}
+
+const vector<vector<RodPairContact> >& SpherocylinderContactFinder::findContactChunks(const vector<Vec3>& positions, const Vec3* boxVectors) const {
     int numRods = end1.size();
     const Vec3* box = (periodic ? boxVectors : NULL);
     capStart.resize(numRods);
@@ -298,9 +305,7 @@ void SpherocylinderContactFinder::findContacts(const vector<Vec3>& positions, co
             evaluatePair(p.first, p.second, (centre[p.first]-separation)-centre[p.second], found);
         }
     });
-    contacts.clear();
-    for (const vector<RodPairContact>& found : chunkContacts)
-        contacts.insert(contacts.end(), found.begin(), found.end());
+    return chunkContacts;
 }
 
 bool SpherocylinderContactFinder::listIsStale(const Vec3* box) const {

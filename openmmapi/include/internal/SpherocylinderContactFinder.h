@@ -93,6 +93,12 @@ public:
      * @param[out] contacts  the contacts, with rodI < rodJ
      */
     void findContacts(const std::vector<OpenMM::Vec3>& positions, const OpenMM::Vec3* boxVectors, std::vector<RodPairContact>& contacts) const;
+    /**
+     * The same contacts in the same order, as the chunks they were evaluated in (no copy).
+     *
+     * @return  the chunks, valid until the next call
+     */
+    const std::vector<std::vector<RodPairContact> >& findContactChunks(const std::vector<OpenMM::Vec3>& positions, const OpenMM::Vec3* boxVectors) const;
     /** Copy the changeable parameters (diameters, k_n, threshold) from a force with the same rods. */
     void updateParameters(const SpherocylinderForce& force);
     const std::vector<int>& getEnd1() const {

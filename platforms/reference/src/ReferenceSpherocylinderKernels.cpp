@@ -65,22 +65,24 @@ double ReferenceCalcSpherocylinderForceKernel::execute(ContextImpl& context, boo
     const vector<Vec3>& positions = *data.positions;
     const vector<Vec3>& velocities = *data.velocities;
     vector<Vec3>& forces = *data.forces;
-    finder->findContacts(positions, data.periodicBoxVectors, contacts);
+    const vector<vector<RodPairContact> >& chunks = finder->findContactChunks(positions, data.periodicBoxVectors);
     const vector<int>& end1 = finder->getEnd1();
     const vector<int>& end2 = finder->getEnd2();
+    // Summed in contact order, whatever the number of threads that found them.
     double energy = 0.0;
-    for (const RodPairContact& c : contacts) {
-        energy += c.energy;
-        if (!includeForces)
-            continue;
-        Vec3 f[4] = {c.endForces[0], c.endForces[1], c.endForces[2], c.endForces[3]};
-        if (dampingCoefficient != 0.0)
-            applyDamping(c, velocities, f);
-        forces[end1[c.rodI]] += f[0];
-        forces[end2[c.rodI]] += f[1];
-        forces[end1[c.rodJ]] += f[2];
-        forces[end2[c.rodJ]] += f[3];
-    }
+    for (const vector<RodPairContact>& chunk : chunks)
+        for (const RodPairContact& c : chunk) {
+            energy += c.energy;
+            if (!includeForces)
+                continue;
+            Vec3 f[4] = {c.endForces[0], c.endForces[1], c.endForces[2], c.endForces[3]};
+            if (dampingCoefficient != 0.0)
+                applyDamping(c, velocities, f);
+            forces[end1[c.rodI]] += f[0];
+            forces[end2[c.rodI]] += f[1];
+            forces[end1[c.rodJ]] += f[2];
+            forces[end2[c.rodJ]] += f[3];
+        }
     return energy;
 }
 

@@ -38,7 +38,6 @@ private:
     void applyDamping(const RodPairContact& c, const std::vector<OpenMM::Vec3>& velocities, OpenMM::Vec3* endForces) const;
     std::unique_ptr<SpherocylinderContactFinder> finder;
     std::vector<CapVelocity> capVelocities;
-    std::vector<RodPairContact> contacts;
     double dampingCoefficient;
 };
 

@@ -1,0 +1,162 @@
+"""What a FIRE step costs next to one force evaluation, per platform, N, alpha and thread count (issue 10).
+
+For each case a random start (``random_rods``, seed 1, bidisperse d = 1, 1.4) is
+relaxed 300 FIRE steps on the platform under test, then it measures
+
+- a force evaluation, ``getState(getForces=True)``, and a force-and-energy
+  evaluation, ``getState(getForces=True, getEnergy=True)``;
+- a FIRE step (``FIREIntegrator.step(10)`` / 10);
+- the ratio FIRE step / force-and-energy evaluation (a FIRE step needs both) and
+  FIRE step / force evaluation, and rod-steps/s = N / FIRE step.
+
+Timings are wall-clock, the fastest of ``--repeats`` batches, so that other jobs
+on a shared machine inflate them as little as possible. Platforms: Reference,
+CPU with 1 and 2 threads (``Threads``), OpenCL (mixed precision) where present.
+
+Writes JSON (default benchmarks/results/fire.json) and prints Markdown tables.
+The default run (N = 1000 and 4000, alpha = 10 and 40) takes a few minutes;
+``--growth`` adds N = 1000 ... 16000 at alpha = 10 and alpha = 10, 20, 40 at
+phi alpha = 3 (N = 4000) for the cost-growth table.
+"""
+
+import argparse
+import json
+import os
+import platform as host_platform
+import time
+from pathlib import Path
+
+import openmm
+
+import openmm_sc
+from openmm_sc.fire import FIREIntegrator
+from openmm_sc.packing import random_rods
+
+# (N, alpha, phi): phi alpha = 3 where the box allows; N = 1000 at alpha = 40 needs phi <= 0.039
+# for the minimum image (box edge >= 2 (l_max + d_max)), so it runs at phi = 0.035.
+DEFAULT_CASES = [(1000, 10.0, 0.3), (4000, 10.0, 0.3), (1000, 40.0, 0.035), (4000, 40.0, 0.075)]
+GROWTH_CASES = [(n, 10.0, 0.3) for n in (1000, 2000, 4000, 8000, 16000)] + [(4000, 20.0, 0.15)]
+
+
+def platform_configs(names):
+    """(label, platform, properties) to measure."""
+    available = {openmm.Platform.getPlatform(i).getName() for i in range(openmm.Platform.getNumPlatforms())}
+    failures = openmm_sc.plugin_load_failures()
+    configs = []
+    for name in names:
+        if name not in available or name in failures:
+            continue
+        if name == "CPU":
+            configs += [("CPU-1", "CPU", {"Threads": "1"}), ("CPU-2", "CPU", {"Threads": "2"})]
+        elif name in ("OpenCL", "CUDA"):
+            configs.append((f"{name}-mixed", name, {"Precision": "mixed"}))
+        else:
+            configs.append((name, name, {}))
+    return configs
+
+
+def machine():
+    """The CPU model, core count and load average, for the README table."""
+    model = host_platform.processor() or host_platform.machine()
+    try:
+        with open("/proc/cpuinfo") as info:
+            model = next(line.split(":", 1)[1].strip() for line in info if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return {"cpu": model, "cores": os.cpu_count(), "load_average": os.getloadavg()}
+
+
+def fastest(function, calls, repeats):
+    """Seconds per call: the fastest of ``repeats`` batches of ``calls`` calls (after one warm-up call)."""
+    function()
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for _ in range(calls):
+            function()
+        best = min(best, (time.perf_counter() - start) / calls)
+    return best
+
+
+def rod_context(packing, platform, properties, integrator):
+    system = openmm.System()
+    force, positions = openmm_sc.add_rods(system, packing.centers, packing.axes, packing.lengths,
+                                          packing.diameters)
+    force.setUsesPeriodicBoundaryConditions(True)
+    system.setDefaultPeriodicBoxVectors(*[openmm.Vec3(*row) for row in packing.box])
+    context = openmm.Context(system, integrator, openmm.Platform.getPlatformByName(platform), properties)
+    context.setPositions(positions)
+    return context
+
+
+def measure(packing, platform, properties, args):
+    """Force evaluation, force-and-energy evaluation and FIRE step (s) after 300 relaxing steps."""
+    fire = FIREIntegrator()
+    context = rod_context(packing, platform, properties, fire)
+    fire.step(args.relax_steps)
+    force = fastest(lambda: context.getState(getForces=True), args.calls, args.repeats)
+    both = fastest(lambda: context.getState(getForces=True, getEnergy=True), args.calls, args.repeats)
+    step = fastest(lambda: fire.step(10), max(1, args.calls // 10), args.repeats) / 10
+    n = len(packing.lengths)
+    return {"force_evaluation_s": force, "force_energy_evaluation_s": both, "fire_step_s": step,
+            "ratio_to_force_energy": step / both, "ratio_to_force": step / force, "rod_steps_per_s": n / step}
+
+
+def fire_table(rows):
+    lines = ["| platform | N | alpha | phi | force eval (ms) | force+energy eval (ms) | FIRE step (ms) | "
+             "step / (force+energy) | step / force | rod-steps/s |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['platform']} | {r['n']} | {r['alpha']:g} | {r['phi']:g} | "
+                     f"{r['force_evaluation_s'] * 1e3:.3g} | {r['force_energy_evaluation_s'] * 1e3:.3g} | "
+                     f"{r['fire_step_s'] * 1e3:.3g} | {r['ratio_to_force_energy']:.2f} | "
+                     f"{r['ratio_to_force']:.2f} | {r['rod_steps_per_s']:.3g} |")
+    return "\n".join(lines)
+
+
+def speedup_table(rows):
+    """Force evaluations/s of each platform relative to Reference, case by case."""
+    reference = {(r["n"], r["alpha"]): r for r in rows if r["platform"] == "Reference"}
+    lines = ["| platform | N | alpha | force evals/s | x Reference | FIRE steps/s | x Reference |",
+             "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        ref = reference.get((r["n"], r["alpha"]))
+        if ref is None:
+            continue
+        lines.append(f"| {r['platform']} | {r['n']} | {r['alpha']:g} | {1 / r['force_evaluation_s']:.3g} | "
+                     f"{ref['force_evaluation_s'] / r['force_evaluation_s']:.2f} | {1 / r['fire_step_s']:.3g} | "
+                     f"{ref['fire_step_s'] / r['fire_step_s']:.2f} |")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--output", default=str(Path(__file__).parent / "results" / "fire.json"))
+    parser.add_argument("--platforms", nargs="*", default=["Reference", "CPU", "OpenCL"])
+    parser.add_argument("--growth", action="store_true", help="add the N and alpha growth cases")
+    parser.add_argument("--relax-steps", dest="relax_steps", type=int, default=300)
+    parser.add_argument("--calls", type=int, default=20, help="calls per timed batch")
+    parser.add_argument("--repeats", type=int, default=5, help="batches; the fastest counts")
+    args = parser.parse_args(argv)
+    cases = DEFAULT_CASES + (GROWTH_CASES if args.growth else [])
+    report = {"machine": machine(), "relax_steps": args.relax_steps, "calls": args.calls,
+              "repeats": args.repeats, "rows": []}
+    output = Path(args.output)
+    for n, alpha, phi in cases:
+        packing = random_rods(n, alpha, phi, seed=1, allow_small_box=True)
+        for label, platform, properties in platform_configs(args.platforms):
+            row = {"platform": label, "n": n, "alpha": alpha, "phi": phi}
+            row.update(measure(packing, platform, properties, args))
+            print(row, flush=True)
+            report["rows"].append(row)
+            output.parent.mkdir(parents=True, exist_ok=True)
+            output.write_text(json.dumps(report, indent=2))
+    report["machine"]["load_average_end"] = os.getloadavg()
+    output.write_text(json.dumps(report, indent=2))
+    print(fire_table(report["rows"]))
+    print()
+    print(speedup_table(report["rows"]))
+    print(f"wrote {output}")
+
+
+if __name__ == "__main__":
+    main()
