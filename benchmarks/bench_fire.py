@@ -67,15 +67,20 @@ def machine():
 
 
 def fastest(function, calls, repeats):
-    """Seconds per call: the fastest of ``repeats`` batches of ``calls`` calls (after one warm-up call)."""
+    """(wall, CPU) seconds per call: the fastest of ``repeats`` batches of ``calls`` calls, after a warm-up call.
+
+    The CPU time is this process's (all its threads): on a loaded machine it is the fairer measure of
+    a single-threaded platform; the wall time is the one that counts for threads and devices.
+    """
     function()
-    best = float("inf")
+    wall = cpu = float("inf")
     for _ in range(repeats):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         for _ in range(calls):
             function()
-        best = min(best, (time.perf_counter() - start) / calls)
-    return best
+        wall = min(wall, (time.perf_counter() - start) / calls)
+        cpu = min(cpu, (time.process_time() - start_cpu) / calls)
+    return wall, cpu
 
 
 def rod_context(packing, platform, properties, integrator):
@@ -94,22 +99,27 @@ def measure(packing, platform, properties, args):
     fire = FIREIntegrator()
     context = rod_context(packing, platform, properties, fire)
     fire.step(args.relax_steps)
-    force = fastest(lambda: context.getState(getForces=True), args.calls, args.repeats)
-    both = fastest(lambda: context.getState(getForces=True, getEnergy=True), args.calls, args.repeats)
-    step = fastest(lambda: fire.step(10), max(1, args.calls // 10), args.repeats) / 10
+    force, force_cpu = fastest(lambda: context.getState(getForces=True), args.calls, args.repeats)
+    both, both_cpu = fastest(lambda: context.getState(getForces=True, getEnergy=True), args.calls, args.repeats)
+    step, step_cpu = fastest(lambda: fire.step(10), max(1, args.calls // 10), args.repeats)
+    step, step_cpu = step / 10, step_cpu / 10
     n = len(packing.lengths)
     return {"force_evaluation_s": force, "force_energy_evaluation_s": both, "fire_step_s": step,
-            "ratio_to_force_energy": step / both, "ratio_to_force": step / force, "rod_steps_per_s": n / step}
+            "ratio_to_force_energy": step / both, "ratio_to_force": step / force, "rod_steps_per_s": n / step,
+            "cpu_force_evaluation_s": force_cpu, "cpu_force_energy_evaluation_s": both_cpu,
+            "cpu_fire_step_s": step_cpu, "cpu_ratio_to_force_energy": step_cpu / both_cpu}
 
 
 def fire_table(rows):
     lines = ["| platform | N | alpha | phi | force eval (ms) | force+energy eval (ms) | FIRE step (ms) | "
-             "step / (force+energy) | step / force | rod-steps/s |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "step / (force+energy) | step / force | rod-steps/s | CPU-time step / (force+energy) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['platform']} | {r['n']} | {r['alpha']:g} | {r['phi']:g} | "
                      f"{r['force_evaluation_s'] * 1e3:.3g} | {r['force_energy_evaluation_s'] * 1e3:.3g} | "
                      f"{r['fire_step_s'] * 1e3:.3g} | {r['ratio_to_force_energy']:.2f} | "
-                     f"{r['ratio_to_force']:.2f} | {r['rod_steps_per_s']:.3g} |")
+                     f"{r['ratio_to_force']:.2f} | {r['rod_steps_per_s']:.3g} | "
+                     f"{r['cpu_ratio_to_force_energy']:.2f} |")
     return "\n".join(lines)
 
 
