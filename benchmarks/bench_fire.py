@@ -110,6 +110,39 @@ def measure(packing, platform, properties, args):
             "cpu_fire_step_s": step_cpu, "cpu_ratio_to_force_energy": step_cpu / both_cpu}
 
 
+def thread_scaling(packing, configs, args):
+    """Force evaluations/s per configuration, measured round-robin (same load for all).
+
+    Each configuration gets ``4 * repeats`` short batches of 3 evaluations, interleaved with the
+    others'; the fastest batch counts, the nearest a shared machine comes to an idle one.
+    """
+    contexts = {}
+    for label, platform, properties in configs:
+        fire = FIREIntegrator()
+        context = rod_context(packing, platform, properties, fire)
+        fire.step(args.relax_steps)
+        context.getState(getForces=True)
+        contexts[label] = context
+    best = {label: float("inf") for label in contexts}
+    for _ in range(4 * args.repeats):
+        for label, context in contexts.items():
+            start = time.perf_counter()
+            for _ in range(3):
+                context.getState(getForces=True)
+            best[label] = min(best[label], (time.perf_counter() - start) / 3)
+    return [{"platform": label, "n": len(packing.lengths), "alpha": packing.alpha,
+             "force_evaluations_per_s": 1 / seconds} for label, seconds in best.items()]
+
+
+def scaling_table(rows):
+    reference = next(r["force_evaluations_per_s"] for r in rows if r["platform"] == "Reference")
+    lines = ["| platform | N | alpha | force evals/s | x Reference |", "|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['platform']} | {r['n']} | {r['alpha']:g} | {r['force_evaluations_per_s']:.3g} | "
+                     f"{r['force_evaluations_per_s'] / reference:.2f} |")
+    return "\n".join(lines)
+
+
 def fire_table(rows):
     lines = ["| platform | N | alpha | phi | force eval (ms) | force+energy eval (ms) | FIRE step (ms) | "
              "step / (force+energy) | step / force | rod-steps/s | CPU-time step / (force+energy) |",
@@ -146,11 +179,17 @@ def main(argv=None):
     parser.add_argument("--relax-steps", dest="relax_steps", type=int, default=300)
     parser.add_argument("--calls", type=int, default=20, help="calls per timed batch")
     parser.add_argument("--repeats", type=int, default=5, help="batches; the fastest counts")
+    parser.add_argument("--threads", type=int, nargs="*", default=None,
+                        help="CPU thread counts of the round-robin scaling table (default 1 .. all cores)")
+    parser.add_argument("--sections", nargs="*", default=["fire", "scaling"], help="fire, scaling")
     args = parser.parse_args(argv)
-    cases = DEFAULT_CASES + (GROWTH_CASES if args.growth else [])
-    report = {"machine": machine(), "relax_steps": args.relax_steps, "calls": args.calls,
-              "repeats": args.repeats, "rows": []}
+    cases = DEFAULT_CASES + (GROWTH_CASES if args.growth else []) if "fire" in args.sections else []
     output = Path(args.output)
+    report = json.loads(output.read_text()) if output.exists() else {}
+    report.update({"machine": machine(), "relax_steps": args.relax_steps, "calls": args.calls,
+                   "repeats": args.repeats})
+    if cases:
+        report["rows"] = []
     for n, alpha, phi in cases:
         packing = random_rods(n, alpha, phi, seed=1, allow_small_box=True)
         for label, platform, properties in platform_configs(args.platforms):
@@ -160,11 +199,18 @@ def main(argv=None):
             report["rows"].append(row)
             output.parent.mkdir(parents=True, exist_ok=True)
             output.write_text(json.dumps(report, indent=2))
+    if "scaling" in args.sections and "CPU" in args.platforms:
+        threads = args.threads or list(range(1, (os.cpu_count() or 1) + 1))
+        configs = [("Reference", "Reference", {})] + [(f"CPU-{t}", "CPU", {"Threads": str(t)}) for t in threads]
+        report["scaling"] = thread_scaling(random_rods(4000, 10.0, 0.3, seed=1, allow_small_box=True), configs, args)
     report["machine"]["load_average_end"] = os.getloadavg()
     output.write_text(json.dumps(report, indent=2))
-    print(fire_table(report["rows"]))
+    print(fire_table(report.get("rows", [])))
     print()
-    print(speedup_table(report["rows"]))
+    print(speedup_table(report.get("rows", [])))
+    if "scaling" in report:
+        print()
+        print(scaling_table(report["scaling"]))
     print(f"wrote {output}")
 
 

@@ -21,11 +21,24 @@ namespace {
 
 typedef ForwardDual<12> PairDual;
 
+/**
+ * Round to the nearest integer for |x| < 2^51 without a library call (the
+ * add-and-subtract trick, round half to even; floor(x + 1/2), a library call
+ * without SSE4.1, was a third of a force evaluation). It differs from
+ * floor(x + 1/2) only within an ulp of a half, that is for separations of half
+ * a box, far beyond any contact (the box is at least twice the reach).
+ */
+inline double nearestInteger(double x) {
+    const double shifter = 6755399441055744.0; // 1.5 * 2^52
+    double shifted = x+shifter;
+    return shifted-shifter;
+}
+
 /** The minimum-image separation in a reduced-form (rectangular or triclinic) box. */
 Vec3 minimumImage(Vec3 d, const Vec3* box) {
-    d -= box[2]*floor(d[2]/box[2][2]+0.5);
-    d -= box[1]*floor(d[1]/box[1][1]+0.5);
-    d -= box[0]*floor(d[0]/box[0][0]+0.5);
+    d -= box[2]*nearestInteger(d[2]/box[2][2]);
+    d -= box[1]*nearestInteger(d[1]/box[1][1]);
+    d -= box[0]*nearestInteger(d[0]/box[0][0]);
     return d;
 }
 
@@ -58,16 +71,6 @@ int endFlag(double sClosest, double halfLength) {
     return 0;
 }
 
-/**
- * Round to the nearest integer for |x| < 2^51 without a library call (the
- * add-and-subtract trick; round half to even, which only differs from
- * floor(x + 1/2) at exact halves).
- */
-inline double nearestInteger(double x) {
-    const double shifter = 6755399441055744.0; // 1.5 * 2^52
-    double shifted = x+shifter;
-    return shifted-shifter;
-}
 
 } // namespace
 
@@ -472,11 +475,8 @@ void SpherocylinderContactFinder::testCandidate(int i, int j, const Vec3* box, v
     if (i > j)
         swap(i, j);
     Vec3 d = centre[i]-centre[j];
-    if (box != NULL) {
-        d -= box[2]*nearestInteger(d[2]/box[2][2]);
-        d -= box[1]*nearestInteger(d[1]/box[1][1]);
-        d -= box[0]*nearestInteger(d[0]/box[0][0]);
-    }
+    if (box != NULL)
+        d = minimumImage(d, box);
     double range = 0.5*(diameter[i]+diameter[j])+skin;
     Vec3 shift = (centre[i]-d)-centre[j];
     Backbone<double> bi(toVec3T(capStart[i]), toVec3T(capEnd[i]));
