@@ -443,12 +443,13 @@ void SpherocylinderContactFinder::filterCandidates(int a, const SweepArrays& nea
         double lineI = (h[b]+range)*FILTER_SLACK, lineJ = (hi+range)*FILTER_SLACK;
         double d2 = dx*dx+dy*dy+dz*dz;
         double alongI = dx*uxi+dy*uyi+dz*uzi, alongJ = dx*ux[b]+dy*uy[b]+dz*uz[b];
-        // The distance between the two axis lines, |d.n|/|n| with n = u_i x u_j, bounds the backbones' too.
+        // The distance between the two axis lines, |d.n|/|n| with n = u_i x u_j, bounds the backbones' too;
+        // not used for nearly parallel axes, where n^2 can underflow while (d.n)^2 does not.
         double nx = uyi*uz[b]-uzi*uy[b], ny = uzi*ux[b]-uxi*uz[b], nz = uxi*uy[b]-uyi*ux[b];
         double across = dx*nx+dy*ny+dz*nz, n2 = nx*nx+ny*ny+nz*nz;
         double rangeSlack = range*FILTER_SLACK;
         bool near = (d2 < sphere*sphere) & (d2-alongI*alongI < lineI*lineI*FILTER_SLACK)
-                & (d2-alongJ*alongJ < lineJ*lineJ*FILTER_SLACK) & (across*across <= rangeSlack*rangeSlack*n2*FILTER_SLACK);
+                & (d2-alongJ*alongJ < lineJ*lineJ*FILTER_SLACK) & ((n2 < 1e-12) | (across*across <= rangeSlack*rangeSlack*n2*FILTER_SLACK));
         flag[b] = (near ? 1.0 : 0.0);
     }
 }

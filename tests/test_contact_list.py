@@ -1,0 +1,58 @@
+"""The Verlet list's conservative filters (issue 10) never drop a contact."""
+
+import numpy as np
+import pytest
+from helpers import vec3_list
+
+import openmm_sc
+
+
+def contacts_of(caps, diameters, box=None):
+    force = openmm_sc.SpherocylinderForce()
+    force.setUsesPeriodicBoundaryConditions(box is not None)
+    for k, d in enumerate(diameters):
+        force.addRod(2 * k, 2 * k + 1, d)
+    rows = np.array(force.findContacts(vec3_list(caps), [] if box is None else vec3_list(box)))
+    return rows.reshape(-1, openmm_sc.SpherocylinderForce.getContactColumns())
+
+
+@pytest.mark.parametrize("tilt", [7.4e-163, 1e-160, 1e-9, 0.0])
+def test_parallel_axes_whose_cross_product_underflows_still_touch(tilt):
+    # A sphere and a rod side by side, axes parallel up to `tilt`: |u_i x u_j|^2 underflows to 0 while
+    # (d . (u_i x u_j))^2 does not; the axis-to-axis filter must not reject the pair (found by hypothesis).
+    u = np.array([1.0, 0.0, tilt])
+    u /= np.linalg.norm(u)
+    caps = [np.zeros(3), np.zeros(3), np.array([0.0, 3.0, 0.0]) - 0.5 * u, np.array([0.0, 3.0, 0.0]) + 0.5 * u]
+    rows = contacts_of(caps, [10.0, 10.0])
+    assert len(rows) == 1
+    assert rows[0, 6] == pytest.approx(7.0, rel=1e-12)  # overlap d - r = 10 - 3
+
+
+def test_long_rods_in_a_small_periodic_box_match_all_pairs(rng):
+    """alpha = 10 rods in a box of 2.7 rod lengths (cells wrap onto themselves): every touching pair is listed."""
+    n, length, edge = 300, 10.0, 27.0
+    box = np.array([[edge, 0, 0], [3.0, edge, 0], [-4.0, 2.0, edge]])
+    centres = rng.random((n, 3)) @ box
+    axes = rng.normal(size=(n, 3))
+    axes /= np.linalg.norm(axes, axis=1)[:, None]
+    caps = np.empty((2 * n, 3))
+    caps[0::2], caps[1::2] = centres - 0.5 * length * axes, centres + 0.5 * length * axes
+    rows = contacts_of(caps, [1.0] * n, box)
+    found = {(int(i), int(j)) for i, j in rows[:, :2]}
+    # All pairs by sampling the backbones: a pair whose sampled gap is below d - 0.08 must be found.
+    t = np.linspace(-0.5, 0.5, 101) * length  # spacing 0.1: sampled gaps exceed true ones by < 0.08
+    expected = set()
+    for i in range(n):
+        d = centres[i] - centres[i + 1:]
+        for k in (2, 1, 0):
+            d -= np.round(d[:, k] / box[k, k])[:, None] * box[k]
+        near = np.nonzero(np.linalg.norm(d, axis=1) < length + 1.0)[0]
+        for m in near:
+            j = i + 1 + m
+            points_i = t[:, None] * axes[i]
+            points_j = t[:, None] * axes[j] - d[m]
+            gap = np.min(np.linalg.norm(points_i[:, None] - points_j[None], axis=2))
+            if gap < 1.0 - 0.08:
+                expected.add((i, j))
+    assert len(expected) >= 30
+    assert expected <= found
