@@ -2,8 +2,11 @@
 #include "internal/SpherocylinderForceImpl.h"
 #include "internal/SpherocylinderGeometry.h"
 #include "openmm/OpenMMException.h"
+#include "openmm/internal/ThreadPool.h"
 #include <algorithm>
 #include <cmath>
+#include <atomic>
+#include <functional>
 #include <sstream>
 
 using namespace OpenMMSC;
@@ -11,16 +14,31 @@ using namespace OpenMM;
 using namespace std;
 
 const double SpherocylinderContactFinder::END_TOLERANCE = 1e-9;
+const int SpherocylinderContactFinder::CELL_SUBDIVISIONS = 2;
+const double SpherocylinderContactFinder::SKIN_FACTOR = 0.6;
 
 namespace {
 
 typedef ForwardDual<12> PairDual;
 
+/**
+ * Round to the nearest integer for |x| < 2^51 without a library call (the
+ * add-and-subtract trick, round half to even; floor(x + 1/2), a library call
+ * without SSE4.1, was a third of a force evaluation). It differs from
+ * floor(x + 1/2) only within an ulp of a half, that is for separations of half
+ * a box, far beyond any contact (the box is at least twice the reach).
+ */
+inline double nearestInteger(double x) {
+    const double shifter = 6755399441055744.0; // 1.5 * 2^52
+    double shifted = x+shifter;
+    return shifted-shifter;
+}
+
 /** The minimum-image separation in a reduced-form (rectangular or triclinic) box. */
 Vec3 minimumImage(Vec3 d, const Vec3* box) {
-    d -= box[2]*floor(d[2]/box[2][2]+0.5);
-    d -= box[1]*floor(d[1]/box[1][1]+0.5);
-    d -= box[0]*floor(d[0]/box[0][0]+0.5);
+    d -= box[2]*nearestInteger(d[2]/box[2][2]);
+    d -= box[1]*nearestInteger(d[1]/box[1][1]);
+    d -= box[0]*nearestInteger(d[0]/box[0][0]);
     return d;
 }
 
@@ -53,22 +71,29 @@ int endFlag(double sClosest, double halfLength) {
     return 0;
 }
 
+
+} // namespace
+
+namespace OpenMMSC {
+
 /**
- * A cell list over rod centres. Cells are at least `width` wide in every
- * direction (the perpendicular distance between cell faces), so two centres
- * closer than `width` lie in the same or in adjacent cells.
+ * A cell list over rod centres. Cells are at least `width`/`subdivisions` wide
+ * in every direction (the perpendicular distance between cell faces), so two
+ * centres closer than `width` lie at most `subdivisions` cells apart along
+ * each box vector. Members are stored sorted by cell.
  */
 class CentreCells {
 public:
-    CentreCells(const vector<Vec3>& centres, const Vec3* box, double width) {
+    CentreCells(const vector<Vec3>& centres, const Vec3* box, double width, int subdivisions) : reachCells(subdivisions) {
         int n = centres.size();
         vector<Vec3> fractional(n);
+        double cellWidth = width/subdivisions;
         if (box != NULL)
-            periodicFractions(centres, box, width, fractional);
+            periodicFractions(centres, box, cellWidth, fractional);
         else
-            boundedFractions(centres, width, fractional);
+            boundedFractions(centres, cellWidth, fractional);
         wraps = (box != NULL);
-        cellOf.resize(n);
+        vector<int> cellOf(n);
         vector<int> count(numCells[0]*numCells[1]*numCells[2]+1, 0);
         for (int i = 0; i < n; i++) {
             int c[3];
@@ -83,30 +108,61 @@ public:
         members.resize(n);
         for (int i = 0; i < n; i++)
             members[count[cellOf[i]]++] = i;
+        for (int k = 0; k < 3; k++)
+            neighbourRows(k);
     }
 
-    /** Call visit(i, j) once for every pair i < j in the same or adjacent cells. */
-    template <class Visitor>
-    void forEachPair(Visitor& visit) const {
-        int total = numCells[0]*numCells[1]*numCells[2];
-        vector<int> neighbours;
-        for (int cell = 0; cell < total; cell++) {
-            if (cellStart[cell] == cellStart[cell+1])
-                continue;
-            neighbourCells(cell, neighbours);
-            for (int a = cellStart[cell]; a < cellStart[cell+1]; a++) {
-                int i = members[a];
-                for (int other : neighbours)
-                    for (int b = cellStart[other]; b < cellStart[other+1]; b++)
-                        if (members[b] > i)
-                            visit(i, members[b]);
-            }
-        }
+    int getNumCells() const {
+        return numCells[0]*numCells[1]*numCells[2];
+    }
+
+    /** The rods of each cell: members()[cellStart(c) .. cellStart(c+1)). */
+    const vector<int>& getMembers() const {
+        return members;
+    }
+    int getCellStart(int cell) const {
+        return cellStart[cell];
+    }
+
+    /**
+     * The cells within reach of `cell` whose index is not below it, each once, `cell` first
+     * (the stencil is deduplicated per box vector where it wraps onto itself).
+     */
+    void upperNeighbours(int cell, vector<int>& neighbours) const {
+        int c[3] = {cell%numCells[0], (cell/numCells[0])%numCells[1], cell/(numCells[0]*numCells[1])};
+        neighbours.assign(1, cell);
+        for (int z : rows[2][c[2]])
+            for (int y : rows[1][c[1]])
+                for (int x : rows[0][c[0]]) {
+                    int other = index(x, y, z);
+                    if (other > cell)
+                        neighbours.push_back(other);
+                }
     }
 
 private:
     int index(int x, int y, int z) const {
         return x + numCells[0]*(y + numCells[1]*z);
+    }
+
+    /** For each cell index along box vector k, the distinct indices within reachCells of it. */
+    void neighbourRows(int k) {
+        int n = numCells[k];
+        rows[k].assign(n, vector<int>());
+        for (int c = 0; c < n; c++) {
+            vector<bool> seen(n, false);
+            for (int d = -reachCells; d <= reachCells; d++) {
+                int other = c+d;
+                if (wraps)
+                    other = ((other%n)+n)%n;
+                else if (other < 0 || other >= n)
+                    continue;
+                if (!seen[other]) {
+                    seen[other] = true;
+                    rows[k][c].push_back(other);
+                }
+            }
+        }
     }
 
     void periodicFractions(const vector<Vec3>& centres, const Vec3* box, double width, vector<Vec3>& fractional) {
@@ -142,10 +198,10 @@ private:
                 fractional[i][k] = (extent[k] > 0 ? (centres[i][k]-lower[k])/extent[k] : 0.0);
     }
 
-    /** Keep at most about 8 cells per rod: wider cells stay correct, and a sparse system stays small. */
+    /** Keep at most about 2 cells per rod: wider cells stay correct, and a sparse system stays small. */
     void limitCellCount(size_t numRods) {
         double total = (double) numCells[0]*numCells[1]*numCells[2];
-        double allowed = 8.0*numRods+27.0;
+        double allowed = 2.0*numRods+27.0;
         if (total <= allowed)
             return;
         double shrink = cbrt(total/allowed);
@@ -153,35 +209,16 @@ private:
             numCells[k] = max(1, (int) floor(numCells[k]/shrink));
     }
 
-    void neighbourCells(int cell, vector<int>& neighbours) const {
-        int c[3] = {cell%numCells[0], (cell/numCells[0])%numCells[1], cell/(numCells[0]*numCells[1])};
-        neighbours.clear();
-        for (int dz = -1; dz <= 1; dz++)
-            for (int dy = -1; dy <= 1; dy++)
-                for (int dx = -1; dx <= 1; dx++) {
-                    int n[3] = {c[0]+dx, c[1]+dy, c[2]+dz};
-                    bool inside = true;
-                    for (int k = 0; k < 3; k++) {
-                        if (wraps)
-                            n[k] = (n[k]+numCells[k])%numCells[k];
-                        else if (n[k] < 0 || n[k] >= numCells[k])
-                            inside = false;
-                    }
-                    int other = index(n[0], n[1], n[2]);
-                    if (inside && find(neighbours.begin(), neighbours.end(), other) == neighbours.end())
-                        neighbours.push_back(other);
-                }
-    }
-
-    int numCells[3];
+    int numCells[3], reachCells;
     bool wraps;
-    vector<int> cellOf, cellStart, members;
+    vector<int> cellStart, members;
+    vector<vector<int> > rows[3];
 };
 
-} // namespace
+} // namespace OpenMMSC
 
 SpherocylinderContactFinder::SpherocylinderContactFinder(const SpherocylinderForce& force) :
-        skin(0.0), listValid(false), numListBuilds(0) {
+        skin(0.0), listValid(false), numListBuilds(0), threadPool(NULL) {
     int numRods = force.getNumRods();
     end1.resize(numRods);
     end2.resize(numRods);
@@ -193,7 +230,7 @@ SpherocylinderContactFinder::SpherocylinderContactFinder(const SpherocylinderFor
     double largest = 0.0;
     for (double d : diameter)
         largest = max(largest, d);
-    setSkin(0.3*largest);
+    setSkin(SKIN_FACTOR*largest);
 }
 
 void SpherocylinderContactFinder::setSkin(double newSkin) {
@@ -219,6 +256,13 @@ void SpherocylinderContactFinder::updateParameters(const SpherocylinderForce& fo
 }
 
 void SpherocylinderContactFinder::findContacts(const vector<Vec3>& positions, const Vec3* boxVectors, vector<RodPairContact>& contacts) const {
+    const vector<vector<RodPairContact> >& chunks = findContactChunks(positions, boxVectors);
+    contacts.clear();
+    for (const vector<RodPairContact>& found : chunks)
+        contacts.insert(contacts.end(), found.begin(), found.end());
+}
+
+const vector<vector<RodPairContact> >& SpherocylinderContactFinder::findContactChunks(const vector<Vec3>& positions, const Vec3* boxVectors) const {
     int numRods = end1.size();
     const Vec3* box = (periodic ? boxVectors : NULL);
     capStart.resize(numRods);
@@ -248,13 +292,23 @@ void SpherocylinderContactFinder::findContacts(const vector<Vec3>& positions, co
         SpherocylinderForceImpl::checkPeriodicBox(box, maxLength+maxDiameter);
     if (listIsStale(box))
         buildNeighbourList(box, maxLength+maxDiameter);
-    contacts.clear();
-    for (const pair<int, int>& p : neighbourPairs) {
-        Vec3 separation = centre[p.first]-centre[p.second];
-        if (box != NULL)
-            separation = minimumImage(separation, box);
-        evaluatePair(p.first, p.second, (centre[p.first]-separation)-centre[p.second], contacts);
-    }
+    // Chunks of the list in order, so that the contacts come out in the same order on any number of threads.
+    int numPairs = neighbourPairs.size();
+    int numChunks = max(1, min(numPairs/64, 8*numThreads()));
+    chunkContacts.resize(numChunks);
+    forEachChunk(numChunks, [&](int chunk) {
+        vector<RodPairContact>& found = chunkContacts[chunk];
+        found.clear();
+        int first = (int) ((long long) numPairs*chunk/numChunks), last = (int) ((long long) numPairs*(chunk+1)/numChunks);
+        for (int k = first; k < last; k++) {
+            const pair<int, int>& p = neighbourPairs[k];
+            Vec3 separation = centre[p.first]-centre[p.second];
+            if (box != NULL)
+                separation = minimumImage(separation, box);
+            evaluatePair(p.first, p.second, (centre[p.first]-separation)-centre[p.second], found);
+        }
+    });
+    return chunkContacts;
 }
 
 bool SpherocylinderContactFinder::listIsStale(const Vec3* box) const {
@@ -275,24 +329,62 @@ bool SpherocylinderContactFinder::listIsStale(const Vec3* box) const {
 }
 
 void SpherocylinderContactFinder::buildNeighbourList(const Vec3* box, double reach) const {
+    int numRods = end1.size();
+    CentreCells cells(centre, box, max(reach+skin, 1e-6), CELL_SUBDIVISIONS);
+    const vector<int>& members = cells.getMembers();
+    // The rods in cell order, as separate arrays so that the filter loop is a plain sweep the compiler vectorises.
+    SweepArrays& r = sweep;
+    for (vector<double>* v : {&r.x, &r.y, &r.z, &r.ux, &r.uy, &r.uz, &r.halfLength, &r.radius})
+        v->resize(numRods);
+    r.index.resize(numRods);
+    for (int a = 0; a < numRods; a++) {
+        int i = members[a];
+        Vec3 axis = (halfLength[i] > 0 ? (capEnd[i]-capStart[i])/(2*halfLength[i]) : Vec3(1, 0, 0));
+        r.index[a] = i;
+        r.x[a] = centre[i][0];
+        r.y[a] = centre[i][1];
+        r.z[a] = centre[i][2];
+        r.ux[a] = axis[0];
+        r.uy[a] = axis[1];
+        r.uz[a] = axis[2];
+        r.halfLength[a] = halfLength[i];
+        r.radius[a] = 0.5*diameter[i];
+    }
+    int numCells = cells.getNumCells();
+    int numChunks = min(numCells, 16*numThreads());
+    vector<vector<pair<int, int> > > chunkPairs(numChunks);
+    forEachChunk(numChunks, [&](int chunk) {
+        vector<int> neighbours;
+        vector<double> candidate;
+        SweepArrays near;
+        vector<pair<int, int> >& found = chunkPairs[chunk];
+        found.clear();
+        int first = (int) ((long long) numCells*chunk/numChunks), last = (int) ((long long) numCells*(chunk+1)/numChunks);
+        for (int cell = first; cell < last; cell++) {
+            int begin = cells.getCellStart(cell), end = cells.getCellStart(cell+1);
+            if (begin == end)
+                continue;
+            // The rods of this cell (first) and of the cells above it within reach, in one array, so that
+            // each rod of the cell sweeps one long run.
+            cells.upperNeighbours(cell, neighbours);
+            gatherRods(cells, neighbours, near);
+            int count = near.index.size();
+            candidate.resize(count);
+            for (int a = begin; a < end; a++) {
+                int from = a-begin+1;
+                if (box != NULL)
+                    filterCandidates<true>(a, near, from, count, box, &candidate[0]);
+                else
+                    filterCandidates<false>(a, near, from, count, box, &candidate[0]);
+                for (int b = from; b < count; b++)
+                    if (candidate[b] != 0.0)
+                        testCandidate(sweep.index[a], near.index[b], box, found);
+            }
+        }
+    });
     neighbourPairs.clear();
-    CentreCells cells(centre, box, max(reach+skin, 1e-6));
-    auto visit = [&](int i, int j) {
-        Vec3 separation = centre[i]-centre[j];
-        if (box != NULL)
-            separation = minimumImage(separation, box);
-        double range = 0.5*(diameter[i]+diameter[j])+skin;
-        double sphere = halfLength[i]+halfLength[j]+range;
-        if (separation.dot(separation) >= sphere*sphere)
-            return;
-        Vec3 shift = (centre[i]-separation)-centre[j];
-        Backbone<double> bi(toVec3T(capStart[i]), toVec3T(capEnd[i]));
-        Backbone<double> bj(toVec3T(capStart[j]+shift), toVec3T(capEnd[j]+shift));
-        PairGeometry<double> g(bi, bj, 0.0);
-        if (g.r.dot(g.r) < range*range)
-            neighbourPairs.push_back(make_pair(i, j));
-    };
-    cells.forEachPair(visit);
+    for (const vector<pair<int, int> >& found : chunkPairs)
+        neighbourPairs.insert(neighbourPairs.end(), found.begin(), found.end());
     listStart = capStart;
     listEnd = capEnd;
     if (box != NULL)
@@ -300,6 +392,117 @@ void SpherocylinderContactFinder::buildNeighbourList(const Vec3* box, double rea
             listBox[k] = box[k];
     listValid = true;
     numListBuilds++;
+}
+
+/** The slack of the conservative filters: relative 1e-10, so that rounding never drops a pair. */
+
+static const double FILTER_SLACK = 1.0+1e-10;
+
+template <bool PERIODIC>
+void SpherocylinderContactFinder::filterCandidates(int a, const SweepArrays& near, int from, int to, const Vec3* box, double* candidate) const {
+    // Bounding spheres, then the distance of each centre from the other rod's axis line
+    // (|d x u|^2 = d^2 - (d.u)^2 must be below (h + range)^2): both necessary for backbones within range.
+    const SweepArrays& r = sweep;
+    const double xi = r.x[a], yi = r.y[a], zi = r.z[a], uxi = r.ux[a], uyi = r.uy[a], uzi = r.uz[a];
+    const double hi = r.halfLength[a], reachI = r.radius[a]+skin;
+    double b0x = 0, b1x = 0, b1y = 0, b2x = 0, b2y = 0, b2z = 0, inv0 = 0, inv1 = 0, inv2 = 0;
+    if (PERIODIC) {
+        b0x = box[0][0];
+        b1x = box[1][0];
+        b1y = box[1][1];
+        b2x = box[2][0];
+        b2y = box[2][1];
+        b2z = box[2][2];
+        inv0 = 1.0/b0x;
+        inv1 = 1.0/b1y;
+        inv2 = 1.0/b2z;
+    }
+    const double* __restrict x = &near.x[0];
+    const double* __restrict y = &near.y[0];
+    const double* __restrict z = &near.z[0];
+    const double* __restrict ux = &near.ux[0];
+    const double* __restrict uy = &near.uy[0];
+    const double* __restrict uz = &near.uz[0];
+    const double* __restrict h = &near.halfLength[0];
+    const double* __restrict radius = &near.radius[0];
+    double* __restrict flag = candidate;
+    for (int b = from; b < to; b++) {
+        double dx = xi-x[b], dy = yi-y[b], dz = zi-z[b];
+        if (PERIODIC) {
+            double nz = nearestInteger(dz*inv2);
+            dx -= nz*b2x;
+            dy -= nz*b2y;
+            dz -= nz*b2z;
+            double ny = nearestInteger(dy*inv1);
+            dx -= ny*b1x;
+            dy -= ny*b1y;
+            dx -= nearestInteger(dx*inv0)*b0x;
+        }
+        double range = reachI+radius[b];
+        double sphere = (hi+h[b]+range)*FILTER_SLACK;
+        double lineI = (h[b]+range)*FILTER_SLACK, lineJ = (hi+range)*FILTER_SLACK;
+        double d2 = dx*dx+dy*dy+dz*dz;
+        double alongI = dx*uxi+dy*uyi+dz*uzi, alongJ = dx*ux[b]+dy*uy[b]+dz*uz[b];
+        // The distance between the two axis lines, |d.n|/|n| with n = u_i x u_j, bounds the backbones' too;
+        // not used for nearly parallel axes, where n^2 can underflow while (d.n)^2 does not.
+        double nx = uyi*uz[b]-uzi*uy[b], ny = uzi*ux[b]-uxi*uz[b], nz = uxi*uy[b]-uyi*ux[b];
+        double across = dx*nx+dy*ny+dz*nz, n2 = nx*nx+ny*ny+nz*nz;
+        double rangeSlack = range*FILTER_SLACK;
+        bool near = (d2 < sphere*sphere) & (d2-alongI*alongI < lineI*lineI*FILTER_SLACK)
+                & (d2-alongJ*alongJ < lineJ*lineJ*FILTER_SLACK) & ((n2 < 1e-12) | (across*across <= rangeSlack*rangeSlack*n2*FILTER_SLACK));
+        flag[b] = (near ? 1.0 : 0.0);
+    }
+}
+
+void SpherocylinderContactFinder::gatherRods(const CentreCells& cells, const vector<int>& cellList, SweepArrays& near) const {
+    for (vector<double>* v : {&near.x, &near.y, &near.z, &near.ux, &near.uy, &near.uz, &near.halfLength, &near.radius})
+        v->clear();
+    near.index.clear();
+    for (int other : cellList)
+        for (int b = cells.getCellStart(other); b < cells.getCellStart(other+1); b++) {
+            near.x.push_back(sweep.x[b]);
+            near.y.push_back(sweep.y[b]);
+            near.z.push_back(sweep.z[b]);
+            near.ux.push_back(sweep.ux[b]);
+            near.uy.push_back(sweep.uy[b]);
+            near.uz.push_back(sweep.uz[b]);
+            near.halfLength.push_back(sweep.halfLength[b]);
+            near.radius.push_back(sweep.radius[b]);
+            near.index.push_back(sweep.index[b]);
+        }
+}
+
+void SpherocylinderContactFinder::testCandidate(int i, int j, const Vec3* box, vector<pair<int, int> >& found) const {
+    if (i > j)
+        swap(i, j);
+    Vec3 d = centre[i]-centre[j];
+    if (box != NULL)
+        d = minimumImage(d, box);
+    double range = 0.5*(diameter[i]+diameter[j])+skin;
+    Vec3 shift = (centre[i]-d)-centre[j];
+    Backbone<double> bi(toVec3T(capStart[i]), toVec3T(capEnd[i]));
+    Backbone<double> bj(toVec3T(capStart[j]+shift), toVec3T(capEnd[j]+shift));
+    PairGeometry<double> g(bi, bj, 0.0);
+    if (g.r.dot(g.r) < range*range)
+        found.push_back(make_pair(i, j));
+}
+
+void SpherocylinderContactFinder::forEachChunk(int numChunks, const function<void (int)>& work) const {
+    if (threadPool == NULL || threadPool->getNumThreads() < 2 || numChunks < 2) {
+        for (int chunk = 0; chunk < numChunks; chunk++)
+            work(chunk);
+        return;
+    }
+    atomic<int> next(0);
+    threadPool->execute([&](ThreadPool& pool, int thread) {
+        for (int chunk = next++; chunk < numChunks; chunk = next++)
+            work(chunk);
+    });
+    threadPool->waitForThreads();
+}
+
+int SpherocylinderContactFinder::numThreads() const {
+    return (threadPool == NULL ? 1 : threadPool->getNumThreads());
 }
 
 void SpherocylinderContactFinder::evaluatePair(int i, int j, const Vec3& shift, vector<RodPairContact>& contacts) const {
