@@ -12,7 +12,8 @@ before the positions change within a step. One integrator step therefore
 *finishes* the previous velocity-Verlet step and then starts a new one:
 
 1. uphill guard: if the potential energy rose over the last drift, the drift
-   is undone (``x <- x_before``), ``v <- 0`` and the step treated as ``P <= 0``;
+   is undone (``x <- x_before``), ``v <- 0``, FIRE resets as for ``P < 0`` (``dt``
+   shrinks, ``a <- a_start``) and the step makes no drift;
 2. second half kick ``v += dt_old f/(2m)``, RATTLE on the velocities, and
    ``P = sum F.v``, with ``F`` the force projected on the constraint manifold
    (constrained acceleration times m);
@@ -191,7 +192,7 @@ class FIREIntegrator(openmm.CustomIntegrator):
 
     @property
     def resets(self):
-        """Number of ``P <= 0`` or uphill resets so far."""
+        """Number of resets so far: steps with ``P < 0`` and undone uphill drifts (``P = 0`` is no reset)."""
         return int(self.getGlobalVariableByName("resets"))
 
     @property
@@ -200,7 +201,11 @@ class FIREIntegrator(openmm.CustomIntegrator):
         return self.getStepSize().value_in_unit(openmm.unit.picosecond)
 
     def restart(self):
-        """Reset step size and mixing, and forget the pending half kick (zero the velocities too)."""
+        """Reset step size and mixing, and forget the pending half kick.
+
+        The velocities are left as they are; for a cold restart zero them with
+        ``context.setVelocities(numpy.zeros((n_particles, 3)))``.
+        """
         self.setStepSize(self.parameters["dt_start"])
         self.setGlobalVariableByName("a", self.parameters["alpha_start"])
         self.setGlobalVariableByName("n_positive", 0.0)
