@@ -29,7 +29,7 @@ import openmm_sc
 from openmm_sc.analysis import nematic_order
 from openmm_sc.contacts import find_contacts, pressure_tensor
 from openmm_sc.export import openmm_topology, write_gsd
-from openmm_sc.packing import Packing, random_rods
+from openmm_sc.packing import Packing, box_volume, random_rods
 
 
 class RodReporter:
@@ -48,7 +48,7 @@ class RodReporter:
         box = state.getPeriodicBoxVectors(asNumpy=True).value_in_unit(u.nanometer)
         contacts = find_contacts(self.force, x, box)
         frames = openmm_sc.rod_frames(simulation.system, x, self.force)
-        p = np.trace(pressure_tensor(contacts, float(np.prod(np.diag(box))))) / 3
+        p = np.trace(pressure_tensor(contacts, box_volume(box))) / 3
         z = 2 * len(contacts) / len(frames.centers)
         print(f"{simulation.currentStep},{z:.3f},{p:.4e},{nematic_order(frames.axes):.3f}", file=self.stream)
 

@@ -16,6 +16,11 @@ from openmm_sc.fire import FIREIntegrator
 from openmm_sc.rods import add_rods, axes_to_quaternions, rod_frames, rod_topology, spherocylinder_volume
 
 
+def box_volume(box):
+    """Volume ``V = a_x b_y c_z`` (nm^3) of OpenMM's reduced box vectors (rows ``a``, ``b``, ``c``)."""
+    return float(np.prod(np.diag(np.asarray(box, dtype=float))))
+
+
 @dataclass
 class Packing:
     """A configuration of rods in a periodic box.
@@ -55,7 +60,7 @@ class Packing:
     @property
     def volume(self):
         """Box volume ``a_x b_y c_z`` (nm^3)."""
-        return float(np.prod(np.diag(self.box)))
+        return box_volume(self.box)
 
     @property
     def phi(self):
@@ -223,7 +228,7 @@ class RodSimulation:
     def pressure_tensor(self, mask=None):
         """The pressure tensor of Eq. (6) at the current configuration (kJ/mol/nm^3)."""
         contacts = self.contacts()
-        return pressure_tensor(contacts, float(np.prod(np.diag(self.box))), None if mask is None else mask(contacts))
+        return pressure_tensor(contacts, box_volume(self.box), None if mask is None else mask(contacts))
 
     def pressure(self):
         """``p = tr P / 3``."""
@@ -232,7 +237,7 @@ class RodSimulation:
     @property
     def phi(self):
         """Current volume fraction."""
-        volume = float(np.prod(np.diag(self.box)))
+        volume = box_volume(self.box)
         lengths = rod_frames(self.system, self.positions(), self.force).lengths
         return float(np.sum(spherocylinder_volume(lengths, self.topology.diameters)) / volume)
 
