@@ -255,6 +255,19 @@ def test_kernel_property_validation():
     assert force.getKernelProperty("GenericKernel") == ""
 
 
+@pytest.mark.parametrize("name, allowed", [("MixedGeometry", ("double", "single")),
+                                           ("ForceAccumulation", ("extended", "fixed")),
+                                           ("AxialForce", ("keep", "remove"))])
+def test_two_choice_kernel_properties(name, allowed):
+    force = openmm_sc.SpherocylinderForce()
+    for value in (*allowed, ""):
+        force.setKernelProperty(name, value)
+        assert force.getKernelProperty(name) == value
+    message = f'{name} = "both" is invalid; it must be {allowed[0]} or {allowed[1]}'
+    with pytest.raises(openmm.OpenMMException, match=message):
+        force.setKernelProperty(name, "both")
+
+
 def _rod_with_three_particle_cap():
     """One add_rods rod and a second rod whose first cap is a ThreeParticleAverageSite."""
     system = openmm.System()

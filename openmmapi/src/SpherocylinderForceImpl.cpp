@@ -5,6 +5,7 @@
 #include "openmm/internal/ContextImpl.h"
 #include <cmath>
 #include <cstdlib>
+#include <map>
 #include <sstream>
 
 using namespace OpenMMSC;
@@ -87,20 +88,16 @@ void SpherocylinderForceImpl::validateKernelProperty(const string& name, const s
             return;
         msg << "it must list, comma separated, some of triclinic, damping, diameter, energy, all";
     }
-    else if (name == "MixedGeometry") {
-        if (value.empty() || value == "double" || value == "single")
+    else if (name == "MixedGeometry" || name == "ForceAccumulation" || name == "AxialForce") {
+        // Each of these takes one of two words (empty: the platform's default).
+        static const map<string, pair<string, string> > choices = {
+            {"MixedGeometry", {"double", "single"}},
+            {"ForceAccumulation", {"extended", "fixed"}},
+            {"AxialForce", {"keep", "remove"}}};
+        const pair<string, string>& allowed = choices.at(name);
+        if (value.empty() || value == allowed.first || value == allowed.second)
             return;
-        msg << "it must be double or single";
-    }
-    else if (name == "ForceAccumulation") {
-        if (value.empty() || value == "extended" || value == "fixed")
-            return;
-        msg << "it must be extended or fixed";
-    }
-    else if (name == "AxialForce") {
-        if (value.empty() || value == "keep" || value == "remove")
-            return;
-        msg << "it must be keep or remove";
+        msg << "it must be " << allowed.first << " or " << allowed.second;
     }
     else {
         msg.str("");
