@@ -557,7 +557,7 @@ def plot_summary(summary, out, figures=None, formats=("png",), dpi=110, jammed=N
     return report
 
 
-def plot_store(store, out, figures=None, formats=("png",), dpi=110, converged_only=True):
+def plot_store(store, out, figures=None, formats=("png",), dpi=110, converged_only=True, nematic_limit=None):
     """Read a store (:func:`openmm_sc.table.load_store`) and draw its figures into ``out``.
 
     Fig. 1 shows every state point; Figs. 2-6 average over the jammed
@@ -573,6 +573,9 @@ def plot_store(store, out, figures=None, formats=("png",), dpi=110, converged_on
         See :func:`plot_summary`.
     converged_only : bool
         Leave unconverged packings out of the means.
+    nematic_limit : float, optional
+        Leave packings with nematic order ``S >= nematic_limit`` out of every
+        figure (:func:`openmm_sc.table.summarize`).
 
     Returns
     -------
@@ -583,7 +586,8 @@ def plot_store(store, out, figures=None, formats=("png",), dpi=110, converged_on
     table = load_store(store, converged_only=converged_only, warn=False)
     if not len(table.summary):
         raise ValueError(f"plot_store: {store} holds no finished packings ({len(table.problems)} files left out)")
-    jammed = summarize(table.packings, converged_only=converged_only, jammed_only=True)
-    report = plot_summary(table.summary, out, figures, formats, dpi, jammed=jammed)
+    every = summarize(table.packings, converged_only=converged_only, nematic_limit=nematic_limit)
+    jammed = summarize(table.packings, converged_only=converged_only, jammed_only=True, nematic_limit=nematic_limit)
+    report = plot_summary(every, out, figures, formats, dpi, jammed=jammed)
     report.problems = table.problems
     return report

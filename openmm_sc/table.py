@@ -19,7 +19,9 @@ fatal: they are left out of the table and listed in ``problems`` (and warned
 about). :func:`summarize` groups the rows by state point and gives, for every
 numeric observable ``x``, its mean ``x`` and standard error ``x_err``
 (``std / sqrt(count)``, NaN for a single packing), plus ``count``; with
-``jammed_only`` it averages only packings with ``p > 0``.
+``jammed_only`` it averages only packings with ``p > 0``, and with
+``nematic_limit`` only packings that stayed isotropic (``nematic_order``
+below the limit).
 """
 
 import json
@@ -145,7 +147,7 @@ def _numeric(frame):
     return columns
 
 
-def summarize(packings, converged_only=True, jammed_only=False):
+def summarize(packings, converged_only=True, jammed_only=False, nematic_limit=None):
     """Mean and standard error of every numeric observable per state point.
 
     Parameters
@@ -158,6 +160,9 @@ def summarize(packings, converged_only=True, jammed_only=False):
         Leave out packings without pressure (``p <= 0``: relaxed to zero
         energy). Small packings near jamming jam for some seeds and not for
         others, and a mean over both is neither.
+    nematic_limit : float, optional
+        Leave out packings with ``nematic_order >= nematic_limit`` (ordered,
+        not random packings; the reproduction uses 0.1).
 
     Returns
     -------
@@ -174,6 +179,9 @@ def summarize(packings, converged_only=True, jammed_only=False):
         frame = frame[frame["converged"].astype(bool)]
     if jammed_only:
         frame = frame[frame["p"].astype(float) > 0] if "p" in frame else frame.iloc[:0]
+    if nematic_limit is not None:
+        frame = frame[frame["nematic_order"].astype(float) < nematic_limit] if "nematic_order" in frame \
+            else frame.iloc[:0]
     columns = _numeric(frame)
     values = pd.DataFrame({c: frame[c].astype(float) if c in columns else frame[c] for c in [*STATE_POINT, *columns]})
     grouped = values.groupby(list(STATE_POINT), dropna=False, sort=True)

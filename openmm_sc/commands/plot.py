@@ -15,12 +15,14 @@ def add_arguments(parser):
     parser.add_argument("--format", action="append", help="file format (repeatable; png by default)")
     parser.add_argument("--dpi", type=int, default=110, help="resolution of raster formats")
     parser.add_argument("--include-unconverged", action="store_true", help="average unconverged packings too")
+    parser.add_argument("--nematic-limit", type=float, help="leave out packings with nematic order S at or above this "
+                        "(ordered packings; e.g. 0.1)")
 
 
 def run(args):
     """Draw and list the figures; exit status 1 if none could be drawn."""
     report = plot_store(args.store, args.out, figures=args.figure, formats=tuple(args.format or ["png"]),
-                        dpi=args.dpi, converged_only=not args.include_unconverged)
+                        dpi=args.dpi, converged_only=not args.include_unconverged, nematic_limit=args.nematic_limit)
     for name, paths in report.written.items():
         print(f"{name}: {', '.join(paths)}")
     for name, reason in report.skipped.items():

@@ -1,0 +1,106 @@
+"""The reproduction of the paper at its own aspect ratios (issue 14): one resumable command, then the report.
+
+    python examples/reproduction.py run    --store runs/reproduction [--workers W] [--method M] [--platform P]
+    python examples/reproduction.py report --store runs/reproduction [--out docs/reproduction]
+                                           [--doc docs/reproduction.md]
+    python examples/reproduction.py points                          # the state points and N, cheapest first
+    python examples/reproduction.py run --tiny --store /tmp/tiny    # the tiny test configuration
+
+``run`` makes every packing of :class:`openmm_sc.reproduction.ReproductionConfig`
+(alpha = 10, 15, 20, 40; p = 1e-2 ... 1e-5; 3 seeds; K and mu; plus alpha =
+10 and 40 at p = 1e-6) as one sweep into the store, cheapest first, then the
+stability analysis at each alpha's lowest pressure. Kill it at any time and
+run the same command again: finished packings are skipped and unfinished ones
+resume after their last finished stage. ``report`` writes ``summary.csv``,
+``excluded.csv``, ``stability.csv``, the figures and the Markdown page from
+the store. A store belongs to one minimiser: packings made with another
+``--method`` are refused as conflicts, so give each method its own store.
+
+``--tiny`` runs alpha = 1 and 1.5 with N = 64 and 96 (the tests' configuration);
+its report goes to ``<store>/report`` unless told otherwise, never to
+``docs/`` by default.
+"""
+
+import argparse
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+from openmm_sc.commands.options import MINIMIZER_METHODS
+from openmm_sc.reproduction import ReproductionConfig, packing_cost, run_reproduction, tiny_config
+from openmm_sc.reproduction_report import read_estimate, write_report
+
+ESTIMATE = Path(__file__).resolve().parent.parent / "benchmarks" / "results" / "reproduction_cost.json"
+
+
+def config_from(args):
+    """The configuration of the parsed options."""
+    config = tiny_config() if args.tiny else ReproductionConfig()
+    settings = config.settings
+    changes = {key: getattr(args, key) for key in ("method", "platform", "precision", "max_time")
+               if getattr(args, key) is not None}
+    if changes:
+        settings = replace(settings, **changes)
+    values = {"settings": settings}
+    for key in ("alphas", "pressures", "seeds"):
+        if getattr(args, key) is not None:
+            values[key] = tuple(getattr(args, key)) if key != "seeds" else args.seeds
+    if args.box_rule is not None:
+        values["box_rule"] = args.box_rule
+    return replace(config, **values)
+
+
+def _parser():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("action", choices=["run", "report", "points"])
+    parser.add_argument("--store", default="runs/reproduction", help="store directory")
+    parser.add_argument("--out", help="directory of the CSV files and figures (docs/reproduction; "
+                        "<store>/report with --tiny)")
+    parser.add_argument("--doc", help="the Markdown page (docs/reproduction.md; <out>/reproduction.md with --tiny)")
+    parser.add_argument("--tiny", action="store_true", help="the tiny test configuration")
+    parser.add_argument("--method", choices=MINIMIZER_METHODS, help="minimiser (default: the project's, fire)")
+    parser.add_argument("--platform", help="OpenMM platform (default Reference)")
+    parser.add_argument("--precision", choices=["single", "mixed", "double"], help="GPU precision")
+    parser.add_argument("--max-time", type=float, help="wall-time limit per minimisation (s)")
+    parser.add_argument("--seeds", type=int, help="packings per state point (default 3)")
+    parser.add_argument("--alphas", type=float, nargs="+", help="aspect ratios instead of the configuration's")
+    parser.add_argument("--pressures", type=float, nargs="+", help="target pressures instead of the configuration's")
+    parser.add_argument("--box-rule", choices=["3l", "2(l+d)"], help="N rule (default: box >= 3 rod lengths)")
+    parser.add_argument("--workers", type=int, help="Dask workers (default: Dask's choice)")
+    parser.add_argument("--no-beyond", action="store_true", help="leave out the p = 1e-6 points")
+    parser.add_argument("--no-stability", action="store_true", help="skip the stability analysis")
+    parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None, help="progress bar")
+    return parser
+
+
+def _outputs(args):
+    out = Path(args.out) if args.out else (Path(args.store) / "report" if args.tiny else Path("docs/reproduction"))
+    doc = Path(args.doc) if args.doc else (out / "reproduction.md" if args.tiny else Path("docs/reproduction.md"))
+    return out, doc
+
+
+def main(argv=None):
+    """Run the chosen action; exit status 3 if a task failed."""
+    args = _parser().parse_args(argv)
+    config = config_from(args)
+    if args.action == "points":
+        for point in config.points(beyond=not args.no_beyond):
+            print(f"{point.name}  cost {packing_cost(point):.0f}")
+        return 0
+    status = 0
+    if args.action == "run":
+        sweep, _ = run_reproduction(config, args.store, n_workers=args.workers, progress=args.progress,
+                                    beyond=not args.no_beyond, stability=not args.no_stability)
+        print(sweep.summary())
+        for task in sweep.failed:
+            print(f"  FAILED {task.name}: {task.error}")
+        status = 0 if sweep.ok else 3
+    out, doc = _outputs(args)
+    report = write_report(config, args.store, out, doc, estimate=read_estimate(ESTIMATE))
+    written = ", ".join(str(path) for path in report.files.values())
+    print(f"{report.status}: {report.finished} of {report.expected} packings; wrote {written}")
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,327 @@
+"""The reproduction run of the paper at its own aspect ratios: configuration, run, stability, report.
+
+One :class:`ReproductionConfig` names the state points (alpha in
+{10, 15, 20, 40}, target pressures 1e-2 to 1e-5, three seeds each, and the
+"beyond the paper" points at p = 1e-6), the rule for N, and the settings of
+every task. :func:`run_reproduction` runs them as one resumable sweep
+(:func:`openmm_sc.sweep.run_sweep`: one file per packing, finished tasks
+skipped on a rerun), cheapest state points first, then the stability analysis
+of the packings at each alpha's lowest pressure (:func:`stability_hook`).
+:func:`write_report` turns the store into ``summary.csv``, ``excluded.csv``,
+``stability.csv``, the figures (as ``openmm-sc plot`` draws them) and the
+Markdown page with the claim table (:mod:`openmm_sc.claims`).
+
+N rule (the paper: "box at least 3 rod lengths"): the smallest multiple of
+:data:`N_MULTIPLE` for which the cubic box at the *expected jammed* volume
+fraction has an edge of at least 3 lengths of the longer rods
+(``l_max = 1.4 alpha``), or, with ``box_rule="2(l+d)"``, at least
+``2 (l_max + d_max)`` (the minimum-image limit). The box shrinks as the
+pressure protocol compresses, so the check must hold at the final ``phi``,
+not the start's; the expected jammed ``phi`` is :func:`jammed_phi_estimate`,
+:data:`PHI_MARGIN` times the random-contact ``phi`` of Eq. (9) at ``z = 8``
+(measured: ``phi = 0.437`` at alpha = 10, p = 1e-3, i.e. 1.46 times
+``phi_rc(8) = 0.299``). :func:`box_check` reports the edge actually reached.
+"""
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from openmm_sc.analysis import random_contact_phi
+from openmm_sc.rods import spherocylinder_volume
+from openmm_sc.sweep import StatePoint, TaskSettings, run_sweep
+
+PAPER_ALPHAS = (10.0, 15.0, 20.0, 40.0)
+PAPER_PRESSURES = (1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 1e-5)
+BEYOND = {10.0: (1e-6,), 40.0: (1e-6,)}
+PHI_MARGIN = 1.6
+N_MULTIPLE = 16
+DIAMETERS = (1.0, 1.4)
+NEMATIC_LIMIT = 0.1
+
+
+def jammed_phi_estimate(alpha, margin=PHI_MARGIN):
+    """The volume fraction the N rule assumes for jammed packings.
+
+    Parameters
+    ----------
+    alpha : float
+        Aspect ratio.
+    margin : float
+        Factor over the random-contact estimate.
+
+    Returns
+    -------
+    float
+        ``min(0.85, margin phi_rc(z = 8, alpha))``, ``phi_rc`` of Eq. (9); the cap
+        only matters for short rods (alpha < 3), which reach phi of about 0.8 at p = 1e-2.
+    """
+    return float(min(0.85, margin * random_contact_phi(8.0, alpha)))
+
+
+def _mean_rod_volume(alpha, diameters=DIAMETERS):
+    d = np.asarray(diameters, dtype=float)
+    return float(np.mean(spherocylinder_volume(alpha * d, d)))
+
+
+def minimum_box_edge(alpha, box_rule="3l", diameters=DIAMETERS):
+    """The smallest box edge the rule allows (d): ``3 l_max`` or ``2 (l_max + d_max)``."""
+    l_max, d_max = alpha * max(diameters), max(diameters)
+    if box_rule == "3l":
+        return 3.0 * l_max
+    if box_rule == "2(l+d)":
+        return 2.0 * (l_max + d_max)
+    raise ValueError(f"minimum_box_edge: box_rule = {box_rule!r} must be '3l' or '2(l+d)'")
+
+
+def rods_for_box(alpha, phi=None, box_rule="3l", diameters=DIAMETERS, multiple=N_MULTIPLE):
+    """The number of rods ``N`` of the N rule (module docstring).
+
+    Parameters
+    ----------
+    alpha : float
+        Aspect ratio.
+    phi : float, optional
+        Volume fraction at which the box must be large enough; :func:`jammed_phi_estimate` by default.
+    box_rule : {"3l", "2(l+d)"}
+        The minimum edge, :func:`minimum_box_edge`.
+    diameters : tuple of float
+        The species (50:50).
+    multiple : int
+        ``N`` is rounded up to a multiple of this.
+
+    Returns
+    -------
+    int
+        The smallest multiple of ``multiple`` with ``(N <V_sc> / phi)^(1/3) >= edge_min``.
+    """
+    phi = jammed_phi_estimate(alpha) if phi is None else float(phi)
+    needed = phi * minimum_box_edge(alpha, box_rule, diameters) ** 3 / _mean_rod_volume(alpha, diameters)
+    return int(multiple * math.ceil(needed / multiple))
+
+
+def box_edge(n, alpha, phi, diameters=DIAMETERS):
+    """Edge of the cubic box of ``n`` rods (50:50) at volume fraction ``phi`` (d)."""
+    return float((n * _mean_rod_volume(alpha, diameters) / phi) ** (1 / 3))
+
+
+def packing_cost(point):
+    """The ordering key of a state point: ``N (1 + log10(1e-2 / p))``, cheap first.
+
+    A heuristic: a packing's work grows with ``N`` and with the decades of
+    pressure below 1e-2 the protocol has to go down (more rounds, slower FIRE
+    near jamming).
+    """
+    depth = max(0.0, math.log10(1e-2 / point.pressure))
+    return point.n * (1.0 + depth)
+
+
+@dataclass(frozen=True)
+class ReproductionConfig:
+    """The reproduction run: state points, the N rule and the settings of every task.
+
+    Attributes
+    ----------
+    alphas, pressures : tuple of float
+        The paper's aspect ratios and target pressures.
+    seeds : int
+        Packings per state point (seeds 0 .. seeds-1).
+    beyond : dict
+        ``{alpha: pressures}`` of the "beyond the paper" state points.
+    box_rule : {"3l", "2(l+d)"}
+        The N rule's minimum box edge.
+    n : dict, optional
+        ``{alpha: N}`` overriding the rule (tiny test runs).
+    settings : TaskSettings
+        Minimiser (``method``: the project's default ``"fire"``; any name
+        :func:`openmm_sc.minimize.minimize` accepts, e.g. ``"rigid-lbfgs"``),
+        platform, criterion, tolerances, moduli.
+    stability_max_n : int
+        The dense Hessian of :mod:`openmm_sc.stability` is run only up to this N.
+    nematic_limit : float
+        ``S`` at or above which a packing counts as ordered.
+    """
+
+    alphas: tuple = PAPER_ALPHAS
+    pressures: tuple = PAPER_PRESSURES
+    seeds: int = 3
+    beyond: dict = field(default_factory=lambda: dict(BEYOND))
+    box_rule: str = "3l"
+    n: dict = field(default_factory=dict)
+    settings: TaskSettings = field(default_factory=lambda: TaskSettings(moduli=True))
+    stability_max_n: int = 1500
+    nematic_limit: float = NEMATIC_LIMIT
+
+    def rods(self, alpha):
+        """``N`` at this alpha: the override or :func:`rods_for_box`."""
+        return int(self.n[alpha]) if alpha in self.n else rods_for_box(alpha, box_rule=self.box_rule,
+                                                                       diameters=self.settings.diameters)
+
+    def task_settings(self):
+        """The sweep's settings (the box rule applied)."""
+        return replace(self.settings, allow_small_box=self.box_rule != "3l" or self.settings.allow_small_box)
+
+    def points(self, beyond=True):
+        """Every state point and seed, cheapest first (:func:`packing_cost`; ties by alpha, then seed)."""
+        pairs = [(a, p) for a in self.alphas for p in self.pressures]
+        if beyond:
+            pairs += [(float(a), p) for a, values in self.beyond.items() for p in values]
+        points = [StatePoint(float(a), self.rods(a), seed, pressure=float(p)) for a, p in dict.fromkeys(pairs)
+                  for seed in range(self.seeds)]
+        return sorted(points, key=lambda q: (packing_cost(q), q.alpha, -q.pressure, q.seed))
+
+
+def tiny_config(**changes):
+    """A tiny reproduction for tests: alpha = 1 and 1.5, N = 64 and 96, p = 1e-2 and 3e-3, 2 seeds, Reference.
+
+    The N rule with ``2(l+d)`` gives these N; alpha = 2 to 3 would need N of
+    100 to 200 for the minimum-image limit. Tolerances are loosened to 1e-7
+    and the moduli take 2 strain steps.
+    """
+    settings = TaskSettings(moduli=True, moduli_steps=2, force_tolerance=1e-7, torque_tolerance=1e-7,
+                            max_steps=400_000, allow_small_box=True)
+    values = dict(alphas=(1.0, 1.5), pressures=(1e-2, 3e-3), seeds=2, beyond={}, box_rule="2(l+d)",
+                  settings=settings, stability_max_n=200)
+    values.update(changes)
+    return ReproductionConfig(**values)
+
+
+def run_reproduction(config, store, n_workers=None, client=None, progress=None, log=print, beyond=True,
+                     stability=True):
+    """Run (or resume) the reproduction into ``store``: the sweep, then :func:`stability_hook`.
+
+    Parameters
+    ----------
+    config : ReproductionConfig
+        What to run.
+    store : str or Path
+        The store directory; a rerun skips every finished task.
+    n_workers, client, progress, log
+        See :func:`openmm_sc.sweep.run_sweep`.
+    beyond : bool
+        Include the "beyond the paper" state points.
+    stability : bool
+        Run the stability analysis afterwards.
+
+    Returns
+    -------
+    (SweepReport, list of dict)
+        The sweep's report and the stability rows.
+    """
+    report = run_sweep(config.points(beyond), store, config.task_settings(), client=client, n_workers=n_workers,
+                       progress=progress, log=log)
+    rows = stability_hook(config, store) if stability else []
+    return report, rows
+
+
+# --- beyond the paper: stability at the lowest pressures, the smallest dz ------------------------------------
+
+STABILITY_COLUMNS = ("alpha", "target_pressure", "n", "seed", "name", "status", "dz", "n_degrees_of_freedom",
+                     "n_contacts", "n_zero_modes", "n_expected_zero_modes", "n_negative_modes", "n_prestress_modes",
+                     "stable")
+
+
+def _lowest_pressures(config):
+    lowest = {float(a): min(config.pressures) for a in config.alphas}
+    for alpha, values in config.beyond.items():
+        lowest[float(alpha)] = min([*values, lowest.get(float(alpha), math.inf)])
+    return lowest
+
+
+def _stability_row(point, status, attributes=None, dz=math.nan):
+    row = {"alpha": point.alpha, "target_pressure": point.pressure, "n": point.n, "seed": point.seed,
+           "name": point.name, "status": status, "dz": dz}
+    for key in STABILITY_COLUMNS[7:]:
+        row[key] = (attributes or {}).get(key, math.nan)
+    return row
+
+
+def stability_hook(config, store, compute=True):
+    """The stability analysis of every finished packing at each alpha's lowest target pressure.
+
+    Results go to ``/packings/<name>/analysis/stability`` of the task's file
+    (:func:`openmm_sc.store.write_stability`); a packing that already has one
+    is not analysed again, so a rerun resumes. Packings with more than
+    ``config.stability_max_n`` rods are skipped (dense Hessian of ``5 N``
+    coordinates), and so are unfinished tasks.
+
+    Parameters
+    ----------
+    config : ReproductionConfig
+        The run.
+    store : str or Path
+        Its store.
+    compute : bool
+        Analyse packings that lack the group (False: only read what is there).
+
+    Returns
+    -------
+    list of dict
+        One row per packing (:data:`STABILITY_COLUMNS`).
+    """
+    from openmm_sc.stability import stability_analysis
+    from openmm_sc.store import read_attributes, read_packing, write_stability
+    from openmm_sc.sweep import task_path, task_state
+
+    settings, rows = config.task_settings(), []
+    for alpha, pressure in sorted(_lowest_pressures(config).items()):
+        for seed in range(config.seeds):
+            point = StatePoint(alpha, config.rods(alpha), seed, pressure=pressure)
+            path = task_path(store, point)
+            if task_state(path, point, settings)[0] != "complete":
+                rows.append(_stability_row(point, "no finished packing"))
+                continue
+            group = f"packings/{point.name}/analysis"
+            groups = read_attributes(path)
+            dz = float(groups[group].get("dz", math.nan))
+            if f"{group}/stability" in groups:
+                rows.append(_stability_row(point, "done", groups[f"{group}/stability"], dz))
+            elif point.n > config.stability_max_n:
+                rows.append(_stability_row(point, f"skipped: N > {config.stability_max_n} (dense Hessian)", dz=dz))
+            elif compute:
+                result = stability_analysis(read_packing(path, point.name))
+                write_stability(path, point.name, result)
+                rows.append(_stability_row(point, "done", result.attributes(), dz))
+            else:
+                rows.append(_stability_row(point, "not analysed", dz=dz))
+    return rows
+
+
+def smallest_dz(included):
+    """The smallest ``dz`` of the included packings per alpha, with its packing's pressure and name.
+
+    Returns
+    -------
+    list of dict
+        ``alpha``, ``dz``, ``p``, ``target_pressure``, ``name``, sorted by alpha.
+    """
+    rows = []
+    if not len(included):
+        return rows
+    for alpha, group in included.groupby("alpha"):
+        best = group.loc[group["dz"].astype(float).idxmin()]
+        rows.append({"alpha": float(alpha), "dz": float(best["dz"]), "p": float(best["p"]),
+                     "target_pressure": float(best["target_pressure"]), "name": best["name"]})
+    return rows
+
+
+def box_check(included, config):
+    """The smallest box edge reached per alpha, in units of the rule's minimum (>= 1: the rule holds).
+
+    Returns
+    -------
+    list of dict
+        ``alpha``, ``n``, ``phi_max``, ``edge``, ``edge_over_l_max``, ``edge_over_rule``.
+    """
+    rows = []
+    if not len(included):
+        return rows
+    for alpha, group in included.groupby("alpha"):
+        phi_max, n = float(group["phi"].astype(float).max()), int(group["n"].iloc[0])
+        edge = box_edge(n, float(alpha), phi_max, config.settings.diameters)
+        rows.append({"alpha": float(alpha), "n": n, "phi_max": phi_max, "edge": edge,
+                     "edge_over_l_max": edge / (float(alpha) * max(config.settings.diameters)),
+                     "edge_over_rule": edge / minimum_box_edge(float(alpha), config.box_rule,
+                                                               config.settings.diameters)})
+    return rows

@@ -1,0 +1,402 @@
+"""The reproduction's outputs from its store: the CSV files, the figures and the Markdown page.
+
+:func:`write_report` reads a store (:func:`openmm_sc.table.read_store`),
+splits its packings into the ones that count and the excluded ones
+(:mod:`openmm_sc.summary`), and writes into ``out``:
+
+- ``summary.csv`` (exactly :data:`openmm_sc.summary.SUMMARY_COLUMNS`, one row
+  per state point of the paper's range), ``excluded.csv``, ``stability.csv``;
+- ``figures/fig*.png``, drawn as ``openmm-sc plot STORE --out FIGURES
+  --nematic-limit 0.1`` draws them (:func:`openmm_sc.plots.plot_store`);
+
+and the page ``doc`` with the run's status, how to run and resume it, the N
+rule, the wall-time estimate, the summary, the claim table
+(:mod:`openmm_sc.claims`), the excluded packings, the stability analysis and
+the smallest ``dz`` per alpha. The page says plainly when the run is not
+complete.
+"""
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from openmm_sc.claims import claims_markdown, evaluate_claims
+from openmm_sc.reproduction import (
+    PAPER_ALPHAS,
+    PAPER_PRESSURES,
+    STABILITY_COLUMNS,
+    box_check,
+    box_edge,
+    jammed_phi_estimate,
+    minimum_box_edge,
+    smallest_dz,
+    stability_hook,
+)
+from openmm_sc.summary import (
+    EXCLUDED_COLUMNS,
+    SUMMARY_COLUMNS,
+    failed_entries,
+    split_packings,
+    state_point_summary,
+    write_csv,
+)
+
+FIGURES = ("fig1_state_points", "fig2_end_fraction", "fig3_pressure", "fig4_overlap", "fig5_bulk_modulus",
+           "fig6_shear_modulus")
+RUN_COMMAND = "python examples/reproduction.py run --store runs/reproduction --workers W"
+REPORT_COMMAND = "python examples/reproduction.py report --store runs/reproduction"
+
+
+@dataclass
+class ReproductionReport:
+    """What :func:`write_report` found and wrote.
+
+    Attributes
+    ----------
+    status : str
+        ``"not yet run"``, ``"partial"`` or ``"complete"`` (of the paper-range packings).
+    finished, expected : int
+        Finished and expected packings of the paper's range.
+    summary : pandas.DataFrame
+        The state-point summary (with the claims' extra columns).
+    excluded : list of dict
+        Packings (or moduli) left out, with reasons.
+    claims : list of ClaimResult
+        The claim table.
+    files : dict
+        ``{what: path}`` written.
+    """
+
+    status: str
+    finished: int
+    expected: int
+    summary: object
+    excluded: list
+    claims: list
+    files: dict = field(default_factory=dict)
+    stability: list = field(default_factory=list)
+    smallest: list = field(default_factory=list)
+    boxes: list = field(default_factory=list)
+    figures: dict = field(default_factory=dict)
+
+
+def _read(store):
+    import pandas as pd
+
+    from openmm_sc.table import read_store
+
+    if not Path(store).is_dir() or not any(Path(store).glob("*.h5")):
+        return pd.DataFrame(), []
+    return read_store(store, warn=False)
+
+
+def _in_range(frame, config, beyond):
+    """Rows of the paper's range (``beyond=False``) or of the beyond-the-paper points (``True``)."""
+    if not len(frame):
+        return frame
+    paper = {(float(a), float(p)) for a in config.alphas for p in config.pressures}
+    keys = zip(frame["alpha"].astype(float), frame["target_pressure"].astype(float), strict=True)
+    mask = np.array([(k in paper) != beyond for k in keys], dtype=bool)
+    return frame[mask]
+
+
+def _status(packings, config):
+    expected = config.points(beyond=False)
+    names = set(packings["name"]) if len(packings) else set()
+    finished = sum(point.name in names for point in expected)
+    status = "not yet run" if finished == 0 else ("complete" if finished == len(expected) else "partial")
+    return status, finished, len(expected)
+
+
+def _figures(store, out, config, has_packings):
+    if not has_packings:
+        return {"all": "no packings in the store yet"}
+    from openmm_sc.plots import plot_store
+
+    report = plot_store(store, Path(out) / "figures", figures=list(FIGURES), dpi=90,
+                        nematic_limit=config.nematic_limit)
+    return {**{name: paths[0] for name, paths in report.written.items()},
+            **{name: f"skipped: {reason}" for name, reason in report.skipped.items()}}
+
+
+def write_report(config, store, out, doc=None, estimate=None, compute_stability=False):
+    """Write the CSV files, the figures and (with ``doc``) the Markdown page of a reproduction store.
+
+    Parameters
+    ----------
+    config : ReproductionConfig
+        The run the store belongs to.
+    store : str or Path
+        Its store (it may not exist yet: the page then says the run has not been done).
+    out : str or Path
+        Directory of ``summary.csv``, ``excluded.csv``, ``stability.csv`` and ``figures/``.
+    doc : str or Path, optional
+        The Markdown page.
+    estimate : dict, optional
+        The wall-time estimate (:func:`openmm_sc.reproduction_report.read_estimate`).
+    compute_stability : bool
+        Analyse packings that lack a stability group (otherwise only report the stored ones).
+
+    Returns
+    -------
+    ReproductionReport
+    """
+    out = Path(out)
+    packings, problems = _read(store)
+    included, excluded = split_packings(packings, config.nematic_limit, config.settings.pressure_tolerance) \
+        if len(packings) else (packings, [])
+    excluded += failed_entries(problems)
+    paper = _in_range(included, config, beyond=False)
+    summary = state_point_summary(paper)
+    status, finished, expected = _status(packings, config)
+    stability = stability_hook(config, store, compute=compute_stability) if Path(store).is_dir() else []
+    report = ReproductionReport(status, finished, expected, summary, excluded, evaluate_claims(summary),
+                                stability=stability, smallest=smallest_dz(included), boxes=box_check(included, config))
+    report.files = {"summary": out / "summary.csv", "excluded": out / "excluded.csv",
+                    "stability": out / "stability.csv"}
+    write_csv(report.files["summary"], summary, SUMMARY_COLUMNS)
+    write_csv(report.files["excluded"], excluded, EXCLUDED_COLUMNS)
+    write_csv(report.files["stability"], stability, STABILITY_COLUMNS)
+    report.figures = _figures(store, out, config, bool(len(packings)))
+    if doc is not None:
+        Path(doc).write_text(page_markdown(report, config, Path(doc).parent, out, store, estimate))
+        report.files["doc"] = Path(doc)
+    return report
+
+
+# --- the wall-time estimate ------------------------------------------------------------------------------------
+
+
+def wall_time_estimate(config, steps_per_second, base_steps, base_n, n_exponent, moduli_fraction, workers=1):
+    """The wall time of the whole run, extrapolated from measured FIRE speeds and step counts.
+
+    Each packing is taken to need ``base_steps (N / base_n)^n_exponent``
+    FIRE steps (the measured count of one pressure-protocol packing, scaled
+    with N as the measured fixed-phi runs scale), plus ``moduli_fraction``
+    of that for K and mu, at the measured ``steps_per_second`` of its alpha.
+
+    Parameters
+    ----------
+    config : ReproductionConfig
+        The run (its N and state points).
+    steps_per_second : dict
+        ``{alpha: FIRE steps/s}`` measured at that alpha's N.
+    base_steps, base_n, n_exponent, moduli_fraction : float
+        The step model above.
+    workers : int
+        Packings run side by side (perfect scaling assumed).
+
+    Returns
+    -------
+    dict
+        ``{"per_alpha": {alpha: hours}, "total_hours": hours}``.
+    """
+    per_alpha = {}
+    for point in config.points():
+        steps = base_steps * (point.n / base_n) ** n_exponent * (1 + moduli_fraction)
+        per_alpha[point.alpha] = per_alpha.get(point.alpha, 0.0) + steps / steps_per_second[point.alpha] / 3600
+    return {"per_alpha": per_alpha, "total_hours": sum(per_alpha.values()) / workers}
+
+
+def read_estimate(path):
+    """The measured basis of the wall-time estimate (JSON written by ``benchmarks/reproduction_cost.py``), or None."""
+    path = Path(path)
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+# --- the page --------------------------------------------------------------------------------------------------
+
+
+def _format(value):
+    if isinstance(value, bool | np.bool_):
+        return "yes" if value else "no"
+    if isinstance(value, float | np.floating):
+        return "n/a" if not math.isfinite(value) else f"{float(value):.4g}"
+    return str(value)
+
+
+def markdown_table(rows, columns, headers=None):
+    """Rows (dicts) as a Markdown table of ``columns``."""
+    lines = ["| " + " | ".join(headers or columns) + " |", "|" + "---|" * len(columns)]
+    for row in rows:
+        lines.append("| " + " | ".join(_format(row.get(c, math.nan)).replace("|", "\\|") for c in columns) + " |")
+    return "\n".join(lines)
+
+
+def _status_text(report, config):
+    paper = tuple(config.alphas) == PAPER_ALPHAS and tuple(config.pressures) == PAPER_PRESSURES
+    scope = "the paper's alphas and pressures" if paper else \
+        f"a NON-PAPER configuration (alpha = {', '.join(f'{a:g}' for a in config.alphas)})"
+    if report.status == "not yet run":
+        return (f"**Status: not yet run at the paper's alphas.** No packing of {scope} is in the store yet; "
+                f"the tables below are empty and every claim reads *insufficient data*. The numbers will go into "
+                f"`summary.csv` and the tables of this page when the run below is done.")
+    if report.status == "partial":
+        return (f"**Status: partial.** {report.finished} of {report.expected} packings of {scope} are finished; "
+                f"the claims are judged on those only. Rerun the command below to resume.")
+    return f"**Status: complete.** All {report.expected} packings of {scope} are finished."
+
+
+def _n_rule_table(config):
+    rows = []
+    for alpha in sorted({*config.alphas, *config.beyond}):
+        n, phi = config.rods(alpha), jammed_phi_estimate(alpha)
+        edge = box_edge(n, alpha, phi, config.settings.diameters)
+        rows.append({"alpha": alpha, "N": n, "phi estimate": phi, "edge at phi estimate": edge,
+                     "edge / l_max": edge / (alpha * max(config.settings.diameters)),
+                     "rule minimum": minimum_box_edge(alpha, config.box_rule, config.settings.diameters)})
+    return markdown_table(rows, list(rows[0]) if rows else [])
+
+
+def _estimate_text(estimate, config):
+    if not estimate:
+        return "No measured basis yet: run `python benchmarks/reproduction_cost.py`."
+    result = wall_time_estimate(config, {float(k): v for k, v in estimate["steps_per_second"].items()},
+                                estimate["base_steps"], estimate["base_n"], estimate["n_exponent"],
+                                estimate["moduli_fraction"])
+    rows = [{"alpha": a, "N": config.rods(a), "FIRE steps/s (measured)": estimate["steps_per_second"][str(a)],
+             "hours (one worker)": h} for a, h in sorted(result["per_alpha"].items())]
+    return (f"{estimate['basis']}\n\n" + markdown_table(rows, list(rows[0])) +
+            f"\n\n**Total: about {result['total_hours']:.0f} hours ({result['total_hours'] / 24:.1f} days) on one "
+            f"worker of {estimate['machine']}**, with the current minimiser (`{estimate['method']}`). Divide by "
+            f"the number of workers that run side by side; the speed-ups of the FIRE-step, time-to-packing and "
+            f"GPU issues (threaded CPU kernel, rigid-body L-BFGS) are not in this number.")
+
+
+def _summary_table(summary):
+    columns = ["alpha", "target_pressure", "n", "seeds", "phi", "z", "f", "dz", "p", "K", "mu", "nematic_order",
+               "n_rattlers"]
+    return markdown_table(summary.to_dict("records"), columns) if len(summary) else "(no state point yet)"
+
+
+def _figure_lines(report, base):
+    lines = []
+    for name in FIGURES:
+        entry = report.figures.get(name, report.figures.get("all", "not drawn"))
+        if str(entry).endswith(".png"):
+            lines.append(f"![{name}]({os.path.relpath(entry, base)})")
+        else:
+            lines.append(f"- {name}: {entry}")
+    return "\n".join(lines)
+
+
+def _hypostatic_text(summary):
+    if not len(summary):
+        return ""
+    below = summary[summary["dz"].astype(float) < 0]
+    if not len(below):
+        return "No state point lies below z_c (dz < 0)."
+    items = ", ".join(f"alpha = {r['alpha']:g} at p = {r['target_pressure']:g} (dz = {r['dz']:.3g})"
+                      for r in below.to_dict("records"))
+    return (f"State points below z_c = 8 + 2f (hypostatic; stable ones are physics, see the README's stability "
+            f"section): {items}.")
+
+
+def _how_to_run(config):
+    return f"""One command runs the whole reproduction and resumes it after an interruption (a killed run, the end
+of a session): every packing is a task with its own file in the store, and a rerun skips finished tasks and
+resumes unfinished ones after their last finished stage (`openmm_sc.sweep`).
+
+    {RUN_COMMAND} [--method fire|rigid-lbfgs] [--platform CUDA]
+    {REPORT_COMMAND}      # summary.csv, figures, this page
+
+`run` makes {len(config.points())} packings ({len(config.alphas)} alphas x {len(config.pressures)} pressures x
+{config.seeds} seeds, plus the beyond-the-paper points {', '.join(f'alpha = {a:g} at p = ' +
+', '.join(f'{p:g}' for p in v) for a, v in config.beyond.items()) or 'none'}), cheapest first (N times the
+decades of pressure below 1e-2), each minimised (`--method`, default `{config.settings.method}`, criterion
+`{config.settings.criterion}` to {config.settings.force_tolerance:g}), analysed, and strained for K and mu
+({config.settings.moduli_steps} steps of {config.settings.strain_step:g}); then the stability analysis of the packings
+at each alpha's lowest pressure (up to N = {config.stability_max_n}). `report` writes `docs/reproduction/summary.csv`,
+`excluded.csv`, `stability.csv`, the figures (as `openmm-sc plot runs/reproduction --out
+docs/reproduction/figures --nematic-limit {config.nematic_limit:g}` draws them) and this page. Commit those; the HDF5
+store need not be committed.
+
+Which packings count: a packing enters its state point's means only if its minimisation converged, it holds the
+target pressure (within {config.settings.pressure_tolerance:g}) and it stayed isotropic (nematic S <
+{config.nematic_limit:g}). Everything else is listed in `excluded.csv` with the reason (not converged, unjammed,
+ordered, failed; a modulus whose strain minimisations did not converge is left out of K or mu only). Every `_err` is
+the standard error over the included seeds, `std(ddof=1)/sqrt(seeds)`; NaN for a single seed."""
+
+
+def page_markdown(report, config, base, out, store, estimate=None):
+    """The Markdown page of the reproduction (see the module docstring); links relative to ``base``."""
+    rel = lambda path: os.path.relpath(path, base)  # noqa: E731
+    claims = claims_markdown(report.claims)
+    excluded = markdown_table(report.excluded, ["alpha", "target_pressure", "seed", "scope", "reason", "p",
+                                                "nematic_order"]) if report.excluded else "None."
+    stability = markdown_table(report.stability, ["alpha", "target_pressure", "n", "seed", "status", "dz",
+                                                  "n_zero_modes", "n_expected_zero_modes", "n_negative_modes",
+                                                  "n_prestress_modes", "stable"]) if report.stability else "None yet."
+    smallest = markdown_table(report.smallest, ["alpha", "dz", "p", "target_pressure", "name"]) \
+        if report.smallest else "No packing yet."
+    boxes = markdown_table(report.boxes, ["alpha", "n", "phi_max", "edge", "edge_over_l_max", "edge_over_rule"]) \
+        if report.boxes else "No packing yet."
+    return f"""# The paper at its own aspect ratios (issue 14)
+
+Generated by `{REPORT_COMMAND}` from the store `{store}`; do not edit by hand.
+
+{_status_text(report, config)}
+
+## How to run and resume
+
+{_how_to_run(config)}
+
+## State points and N
+
+N rule: the smallest multiple of 16 for which the cubic box at the expected jammed volume fraction
+(1.6 times the random-contact phi of Eq. (9) at z = 8, at most 0.85) is at least
+{'3 lengths of the longer rods (l_max = 1.4 alpha)' if config.box_rule == '3l' else '2 (l_max + d_max)'}.
+The pressure protocol compresses the box, so the rule is checked again at the densest packing reached (below).
+
+{_n_rule_table(config)}
+
+## Wall time of the whole run (estimate)
+
+{_estimate_text(estimate, config)}
+
+## Summary per state point
+
+[`summary.csv`]({rel(report.files['summary'])}), one row per state point with the columns
+`{', '.join(SUMMARY_COLUMNS)}`.
+
+{_summary_table(report.summary)}
+
+## The paper's claims
+
+Rules fixed in `openmm_sc/claims.py` before any data: fits over state points, weighted by the standard errors;
+agree when the paper's value is within 2 standard errors (or its range overlaps value +- 2 errors); at least 3
+points per fit, else *insufficient data*.
+
+{claims}
+
+{_hypostatic_text(report.summary)}
+
+## Excluded packings
+
+[`excluded.csv`]({rel(report.files['excluded'])})
+
+{excluded}
+
+## Box size reached
+
+{boxes}
+
+## Beyond the paper: closer to jamming
+
+Stability analysis (rigid-body Hessian: zero, negative and pre-stress modes) of the packings at each alpha's lowest
+pressure ([`stability.csv`]({rel(report.files['stability'])})):
+
+{stability}
+
+Smallest dz reached per alpha (included packings):
+
+{smallest}
+
+## Figures (analogues of the paper's Figs. 1-6)
+
+{_figure_lines(report, base)}
+"""

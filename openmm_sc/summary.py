@@ -1,0 +1,248 @@
+"""The state-point summary of a reproduction run: which packings count, their means and standard errors.
+
+A packing of a pressure-protocol store is *included* in its state point's
+means only if it is a sound jammed, isotropic packing. Every other packing is
+listed in the excluded table with the reason, and never averaged in:
+
+- ``not converged``: its minimisation did not reach the criterion
+  (``converged = False``);
+- ``unjammed``: it holds no pressure (``p <= 0`` or no contact), or its
+  pressure is off the target by more than ``pressure_tolerance``;
+- ``ordered``: nematic order ``S >= nematic_limit`` (0.1 by default);
+- ``failed``: the task failed (the pressure protocol could not reach the
+  target, a crash ...) or is unfinished; such files come from
+  :func:`openmm_sc.table.read_store`'s ``problems``.
+
+The moduli are a separate measurement: a packing whose bulk (shear)
+measurement did not converge keeps its structure in the means but its ``K``
+(``mu``) is left out, and it is listed once more with the scope ``K`` (``mu``).
+
+The summary has exactly the columns of :data:`SUMMARY_COLUMNS`. Each ``x_err``
+is the standard error of the mean over the included seeds,
+``std(x, ddof=1) / sqrt(count)``; with a single seed it is NaN (no spread
+can be estimated). ``seeds`` is the number of included packings; ``K_err`` and
+``mu_err`` are over the packings with a converged modulus. ``z_side`` is the
+side-contact number ``z_s = 2 N_side / N``, ``K_side`` and ``mu_side`` the
+side-contact parts ``K_s`` and ``mu_s`` of the moduli (``K_s + K_end = K``;
+docs/model.md); ``n_rattlers`` is the mean number of rods without contact.
+"""
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+SUMMARY_COLUMNS = ("alpha", "target_pressure", "n", "seeds", "phi", "phi_err", "z", "z_err", "z_side", "f", "f_err",
+                   "z_c", "dz", "dz_err", "p", "p_err", "mean_square_overlap", "K", "K_err", "K_side", "mu",
+                   "mu_err", "mu_side", "nematic_order", "n_rattlers")
+EXCLUDED_COLUMNS = ("alpha", "target_pressure", "n", "seed", "name", "scope", "reason", "p", "nematic_order",
+                    "converged", "file")
+AVERAGED = ("phi", "z", "z_side", "f", "z_c", "dz", "p", "mean_square_overlap", "K", "K_side", "mu", "mu_side",
+            "nematic_order", "n_rattlers", "z_end_fraction", "mu_over_K")
+_MODULUS = {"K": ("K", "K_side", "bulk_converged"), "mu": ("mu", "mu_side", "shear_converged")}
+
+
+def standard_error(values):
+    """Standard error of the mean, ``std(x, ddof=1) / sqrt(n)``, over the finite values; NaN for fewer than two.
+
+    Parameters
+    ----------
+    values : array_like
+        One value per seed.
+
+    Returns
+    -------
+    float
+    """
+    values = np.asarray(values, dtype=float)
+    values = values[np.isfinite(values)]
+    if len(values) < 2:
+        return math.nan
+    return float(np.std(values, ddof=1) / np.sqrt(len(values)))
+
+
+def exclusion_reason(row, nematic_limit=0.1, pressure_tolerance=0.05):
+    """Why a packing is left out of its state point's means, or ``""`` if it counts.
+
+    Parameters
+    ----------
+    row : mapping
+        One packing of :func:`openmm_sc.table.read_store` (``converged``,
+        ``p``, ``n_contacts``, ``nematic_order``, ``target_pressure``).
+    nematic_limit : float
+        Packings with ``S >= nematic_limit`` are ``ordered``.
+    pressure_tolerance : float
+        Largest relative deviation of ``p`` from a finite ``target_pressure``.
+
+    Returns
+    -------
+    str
+        ``"not converged"``, ``"unjammed"``, ``"ordered"`` or ``""``.
+    """
+    if not bool(row.get("converged", False)):
+        return "not converged"
+    p, target = float(row.get("p", math.nan)), float(row.get("target_pressure", math.nan))
+    if not p > 0 or not float(row.get("n_contacts", 0)) > 0:
+        return "unjammed"
+    if math.isfinite(target) and abs(p / target - 1) > pressure_tolerance * (1 + 1e-9):
+        return "unjammed"
+    if not float(row.get("nematic_order", math.inf)) < nematic_limit:
+        return "ordered"
+    return ""
+
+
+def _excluded_row(row, scope, reason):
+    entry = {key: row.get(key, math.nan) for key in EXCLUDED_COLUMNS}
+    entry.update(scope=scope, reason=reason)
+    return entry
+
+
+def split_packings(packings, nematic_limit=0.1, pressure_tolerance=0.05):
+    """The packings that count, and the excluded ones with their reasons.
+
+    Parameters
+    ----------
+    packings : pandas.DataFrame
+        From :func:`openmm_sc.table.read_store`.
+    nematic_limit, pressure_tolerance : float
+        See :func:`exclusion_reason`.
+
+    Returns
+    -------
+    included : pandas.DataFrame
+        The sound packings; ``K`` (``mu``) set to NaN where that measurement did not converge.
+    excluded : list of dict
+        One entry per left-out packing or modulus (:data:`EXCLUDED_COLUMNS`).
+    """
+    included, excluded = [], []
+    for _, row in packings.iterrows():
+        row = row.to_dict()
+        reason = exclusion_reason(row, nematic_limit, pressure_tolerance)
+        if reason:
+            excluded.append(_excluded_row(row, "packing", reason))
+            continue
+        for symbol, (main, side, converged) in _MODULUS.items():
+            if main in row and math.isfinite(float(row[main])) and not bool(row.get(converged, True)):
+                excluded.append(_excluded_row(row, symbol, f"{symbol} measurement not converged"))
+                row[main] = row[side] = math.nan
+        with np.errstate(divide="ignore", invalid="ignore"):
+            row["mu_over_K"] = float(np.float64(row.get("mu", math.nan)) / np.float64(row.get("K", math.nan)))
+        included.append(row)
+    import pandas as pd
+
+    return pd.DataFrame(included), excluded
+
+
+def failed_entries(problems, parse_name=None):
+    """Excluded-table entries for the files :func:`openmm_sc.table.read_store` left out (failed, unfinished).
+
+    Parameters
+    ----------
+    problems : list of (str, str)
+        ``(file, reason)``.
+    parse_name : callable, optional
+        Maps a file stem to ``(alpha, target_pressure, n, seed)``; by default
+        :func:`parse_packing_name`.
+
+    Returns
+    -------
+    list of dict
+    """
+    parse_name = parse_packing_name if parse_name is None else parse_name
+    entries = []
+    for file, reason in problems:
+        alpha, pressure, n, seed = parse_name(Path(file).stem)
+        entries.append({"alpha": alpha, "target_pressure": pressure, "n": n, "seed": seed, "name": Path(file).stem,
+                        "scope": "packing", "reason": f"failed: {reason}", "p": math.nan,
+                        "nematic_order": math.nan, "converged": False, "file": file})
+    return entries
+
+
+def parse_packing_name(name):
+    """``(alpha, pressure, n, seed)`` from a name ``alpha<A>_p<P>_n<N>_seed<S>`` (NaN/-1 where it does not parse)."""
+    fields = dict(alpha=math.nan, p=math.nan, n=-1, seed=-1)
+    for part in name.split("_"):
+        for key in ("alpha", "seed", "p", "n"):
+            if part.startswith(key):
+                try:
+                    fields[key] = float(part[len(key):])
+                except ValueError:
+                    continue
+                break
+    return fields["alpha"], fields["p"], int(fields["n"]), int(fields["seed"])
+
+
+def _mean(values):
+    return float(np.nanmean(values)) if np.isfinite(values).any() else math.nan
+
+
+def _state_point_row(key, rows):
+    alpha, pressure, n = key
+    entry = {"alpha": alpha, "target_pressure": pressure, "n": int(n), "seeds": len(rows)}
+    for column in AVERAGED:
+        values = rows[column].to_numpy(dtype=float) if column in rows else np.full(len(rows), math.nan)
+        entry[column] = _mean(values)
+        entry[f"{column}_err"] = standard_error(values)
+    return entry
+
+
+def _summary_columns():
+    averaged = [name for column in AVERAGED for name in (column, f"{column}_err")]
+    return [*SUMMARY_COLUMNS, *(name for name in averaged if name not in SUMMARY_COLUMNS)]
+
+
+def state_point_summary(included):
+    """One row per state point ``(alpha, target_pressure, n)`` over the included packings.
+
+    Parameters
+    ----------
+    included : pandas.DataFrame
+        From :func:`split_packings`.
+
+    Returns
+    -------
+    pandas.DataFrame
+        :data:`SUMMARY_COLUMNS` first (what :func:`write_csv` writes), then
+        the means and errors the claims use besides (``z_end_fraction``,
+        ``mu_over_K`` = ``mu/K`` per packing, and ``x_err`` for every mean);
+        sorted by alpha and decreasing pressure.
+    """
+    import pandas as pd
+
+    if not len(included):
+        return pd.DataFrame(columns=_summary_columns())
+    rows = [_state_point_row(key, group) for key, group in
+            included.groupby(["alpha", "target_pressure", "n"], dropna=False, sort=True)]
+    frame = pd.DataFrame(rows, columns=_summary_columns())
+    return frame.sort_values(["alpha", "target_pressure"], ascending=[True, False]).reset_index(drop=True)
+
+
+def write_csv(path, rows, columns):
+    """Write rows (dicts or a DataFrame) with exactly ``columns`` to a CSV file; floats with 6 significant digits.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file (its directory is created).
+    rows : iterable of dict or pandas.DataFrame
+        The data.
+    columns : sequence of str
+        The header, in order.
+    """
+    records = rows.to_dict("records") if hasattr(rows, "to_dict") else list(rows)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as stream:
+        writer = csv.writer(stream)
+        writer.writerow(columns)
+        for record in records:
+            writer.writerow([_csv_value(record.get(column, math.nan)) for column in columns])
+
+
+def _csv_value(value):
+    if isinstance(value, bool | np.bool_):
+        return str(bool(value))
+    if isinstance(value, float | np.floating):
+        return "nan" if not math.isfinite(value) else f"{float(value):.6g}"
+    return value

@@ -1,0 +1,86 @@
+"""The claim rules of openmm_sc.claims on synthetic summaries built from the paper's laws (and broken ones)."""
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from openmm_sc import claims
+
+ALPHAS = (10.0, 15.0, 20.0, 40.0)
+
+
+def paper_summary(rng, relative_error=0.03, p_exponent=1.25, f0_exponent=-2.0, alphas=ALPHAS):
+    """A state-point summary that follows the paper's laws, with seeded noise of ``relative_error``."""
+    rows = []
+    for alpha in alphas:
+        f0 = 20 * alpha**f0_exponent
+        for dz in np.geomspace(1e-4, 2, 6):
+            k0 = 2 * alpha**-2.9
+            values = {"p": 0.01 * dz**p_exponent, "f": f0 + 0.05 * dz, "z_end_fraction": 3 * alpha**-2,
+                      "mean_square_overlap": 0.01 * alpha**-3 * (1 + dz * alpha**3), "K": k0 + 0.0015 * dz,
+                      "mu": dz / alpha**2}
+            values["mu_over_K"] = values["mu"] / values["K"]
+            row = {"alpha": alpha, "target_pressure": values["p"], "dz": dz, "dz_err": 0.0}
+            for key, value in values.items():
+                row[key] = value * (1 + relative_error * rng.normal())
+                row[f"{key}_err"] = relative_error * value
+            row["z"] = 8 + 2 * (f0 + 0.05 * dz) + dz
+            row["z_err"] = 0.01
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def test_the_paper_s_own_laws_agree_with_every_claim(rng):
+    results = claims.evaluate_claims(paper_summary(rng))
+    assert len(results) == len(claims.CLAIMS)
+    for result in results:
+        assert result.verdict == "agree", (result.claim, result.measured)
+    by_name = {r.claim: r for r in results}
+    assert by_name["f_0 ∝ α^-2"].value == pytest.approx(-2.0, abs=0.2)
+
+
+def test_a_steeper_pressure_law_and_a_flatter_f0_disagree(rng):
+    summary = paper_summary(rng, p_exponent=2.5, f0_exponent=-1.0)
+    verdicts = {r.claim: r.verdict for r in claims.evaluate_claims(summary)}
+    assert verdicts["p ∝ δz^t, t from 1 to 1.5"] == "disagree"
+    assert verdicts["f_0 ∝ α^-2"] == "disagree"
+
+
+def test_two_alphas_are_insufficient_for_the_alpha_laws(rng):
+    summary = paper_summary(rng, alphas=(10.0, 20.0))
+    verdicts = {r.claim: r.verdict for r in claims.evaluate_claims(summary)}
+    for claim in ("f_0 ∝ α^-2", "K plateaus at K_0 ∝ α^-2.9 near jamming"):
+        assert verdicts[claim] == claims.INSUFFICIENT
+    assert claims.evaluate_claims(summary.iloc[:0])[0].verdict == claims.INSUFFICIENT
+
+
+def test_line_fit_errors_follow_the_scatter(rng):
+    x = np.linspace(0, 1, 200)
+    y = 2 * x + 1 + 0.1 * rng.normal(size=x.size)
+    fit = claims.line_fit(x, y)
+    # the textbook slope error sigma / sqrt(sum (x - <x>)^2), here from the known noise of 0.1
+    expected = 0.1 / np.sqrt(np.sum((x - x.mean()) ** 2))
+    assert fit.slope == pytest.approx(2, abs=4 * expected)
+    assert fit.slope_error == pytest.approx(expected, rel=0.2)
+    assert math.isnan(claims.line_fit([0, 1], [1, 3]).slope_error)
+    assert claims.line_fit([1, 1], [1, 2]) is None
+
+
+def test_verdict_rules():
+    assert claims.verdict_equal(1.1, 0.1, 1.0) == "agree"
+    assert claims.verdict_equal(1.3, 0.1, 1.0) == "disagree"
+    assert claims.verdict_equal(1.3, math.nan, 1.0) == claims.INSUFFICIENT
+    assert claims.verdict_range(1.7, 0.1, 1.0, 1.5) == "agree"
+    assert claims.verdict_range(1.8, 0.1, 1.0, 1.5) == "disagree"
+    assert claims.verdict_below(-1.5, 0.2, -1.0) == "agree"
+    assert claims.verdict_below(-1.2, 0.2, -1.0) == claims.INSUFFICIENT
+    assert claims.verdict_below(-0.5, 0.2, -1.0) == "disagree"
+    assert claims.combine_verdicts("agree", "disagree") == "disagree"
+    assert claims.combine_verdicts("agree", claims.INSUFFICIENT) == claims.INSUFFICIENT
+
+
+def test_claims_markdown_has_one_row_per_claim(rng):
+    text = claims.claims_markdown(claims.evaluate_claims(paper_summary(rng)))
+    assert len(text.splitlines()) == 2 + len(claims.CLAIMS)

@@ -1,0 +1,134 @@
+"""The reproduction run's configuration, N rule, state-point summary and exclusions (no minimisation here)."""
+
+import csv
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from openmm_sc.analysis import random_contact_phi
+from openmm_sc.packing import random_rods
+from openmm_sc.reproduction import (
+    PAPER_ALPHAS,
+    PAPER_PRESSURES,
+    ReproductionConfig,
+    box_edge,
+    jammed_phi_estimate,
+    minimum_box_edge,
+    packing_cost,
+    rods_for_box,
+    tiny_config,
+)
+from openmm_sc.summary import (
+    SUMMARY_COLUMNS,
+    exclusion_reason,
+    parse_packing_name,
+    split_packings,
+    standard_error,
+    state_point_summary,
+    write_csv,
+)
+
+
+@pytest.mark.parametrize("alpha", PAPER_ALPHAS)
+@pytest.mark.parametrize("rule", ["3l", "2(l+d)"])
+def test_n_rule_gives_the_smallest_box_at_least_the_rule_at_the_jammed_phi(alpha, rule):
+    n = rods_for_box(alpha, box_rule=rule)
+    phi = jammed_phi_estimate(alpha)
+    assert n % 16 == 0
+    assert box_edge(n, alpha, phi) >= minimum_box_edge(alpha, rule)
+    assert box_edge(n - 16, alpha, phi) < minimum_box_edge(alpha, rule)
+    # the rule's edge is what random_rods itself enforces for box_lengths = 3
+    if rule == "3l":
+        random_rods(n, alpha, phi, seed=0, box_lengths=3.0)
+        with pytest.raises(ValueError, match="box_lengths"):
+            random_rods(n - 16, alpha, phi, seed=0, box_lengths=3.0)
+
+
+def test_phi_estimate_is_above_the_random_contact_estimate_and_the_measured_alpha10_packing():
+    # measured (README): alpha = 10, p = 1e-3, N = 1000 jammed at phi = 0.437
+    assert jammed_phi_estimate(10) > 0.437 > random_contact_phi(8, 10)
+
+
+def test_paper_points_are_complete_unique_and_cheapest_first():
+    config = ReproductionConfig()
+    points = config.points()
+    assert len(points) == len({p.name for p in points}) == (len(PAPER_ALPHAS) * len(PAPER_PRESSURES) + 2) * 3
+    costs = [packing_cost(p) for p in points]
+    assert costs == sorted(costs)
+    assert points[0].alpha == 10 and points[0].pressure == 1e-2
+    assert {p.pressure for p in points if p.alpha == 40} == {*PAPER_PRESSURES, 1e-6}
+    # the seeds of a state point run one after another, so a partial run finishes whole state points
+    keys = [(p.alpha, p.pressure) for p in points]
+    assert all(keys[i:i + 3].count(keys[i]) == 3 for i in range(0, len(keys), 3))
+    assert len(config.points(beyond=False)) == 72
+    assert config.settings.moduli and config.settings.method == "fire"
+
+
+def test_tiny_config_is_small_and_allows_the_small_box():
+    config = tiny_config()
+    assert config.task_settings().allow_small_box
+    assert max(p.n for p in config.points()) <= 100
+    assert len(config.points()) == 8
+
+
+def packing_rows():
+    """Synthetic read_store rows: two state points; an ordered, an unconverged, an off-target packing."""
+    base = dict(alpha=10.0, n=2272, converged=True, n_contacts=10_000, nematic_order=0.03, bulk_converged=True,
+                shear_converged=True, K_side=1e-4, mu_side=1e-5, z_side=9.0, z_c=9.4, mean_square_overlap=1e-6,
+                n_rattlers=3.0, z_end_fraction=0.05)
+    rows = []
+    for seed, (phi, z, k) in enumerate([(0.44, 10.0, 2e-3), (0.45, 10.2, 3e-3), (0.46, 10.4, 4e-3)]):
+        rows.append({**base, "name": f"a_{seed}", "seed": seed, "target_pressure": 1e-3, "p": 1.01e-3, "phi": phi,
+                     "z": z, "f": 0.7, "dz": z - 9.4, "K": k, "mu": 1e-4})
+    rows.append({**rows[0], "name": "ordered", "seed": 3, "nematic_order": 0.4, "z": 99.0})
+    rows.append({**rows[0], "name": "unconverged", "seed": 4, "converged": False, "z": 99.0})
+    rows.append({**rows[0], "name": "off", "seed": 5, "p": 2e-3, "z": 99.0})
+    rows.append({**rows[0], "name": "bulk", "seed": 6, "bulk_converged": False, "K": 99.0})
+    rows.append({**rows[0], "name": "single", "seed": 0, "target_pressure": 1e-2, "p": 1e-2})
+    return pd.DataFrame(rows)
+
+
+def test_exclusions_are_reported_and_never_averaged():
+    included, excluded = split_packings(packing_rows())
+    reasons = {entry["name"]: (entry["scope"], entry["reason"]) for entry in excluded}
+    assert reasons == {"ordered": ("packing", "ordered"), "unconverged": ("packing", "not converged"),
+                       "off": ("packing", "unjammed"), "bulk": ("K", "K measurement not converged")}
+    summary = state_point_summary(included)
+    assert list(summary.columns[:len(SUMMARY_COLUMNS)]) == list(SUMMARY_COLUMNS)
+    row = summary[summary["target_pressure"] == 1e-3].iloc[0]
+    assert row["seeds"] == 4  # three good ones and the one whose K alone is left out
+    assert row["z"] == pytest.approx(np.mean([10.0, 10.2, 10.4, 10.0]))
+    assert row["z_err"] == pytest.approx(np.std([10.0, 10.2, 10.4, 10.0], ddof=1) / 2)
+    assert row["K"] == pytest.approx(3e-3) and row["K_err"] == pytest.approx(np.std([2e-3, 3e-3, 4e-3], ddof=1)
+                                                                             / np.sqrt(3))
+    single = summary[summary["target_pressure"] == 1e-2].iloc[0]
+    assert single["seeds"] == 1 and math.isnan(single["z_err"]) and math.isnan(single["phi_err"])
+    assert list(summary["target_pressure"]) == [1e-2, 1e-3]
+
+
+def test_exclusion_reason_rules():
+    good = dict(converged=True, p=1e-3, n_contacts=5, nematic_order=0.05, target_pressure=1e-3)
+    assert exclusion_reason(good) == ""
+    assert exclusion_reason({**good, "p": 0.0}) == "unjammed"
+    assert exclusion_reason({**good, "n_contacts": 0}) == "unjammed"
+    assert exclusion_reason({**good, "nematic_order": 0.1}) == "ordered"
+    assert exclusion_reason({**good, "converged": False}) == "not converged"
+    assert exclusion_reason({**good, "p": 1.049e-3}) == ""
+
+
+def test_standard_error_and_names():
+    assert math.isnan(standard_error([1.0]))
+    assert standard_error([1.0, 3.0]) == pytest.approx(1.0)
+    assert parse_packing_name("alpha1.5_p0.003_n96_seed1") == (1.5, 0.003, 96, 1)
+
+
+def test_summary_csv_has_exactly_the_columns(tmp_path):
+    summary = state_point_summary(split_packings(packing_rows())[0])
+    write_csv(tmp_path / "summary.csv", summary, SUMMARY_COLUMNS)
+    with open(tmp_path / "summary.csv") as stream:
+        rows = list(csv.reader(stream))
+    assert tuple(rows[0]) == SUMMARY_COLUMNS
+    assert len(rows) == 3
+    assert rows[1][SUMMARY_COLUMNS.index("z_err")] == "nan"
