@@ -1,0 +1,93 @@
+"""The measured basis of the reproduction's wall-time estimate (docs/reproduction.md).
+
+Measures the FIRE speed (steps/s) of a random start of each alpha's N
+(the reproduction's N rule) at about the jammed volume fraction, over a short
+run, and the cost of K and mu relative to the packing from a finished store
+(the steps of the strain minimisations over the packing's steps). The step
+count of one packing is the measured pressure-protocol packing at alpha = 10,
+p = 1e-3, N = 1000 (229,600 FIRE steps, benchmarks/results/pressure_alpha10.json),
+scaled with N as the fixed-phi FIRE runs at alpha = 10 scale (51,000 steps at
+N = 1000, 96,000 at N = 4000: exponent 0.456, benchmarks/results/minimize*.json).
+
+    .venv/bin/python benchmarks/reproduction_cost.py [--steps 200] [--moduli-store STORE]
+        [--out benchmarks/results/reproduction_cost.json]
+"""
+
+import argparse
+import datetime
+import json
+import math
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from openmm_sc.minimize import minimize
+from openmm_sc.packing import RodSimulation, random_rods
+from openmm_sc.reproduction import PAPER_ALPHAS, PHI_MARGIN, ReproductionConfig, jammed_phi_estimate
+
+BASE_STEPS, BASE_N = 229_600, 1000
+N_EXPONENT = math.log(96_000 / 51_000) / math.log(4000 / 1000)
+MEASURED_JAMMED_RATIO = 1.46  # phi / phi_rc(z = 8) of the alpha = 10, p = 1e-3 packing
+
+
+def fire_speed(n, alpha, steps, seed=0):
+    """FIRE steps per second of a random start of ``n`` rods at about the jammed phi (Reference)."""
+    phi = jammed_phi_estimate(alpha) * MEASURED_JAMMED_RATIO / PHI_MARGIN
+    sim = RodSimulation(random_rods(n, alpha, phi, seed, box_lengths=3.0))
+    minimize(sim.context, max_steps=50)  # warm up: neighbour list, first forces
+    start = time.perf_counter()
+    result = minimize(sim.context, max_steps=steps, check_interval=50)
+    return result.steps / (time.perf_counter() - start), phi
+
+
+def moduli_fraction(store):
+    """Mean over a store's packings of (steps of the K and mu minimisations) / (steps of the packing)."""
+    import h5py
+
+    ratios = []
+    for path in sorted(Path(store).glob("*.h5")):
+        with h5py.File(path, "r") as h5:
+            for group in h5.get("packings", {}).values():
+                if "moduli" not in group or not group.attrs.get("steps"):
+                    continue
+                strained = sum(int(np.sum(group[f"moduli/{kind}/minimization_steps"][()]))
+                               for kind in ("bulk", "shear") if kind in group["moduli"])
+                ratios.append(strained / float(group.attrs["steps"]))
+    return (float(np.mean(ratios)), len(ratios)) if ratios else (math.nan, 0)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=200, help="FIRE steps timed per alpha")
+    parser.add_argument("--moduli-store", help="a finished reproduction store (e.g. the tiny run's)")
+    parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "reproduction_cost.json"))
+    args = parser.parse_args()
+    config = ReproductionConfig()
+    speeds = {}
+    for alpha in PAPER_ALPHAS:
+        n = config.rods(alpha)
+        speed, phi = fire_speed(n, alpha, args.steps)
+        speeds[str(alpha)] = speed
+        print(f"alpha {alpha:g}: N = {n}, phi = {phi:.3f}: {speed:.2f} FIRE steps/s")
+    fraction, count = moduli_fraction(args.moduli_store) if args.moduli_store else (1.0, 0)
+    machine = f"{platform.processor() or platform.machine()} ({platform.node()})"
+    basis = (f"Basis: FIRE steps/s measured on {datetime.date.today()} over {args.steps} steps of a random start of "
+             f"each alpha's N at about its jammed phi (Reference platform, shared 2-core Xeon with other jobs "
+             f"running, so the speeds are low); {BASE_STEPS:,} FIRE steps per packing at N = {BASE_N} (the measured "
+             f"alpha = 10, p = 1e-3 pressure-protocol packing) scaled as N^{N_EXPONENT:.2f} (measured fixed-phi "
+             f"FIRE at alpha = 10, N = 1000 and 4000), the same at every pressure (lower pressures take more "
+             f"rounds: a lower bound there); K and mu add {fraction:.2f} of a packing's steps "
+             f"({'measured on ' + str(count) + ' tiny packings' if count else 'assumed'}).")
+    record = {"date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+              "machine": "the shared 2-core Intel Xeon development machine", "host": machine, "method": "fire",
+              "platform": "Reference", "steps_per_second": speeds, "base_steps": BASE_STEPS, "base_n": BASE_N,
+              "n_exponent": N_EXPONENT, "moduli_fraction": fraction, "moduli_packings": count,
+              "timed_steps": args.steps, "basis": basis}
+    Path(args.out).write_text(json.dumps(record, indent=1) + "\n")
+    print(basis)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,93 @@
+"""The reproduction script end to end on tiny inputs: a killed run resumes, the report comes out of the store."""
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from openmm_sc.reproduction import tiny_config
+from openmm_sc.store import read_attributes
+from openmm_sc.sweep import task_path, task_state
+
+ROOT = Path(__file__).resolve().parent.parent
+EXAMPLE = ROOT / "examples" / "reproduction.py"
+FIXTURE = Path(__file__).parent / "data" / "reproduction_tiny"
+
+
+def _command(store):
+    return [sys.executable, str(EXAMPLE), "run", "--tiny", "--alphas", "1", "--pressures", "0.01", "--seeds", "2",
+            "--workers", "1", "--no-stability", "--no-progress", "--store", str(store)]
+
+
+def _states(store, config):
+    points = config.points()
+    return [task_state(task_path(store, p), p, config.task_settings())[0] for p in points], points
+
+
+def test_a_killed_run_resumes_without_redoing_finished_tasks(tmp_path):
+    store = tmp_path / "store"
+    config = tiny_config(alphas=(1.0,), pressures=(0.01,))
+    process = subprocess.Popen(_command(store), cwd=tmp_path, start_new_session=True, stdout=subprocess.PIPE,
+                               stderr=subprocess.STDOUT)
+    deadline = time.monotonic() + 600
+    while time.monotonic() < deadline and process.poll() is None:
+        states, points = _states(store, config)
+        if states.count("complete") == 1:
+            os.killpg(process.pid, signal.SIGKILL)  # the whole run: driver and Dask workers
+            break
+        time.sleep(0.2)
+    process.wait(timeout=60)
+    states, points = _states(store, config)
+    assert states.count("complete") == 1, f"not killed between the two tasks: {states}"
+    done = points[states.index("complete")]
+    before = read_attributes(task_path(store, done))[""]
+    stamp = os.stat(task_path(store, done)).st_mtime_ns
+    rerun = subprocess.run(_command(store), cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert rerun.returncode == 0, rerun.stdout + rerun.stderr
+    assert "1 done, 1 already complete, 0 failed" in rerun.stdout
+    assert _states(store, config)[0] == ["complete", "complete"]
+    assert os.stat(task_path(store, done)).st_mtime_ns == stamp
+    assert read_attributes(task_path(store, done))[""]["finished"] == before["finished"]
+    assert not list(store.glob("*.partial"))
+    report = (store / "report" / "reproduction.md").read_text()
+    assert "NON-PAPER configuration" in report
+
+
+@pytest.mark.skipif(not FIXTURE.is_dir(), reason="the tiny reproduction store is not in tests/data")
+def test_report_from_the_tiny_store(tmp_path):
+    import pandas as pd
+
+    from openmm_sc.reproduction_report import write_report
+    from openmm_sc.summary import SUMMARY_COLUMNS, split_packings
+    from openmm_sc.table import read_store
+
+    store = tmp_path / "store"
+    shutil.copytree(FIXTURE, store)
+    config = tiny_config()
+    report = write_report(config, store, tmp_path / "out", tmp_path / "reproduction.md", compute_stability=True)
+    summary = pd.read_csv(report.files["summary"])
+    assert tuple(summary.columns) == SUMMARY_COLUMNS
+    packings, problems = read_store(store, warn=False)
+    included, excluded = split_packings(packings)
+    assert summary["seeds"].sum() == len(included)
+    assert len(pd.read_csv(report.files["excluded"])) == len(excluded) + len(problems)
+    for _, row in summary.iterrows():
+        rows = included[(included["alpha"] == row["alpha"]) & (included["target_pressure"] == row["target_pressure"])]
+        assert row["z"] == pytest.approx(rows["z"].mean(), rel=1e-5)
+        if len(rows) > 1:
+            assert row["z_err"] == pytest.approx(rows["z"].std(ddof=1) / len(rows) ** 0.5, rel=1e-5)
+    # two alphas: no claim about the alpha dependence can be judged
+    verdicts = {c.claim: c.verdict for c in report.claims}
+    assert verdicts["f_0 ∝ α^-2"] == "insufficient data"
+    stability = pd.read_csv(report.files["stability"])
+    assert set(stability["target_pressure"]) == {min(config.pressures)}
+    assert (stability["status"] == "done").sum() >= 1
+    page = (tmp_path / "reproduction.md").read_text()
+    assert "Status: complete" in page and "NON-PAPER configuration" in page
+    assert "![fig3_pressure](out/figures/fig3_pressure.png)" in page
+    assert (tmp_path / "out" / "figures" / "fig3_pressure.png").exists()
