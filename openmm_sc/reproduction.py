@@ -138,7 +138,10 @@ class ReproductionConfig:
         :func:`openmm_sc.minimize.minimize` accepts, e.g. ``"rigid-lbfgs"``),
         platform, criterion, tolerances, moduli.
     stability_max_n : int
-        The dense Hessian of :mod:`openmm_sc.stability` is run only up to this N.
+        The dense Hessian of :mod:`openmm_sc.stability` is run only up to
+        this N: 2400 takes alpha = 10 (N = 2272: 11,360 coordinates, a 1 GB
+        matrix, about 23,000 force evaluations); alpha = 40 (N = 11,712, a
+        27 GB matrix) needs an iterative lowest-eigenvalue method instead.
     nematic_limit : float
         ``S`` at or above which a packing counts as ordered.
     """
@@ -150,7 +153,7 @@ class ReproductionConfig:
     box_rule: str = "3l"
     n: dict = field(default_factory=dict)
     settings: TaskSettings = field(default_factory=lambda: TaskSettings(moduli=True))
-    stability_max_n: int = 1500
+    stability_max_n: int = 2400
     nematic_limit: float = NEMATIC_LIMIT
 
     def rods(self, alpha):

@@ -375,6 +375,11 @@ points per fit, else *insufficient data*.
 
 {_hypostatic_text(report.summary)}
 
+Known before this run, and the first thing to look for in a disagreement about z_c: short rods are hypostatic
+near jamming. At alpha = 3 the packings fall below z_c = 8 + 2f at p below about 1.2e-3 (z = 9.73 against
+z_c = 9.92 at p = 5.2e-4, N = 300) and are still stable minima held by pre-stress (README, "Stability, and
+packings below z_c"); at alpha = 10, p = 1e-3 (N = 1000) dz = +0.61.
+
 ## Excluded packings
 
 [`excluded.csv`]({rel(report.files['excluded'])})
@@ -392,7 +397,12 @@ pressure ([`stability.csv`]({rel(report.files['stability'])})):
 
 {stability}
 
-Smallest dz reached per alpha (included packings):
+The dense Hessian runs up to N = {config.stability_max_n} (alpha = 10 at N = 2272: 11,360 coordinates, a 1 GB
+matrix); alpha = 40 (N = 11,712) would need a 27 GB matrix and is skipped until an iterative lowest-eigenvalue
+solver exists.
+
+Smallest dz reached per alpha (included packings; the paper's smallest dz is to be read off its Figs. 3-6,
+science.md does not state it):
 
 {smallest}
 
