@@ -4,6 +4,7 @@
     python examples/reproduction.py report --store runs/reproduction [--out docs/reproduction]
                                            [--doc docs/reproduction.md]
     python examples/reproduction.py points                          # the state points and N, cheapest first
+    python examples/reproduction.py check --packing FRESH.h5        # z, f of a fresh packing against summary.csv
     python examples/reproduction.py run --tiny --store /tmp/tiny    # the tiny test configuration
 
 ``run`` makes every packing of :class:`openmm_sc.reproduction.ReproductionConfig`
@@ -52,7 +53,8 @@ def config_from(args):
 
 def _parser():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("action", choices=["run", "report", "points"])
+    parser.add_argument("action", choices=["run", "report", "points", "check"])
+    parser.add_argument("--packing", help="check: an HDF5 file of `openmm-sc pack ... --pressure P` + `analyze`")
     parser.add_argument("--store", default="runs/reproduction", help="store directory")
     parser.add_argument("--out", help="directory of the CSV files and figures (docs/reproduction; "
                         "<store>/report with --tiny)")
@@ -79,6 +81,34 @@ def _outputs(args):
     return out, doc
 
 
+def check_packing(packing, summary_csv):
+    """Compare a fresh packing's z and f with the spread of its state point's row (2 seed spreads)."""
+    import pandas as pd
+
+    from openmm_sc.summary import seed_spread, within_spread
+    from openmm_sc.table import read_store
+
+    rows, problems = read_store(packing, warn=False)
+    if not len(rows):
+        raise SystemExit(f"check: {packing} has no analysed packing ({problems})")
+    summary, status = pd.read_csv(summary_csv), 0
+    for _, fresh in rows.iterrows():
+        pressure = fresh.get("target_pressure", float("nan"))
+        match = summary[(summary["alpha"] == fresh["alpha"]) & ((summary["target_pressure"] - pressure).abs()
+                                                               <= 1e-12 * pressure)]
+        if not len(match):
+            print(f"{fresh['name']}: no row for alpha = {fresh['alpha']:g}, p = {pressure:g} in {summary_csv}")
+            status = 1
+            continue
+        row = match.iloc[0]
+        for column in ("z", "f"):
+            inside = within_spread(row, column, fresh[column])
+            print(f"{fresh['name']}: {column} = {fresh[column]:.4g}, row {row[column]:.4g} +- 2 x "
+                  f"{seed_spread(row, column):.3g}: {'inside' if inside else 'OUTSIDE' if inside is False else 'n/a'}")
+            status = status or int(inside is not True)
+    return status
+
+
 def main(argv=None):
     """Run the chosen action; exit status 3 if a task failed."""
     args = _parser().parse_args(argv)
@@ -87,6 +117,8 @@ def main(argv=None):
         for point in config.points(beyond=not args.no_beyond):
             print(f"{point.name}  cost {packing_cost(point):.0f}")
         return 0
+    if args.action == "check":
+        return check_packing(args.packing, _outputs(args)[0] / "summary.csv")
     status = 0
     if args.action == "run":
         sweep, _ = run_reproduction(config, args.store, n_workers=args.workers, progress=args.progress,

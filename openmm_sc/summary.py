@@ -246,3 +246,35 @@ def _csv_value(value):
     if isinstance(value, float | np.floating):
         return "nan" if not math.isfinite(value) else f"{float(value):.6g}"
     return value
+
+
+def seed_spread(row, column):
+    """The spread over seeds a summary row states: ``x_err sqrt(seeds)``, the standard deviation of one packing.
+
+    Parameters
+    ----------
+    row : mapping
+        A row of :func:`state_point_summary` (or of ``summary.csv``).
+    column : str
+        The observable (``z``, ``f`` ...), which must have an ``_err`` column.
+
+    Returns
+    -------
+    float
+        NaN for a single seed.
+    """
+    return float(row[f"{column}_err"]) * math.sqrt(float(row["seeds"]))
+
+
+def within_spread(row, column, value, sigmas=2.0):
+    """Whether a fresh packing's ``value`` lies within ``sigmas`` seed spreads of the row's mean.
+
+    Returns
+    -------
+    bool or None
+        None when the row has no spread (one seed).
+    """
+    spread = seed_spread(row, column)
+    if not math.isfinite(spread):
+        return None
+    return bool(abs(float(value) - float(row[column])) <= sigmas * spread)

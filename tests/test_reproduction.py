@@ -132,3 +132,24 @@ def test_summary_csv_has_exactly_the_columns(tmp_path):
     assert tuple(rows[0]) == SUMMARY_COLUMNS
     assert len(rows) == 3
     assert rows[1][SUMMARY_COLUMNS.index("z_err")] == "nan"
+
+
+def test_table_summarize_leaves_ordered_packings_out_with_a_nematic_limit():
+    from openmm_sc.table import summarize
+
+    rows = packing_rows().assign(target_phi=math.nan)
+    rows = rows[rows["target_pressure"] == 1e-3]
+    every = summarize(rows, converged_only=False)
+    isotropic = summarize(rows, converged_only=False, nematic_limit=0.1)
+    assert int(every["count"].iloc[0]) == len(rows)
+    assert int(isotropic["count"].iloc[0]) == int((rows["nematic_order"] < 0.1).sum()) == len(rows) - 1
+
+
+def test_a_fresh_packing_is_checked_against_the_spread_over_seeds():
+    from openmm_sc.summary import seed_spread, within_spread
+
+    row = {"z": 10.0, "z_err": 0.05, "seeds": 4}
+    assert seed_spread(row, "z") == pytest.approx(0.1)
+    assert within_spread(row, "z", 10.19) is True
+    assert within_spread(row, "z", 10.21) is False
+    assert within_spread({"z": 10.0, "z_err": math.nan, "seeds": 1}, "z", 10.0) is None
