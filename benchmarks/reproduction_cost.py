@@ -63,7 +63,15 @@ def main():
     parser.add_argument("--steps", type=int, default=200, help="FIRE steps timed per alpha")
     parser.add_argument("--moduli-store", help="a finished reproduction store (e.g. the tiny run's)")
     parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "reproduction_cost.json"))
+    parser.add_argument("--moduli-only", action="store_true", help="only (re)measure the moduli fraction of --out")
     args = parser.parse_args()
+    if args.moduli_only:
+        record = json.loads(Path(args.out).read_text())
+        record["moduli_fraction"], record["moduli_packings"] = moduli_fraction(args.moduli_store)
+        record["basis"] = basis_text(record)
+        Path(args.out).write_text(json.dumps(record, indent=1) + "\n")
+        print(record["basis"])
+        return
     config = ReproductionConfig()
     speeds = {}
     for alpha in PAPER_ALPHAS:
@@ -73,20 +81,27 @@ def main():
         print(f"alpha {alpha:g}: N = {n}, phi = {phi:.3f}: {speed:.2f} FIRE steps/s")
     fraction, count = moduli_fraction(args.moduli_store) if args.moduli_store else (1.0, 0)
     machine = f"{platform.processor() or platform.machine()} ({platform.node()})"
-    basis = (f"Basis: FIRE steps/s measured on {datetime.date.today()} over {args.steps} steps of a random start of "
-             f"each alpha's N at about its jammed phi (Reference platform, shared 2-core Xeon with other jobs "
-             f"running, so the speeds are low); {BASE_STEPS:,} FIRE steps per packing at N = {BASE_N} (the measured "
-             f"alpha = 10, p = 1e-3 pressure-protocol packing) scaled as N^{N_EXPONENT:.2f} (measured fixed-phi "
-             f"FIRE at alpha = 10, N = 1000 and 4000), the same at every pressure (lower pressures take more "
-             f"rounds: a lower bound there); K and mu add {fraction:.2f} of a packing's steps "
-             f"({'measured on ' + str(count) + ' tiny packings' if count else 'assumed'}).")
     record = {"date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
               "machine": "the shared 2-core Intel Xeon development machine", "host": machine, "method": "fire",
               "platform": "Reference", "steps_per_second": speeds, "base_steps": BASE_STEPS, "base_n": BASE_N,
               "n_exponent": N_EXPONENT, "moduli_fraction": fraction, "moduli_packings": count,
-              "timed_steps": args.steps, "basis": basis}
+              "timed_steps": args.steps}
+    record["basis"] = basis_text(record)
     Path(args.out).write_text(json.dumps(record, indent=1) + "\n")
-    print(basis)
+    print(record["basis"])
+
+
+def basis_text(record):
+    """The sentence that states what the estimate rests on."""
+    count = record["moduli_packings"]
+    return (f"Basis: FIRE steps/s measured on {record['date'][:10]} over {record['timed_steps']} steps of a random "
+            f"start of each alpha's N at about its jammed phi (Reference platform, shared 2-core Xeon with other "
+            f"jobs running, load about 9, so the speeds are low); {record['base_steps']:,} FIRE steps per packing at "
+            f"N = {record['base_n']} (the measured alpha = 10, p = 1e-3 pressure-protocol packing) scaled as "
+            f"N^{record['n_exponent']:.2f} (measured fixed-phi FIRE at alpha = 10, N = 1000 and 4000), the same "
+            f"at every pressure and alpha (lower pressures take more rounds: a lower bound there); K and mu add "
+            f"{record['moduli_fraction']:.2f} of a packing's steps "
+            f"({'measured on ' + str(count) + ' tiny packings' if count else 'assumed'}).")
 
 
 if __name__ == "__main__":

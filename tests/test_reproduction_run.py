@@ -91,3 +91,10 @@ def test_report_from_the_tiny_store(tmp_path):
     assert "Status: complete" in page and "NON-PAPER configuration" in page
     assert "![fig3_pressure](out/figures/fig3_pressure.png)" in page
     assert (tmp_path / "out" / "figures" / "fig3_pressure.png").exists()
+    # one of the two seeds of a state point lies within two seed spreads of their mean, always
+    sys.path.insert(0, str(EXAMPLE.parent))
+    from reproduction import check_packing
+
+    row = summary[summary["seeds"] >= 2].iloc[0]
+    same = included[(included["alpha"] == row["alpha"]) & (included["target_pressure"] == row["target_pressure"])]
+    assert check_packing(same["file"].iloc[0], report.files["summary"]) == 0
