@@ -17,7 +17,7 @@ resume after their last finished stage. ``report`` writes ``summary.csv``,
 the store. A store belongs to one minimiser: packings made with another
 ``--method`` are refused as conflicts, so give each method its own store.
 
-``--tiny`` runs alpha = 1 and 1.5 with N = 64 and 96 (the tests' configuration);
+``--tiny`` runs alpha = 1 with N = 64 at p = 1e-2 and 3e-3, two seeds (the tests' configuration);
 its report goes to ``<store>/report`` unless told otherwise, never to
 ``docs/`` by default.
 """

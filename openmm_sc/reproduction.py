@@ -176,15 +176,17 @@ class ReproductionConfig:
 
 
 def tiny_config(**changes):
-    """A tiny reproduction for tests: alpha = 1 and 1.5, N = 64 and 96, p = 1e-2 and 3e-3, 2 seeds, Reference.
+    """A tiny reproduction for tests: alpha = 1, N = 64, p = 1e-2 and 3e-3, 2 seeds, Reference.
 
-    The N rule with ``2(l+d)`` gives these N; alpha = 2 to 3 would need N of
-    100 to 200 for the minimum-image limit. Tolerances are loosened to 1e-7
-    and the moduli take 2 strain steps.
+    The N rule with ``2(l+d)`` gives this N; alpha = 2 to 3 would need N of
+    100 to 200 for the minimum-image limit, and already alpha = 1.5 (N = 96)
+    took 8 minutes per packing on the loaded 2-core machine, against 20 s to
+    1 minute at alpha = 1. Tolerances are loosened to 1e-7 and the moduli
+    take 2 strain steps.
     """
     settings = TaskSettings(moduli=True, moduli_steps=2, force_tolerance=1e-7, torque_tolerance=1e-7,
                             max_steps=400_000, allow_small_box=True)
-    values = dict(alphas=(1.0, 1.5), pressures=(1e-2, 3e-3), seeds=2, beyond={}, box_rule="2(l+d)",
+    values = dict(alphas=(1.0,), pressures=(1e-2, 3e-3), seeds=2, beyond={}, box_rule="2(l+d)",
                   settings=settings, stability_max_n=200)
     values.update(changes)
     return ReproductionConfig(**values)

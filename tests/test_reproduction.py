@@ -70,7 +70,7 @@ def test_tiny_config_is_small_and_allows_the_small_box():
     config = tiny_config()
     assert config.task_settings().allow_small_box
     assert max(p.n for p in config.points()) <= 100
-    assert len(config.points()) == 8
+    assert len(config.points()) == 4
 
 
 def packing_rows():
