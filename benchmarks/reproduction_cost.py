@@ -42,8 +42,12 @@ def fire_speed(n, alpha, steps, seed=0):
     return result.steps / (time.perf_counter() - start), phi
 
 
-def moduli_fraction(store):
-    """Mean over a store's packings of (steps of the K and mu minimisations) / (steps of the packing)."""
+def moduli_fraction(store, minimisations=16):
+    """The cost of K and mu relative to the packing, for ``minimisations`` strain steps (2 x 8 by default).
+
+    The mean over a store's packings of (steps of one strain minimisation) /
+    (steps of the packing), times ``minimisations``.
+    """
     import h5py
 
     ratios = []
@@ -52,10 +56,11 @@ def moduli_fraction(store):
             for group in h5.get("packings", {}).values():
                 if "moduli" not in group or not group.attrs.get("steps"):
                     continue
-                strained = sum(int(np.sum(group[f"moduli/{kind}/minimization_steps"][()]))
-                               for kind in ("bulk", "shear") if kind in group["moduli"])
-                ratios.append(strained / float(group.attrs["steps"]))
-    return (float(np.mean(ratios)), len(ratios)) if ratios else (math.nan, 0)
+                steps = [group[f"moduli/{kind}/minimization_steps"][()] for kind in ("bulk", "shear")
+                         if kind in group["moduli"]]
+                per_step = np.concatenate(steps)
+                ratios.append(float(np.mean(per_step)) / float(group.attrs["steps"]))
+    return (minimisations * float(np.mean(ratios)), len(ratios)) if ratios else (math.nan, 0)
 
 
 def main():
@@ -99,9 +104,9 @@ def basis_text(record):
             f"jobs running, load about 9, so the speeds are low); {record['base_steps']:,} FIRE steps per packing at "
             f"N = {record['base_n']} (the measured alpha = 10, p = 1e-3 pressure-protocol packing) scaled as "
             f"N^{record['n_exponent']:.2f} (measured fixed-phi FIRE at alpha = 10, N = 1000 and 4000), the same "
-            f"at every pressure and alpha (lower pressures take more rounds: a lower bound there); K and mu add "
-            f"{record['moduli_fraction']:.2f} of a packing's steps "
-            f"({'measured on ' + str(count) + ' tiny packings' if count else 'assumed'}).")
+            f"at every pressure and alpha (lower pressures take more rounds: a lower bound there); K and mu (2 x 8 "
+            f"strain minimisations) add {record['moduli_fraction']:.2f} of a packing's steps "
+            f"({'from the mean strain minimisation of ' + str(count) + ' tiny packings' if count else 'assumed'}).")
 
 
 if __name__ == "__main__":

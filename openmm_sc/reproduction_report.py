@@ -255,7 +255,12 @@ def _n_rule_table(config):
 def _estimate_text(estimate, config):
     if not estimate:
         return "No measured basis yet: run `python benchmarks/reproduction_cost.py`."
-    result = wall_time_estimate(config, {float(k): v for k, v in estimate["steps_per_second"].items()},
+    speeds = {float(k): v for k, v in estimate["steps_per_second"].items()}
+    missing = sorted({p.alpha for p in config.points()} - set(speeds))
+    if missing:
+        return (f"No estimate: the measured basis (benchmarks/results/reproduction_cost.json) has no FIRE speed for "
+                f"alpha = {', '.join(f'{a:g}' for a in missing)}.")
+    result = wall_time_estimate(config, speeds,
                                 estimate["base_steps"], estimate["base_n"], estimate["n_exponent"],
                                 estimate["moduli_fraction"])
     rows = [{"alpha": a, "N": config.rods(a), "FIRE steps/s (measured)": estimate["steps_per_second"][str(a)],

@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+import h5py
 import pytest
 
 from openmm_sc.reproduction import tiny_config
@@ -69,11 +70,14 @@ def test_report_from_the_tiny_store(tmp_path):
     store = tmp_path / "store"
     shutil.copytree(FIXTURE, store)
     config = tiny_config()
+    lowest = store / "alpha1_p0.003_n64_seed1.h5"
+    with h5py.File(lowest, "a") as h5:  # the hook must redo a missing stability analysis
+        del h5["packings/alpha1_p0.003_n64_seed1/analysis/stability"]
     report = write_report(config, store, tmp_path / "out", tmp_path / "reproduction.md", compute_stability=True)
     summary = pd.read_csv(report.files["summary"])
     assert tuple(summary.columns) == SUMMARY_COLUMNS
     packings, problems = read_store(store, warn=False)
-    included, excluded = split_packings(packings)
+    included, excluded = split_packings(packings, config.nematic_limit)
     assert summary["seeds"].sum() == len(included)
     assert len(pd.read_csv(report.files["excluded"])) == len(excluded) + len(problems)
     for _, row in summary.iterrows():
@@ -86,7 +90,9 @@ def test_report_from_the_tiny_store(tmp_path):
     assert verdicts["f_0 ∝ α^-2"] == "insufficient data"
     stability = pd.read_csv(report.files["stability"])
     assert set(stability["target_pressure"]) == {min(config.pressures)}
-    assert (stability["status"] == "done").sum() >= 1
+    assert (stability["status"] == "done").sum() == 2
+    redone = read_attributes(lowest)["packings/alpha1_p0.003_n64_seed1/analysis/stability"]
+    assert redone["n_negative_modes"] == 0 and redone["n_zero_modes"] >= 3
     page = (tmp_path / "reproduction.md").read_text()
     assert "Status: complete" in page and "NON-PAPER configuration" in page
     assert "![fig3_pressure](out/figures/fig3_pressure.png)" in page
