@@ -17,7 +17,8 @@ The moduli are a separate measurement: a packing whose bulk (shear)
 measurement did not converge keeps its structure in the means but its ``K``
 (``mu``) is left out, and it is listed once more with the scope ``K`` (``mu``).
 
-The summary has exactly the columns of :data:`SUMMARY_COLUMNS`. Each ``x_err``
+The CSV has exactly the columns of :data:`SUMMARY_COLUMNS` (the summary
+table carries a few more for the claims). Each ``x_err``
 is the standard error of the mean over the included seeds,
 ``std(x, ddof=1) / sqrt(count)``; with a single seed it is NaN (no spread
 can be estimated). ``seeds`` is the number of included packings; ``K_err`` and
