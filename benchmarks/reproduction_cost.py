@@ -32,10 +32,10 @@ N_EXPONENT = math.log(96_000 / 51_000) / math.log(4000 / 1000)
 MEASURED_JAMMED_RATIO = 1.46  # phi / phi_rc(z = 8) of the alpha = 10, p = 1e-3 packing
 
 
-def fire_speed(n, alpha, steps, seed=0):
-    """FIRE steps per second of a random start of ``n`` rods at about the jammed phi (Reference)."""
+def fire_speed(n, alpha, steps, seed=0, platform_name="Reference"):
+    """FIRE steps per second of a random start of ``n`` rods at about the jammed phi."""
     phi = jammed_phi_estimate(alpha) * MEASURED_JAMMED_RATIO / PHI_MARGIN
-    sim = RodSimulation(random_rods(n, alpha, phi, seed, box_lengths=3.0))
+    sim = RodSimulation(random_rods(n, alpha, phi, seed, box_lengths=3.0), platform=platform_name)
     minimize(sim.context, max_steps=50)  # warm up: neighbour list, first forces
     start = time.perf_counter()
     result = minimize(sim.context, max_steps=steps, check_interval=50)
@@ -68,6 +68,8 @@ def main():
     parser.add_argument("--steps", type=int, default=200, help="FIRE steps timed per alpha")
     parser.add_argument("--moduli-store", help="a finished reproduction store (e.g. the tiny run's)")
     parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "reproduction_cost.json"))
+    parser.add_argument("--platform", default="Reference", help="OpenMM platform of the timed FIRE runs")
+    parser.add_argument("--code", default="", help="which code was timed (a note for the basis)")
     parser.add_argument("--moduli-only", action="store_true", help="only (re)measure the moduli fraction of --out")
     args = parser.parse_args()
     if args.moduli_only:
@@ -81,14 +83,14 @@ def main():
     speeds = {}
     for alpha in PAPER_ALPHAS:
         n = config.rods(alpha)
-        speed, phi = fire_speed(n, alpha, args.steps)
+        speed, phi = fire_speed(n, alpha, args.steps, platform_name=args.platform)
         speeds[str(alpha)] = speed
         print(f"alpha {alpha:g}: N = {n}, phi = {phi:.3f}: {speed:.2f} FIRE steps/s")
     fraction, count = moduli_fraction(args.moduli_store) if args.moduli_store else (1.0, 0)
     machine = f"{platform.processor() or platform.machine()} ({platform.node()})"
     record = {"date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
               "machine": "the shared 2-core Intel Xeon development machine", "host": machine, "method": "fire",
-              "platform": "Reference", "steps_per_second": speeds, "base_steps": BASE_STEPS, "base_n": BASE_N,
+              "platform": args.platform, "code": args.code, "steps_per_second": speeds, "base_steps": BASE_STEPS, "base_n": BASE_N,
               "n_exponent": N_EXPONENT, "moduli_fraction": fraction, "moduli_packings": count,
               "timed_steps": args.steps}
     record["basis"] = basis_text(record)
@@ -99,9 +101,10 @@ def main():
 def basis_text(record):
     """The sentence that states what the estimate rests on."""
     count = record["moduli_packings"]
+    code = f", {record['code']}" if record.get("code") else ""
     return (f"Basis: FIRE steps/s measured on {record['date'][:10]} over {record['timed_steps']} steps of a random "
-            f"start of each alpha's N at about its jammed phi (Reference platform, shared 2-core Xeon with other "
-            f"jobs running, load about 9, so the speeds are low); {record['base_steps']:,} FIRE steps per packing at "
+            f"start of each alpha's N at about its jammed phi ({record['platform']} platform{code}, shared 2-core "
+            f"Xeon with other jobs running, load about 9, so the speeds are low); {record['base_steps']:,} FIRE steps per packing at "
             f"N = {record['base_n']} (the measured alpha = 10, p = 1e-3 pressure-protocol packing) scaled as "
             f"N^{record['n_exponent']:.2f} (measured fixed-phi FIRE at alpha = 10, N = 1000 and 4000), the same "
             f"at every pressure and alpha (lower pressures take more rounds: a lower bound there); K and mu (2 x 8 "
