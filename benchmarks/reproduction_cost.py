@@ -90,8 +90,8 @@ def main():
     machine = f"{platform.processor() or platform.machine()} ({platform.node()})"
     record = {"date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
               "machine": "the shared 2-core Intel Xeon development machine", "host": machine, "method": "fire",
-              "platform": args.platform, "code": args.code, "steps_per_second": speeds, "base_steps": BASE_STEPS, "base_n": BASE_N,
-              "n_exponent": N_EXPONENT, "moduli_fraction": fraction, "moduli_packings": count,
+              "platform": args.platform, "code": args.code, "steps_per_second": speeds, "base_steps": BASE_STEPS,
+              "base_n": BASE_N, "n_exponent": N_EXPONENT, "moduli_fraction": fraction, "moduli_packings": count,
               "timed_steps": args.steps}
     record["basis"] = basis_text(record)
     Path(args.out).write_text(json.dumps(record, indent=1) + "\n")
@@ -104,8 +104,8 @@ def basis_text(record):
     code = f", {record['code']}" if record.get("code") else ""
     return (f"Basis: FIRE steps/s measured on {record['date'][:10]} over {record['timed_steps']} steps of a random "
             f"start of each alpha's N at about its jammed phi ({record['platform']} platform{code}, shared 2-core "
-            f"Xeon with other jobs running, load about 9, so the speeds are low); {record['base_steps']:,} FIRE steps per packing at "
-            f"N = {record['base_n']} (the measured alpha = 10, p = 1e-3 pressure-protocol packing) scaled as "
+            f"Xeon with other jobs running, load about 9, so the speeds are low); {record['base_steps']:,} FIRE "
+            f"steps per packing at N = {record['base_n']} (the measured alpha = 10, p = 1e-3 pressure-protocol packing) scaled as "
             f"N^{record['n_exponent']:.2f} (measured fixed-phi FIRE at alpha = 10, N = 1000 and 4000), the same "
             f"at every pressure and alpha (lower pressures take more rounds: a lower bound there); K and mu (2 x 8 "
             f"strain minimisations) add {record['moduli_fraction']:.2f} of a packing's steps "
