@@ -102,15 +102,15 @@ def basis_text(record):
     """The sentence that states what the estimate rests on."""
     count = record["moduli_packings"]
     code = f", {record['code']}" if record.get("code") else ""
+    moduli = f"from the mean strain minimisation of {count} tiny packings" if count else "assumed"
     return (f"Basis: FIRE steps/s measured on {record['date'][:10]} over {record['timed_steps']} steps of a random "
             f"start of each alpha's N at about its jammed phi ({record['platform']} platform{code}, shared 2-core "
             f"Xeon with other jobs running, load about 9, so the speeds are low); {record['base_steps']:,} FIRE "
-            f"steps per packing at N = {record['base_n']} (the measured alpha = 10, p = 1e-3 pressure-protocol packing) scaled as "
-            f"N^{record['n_exponent']:.2f} (measured fixed-phi FIRE at alpha = 10, N = 1000 and 4000), the same "
-            f"at every pressure and alpha (lower pressures take more rounds: a lower bound there); K and mu (2 x 8 "
-            f"strain minimisations) add {record['moduli_fraction']:.2f} of a packing's steps "
-            f"({'from the mean strain minimisation of ' + str(count) + ' tiny packings' if count else 'assumed'}).")
-
+            f"steps per packing at N = {record['base_n']} (the measured alpha = 10, p = 1e-3 pressure-protocol "
+            f"packing) scaled as N^{record['n_exponent']:.2f} (measured fixed-phi FIRE at alpha = 10, N = 1000 "
+            f"and 4000), the same at every pressure and alpha (lower pressures take more rounds: a lower bound "
+            f"there); K and mu (2 x 8 strain minimisations) add {record['moduli_fraction']:.2f} of a packing's "
+            f"steps ({moduli}).")
 
 if __name__ == "__main__":
     main()
