@@ -5,12 +5,17 @@ Convergence criteria (science.md, Minimisation):
 - ``"residual"`` (default, the strict one): the largest net force on any rod
   is below ``force_tolerance`` and the largest torque below
   ``torque_tolerance`` (units ``k_n d`` and ``k_n d^2``);
+- ``"relative"``: the residual relative to the mean contact force ``f_c``,
+  ``max_i max(|F_i| / f_c, |tau_i| / (f_c (l_i + d_i)/2))``, is below
+  ``relative_tolerance`` (1e-6): near jamming the contact forces are of order
+  ``p``, so at ``p = 1e-6`` an absolute 1e-9 is only a 1e-3 balance;
+- ``"both"``: the absolute and the relative criterion at once;
 - ``"paper"``: the relative energy change between two checks,
   ``|E - E_prev| / max(|E|, 1e-300)``, is below ``energy_tolerance`` (1e-6)
   and ``E_kin / N < kinetic_tolerance`` (1e-12), with N the number of rods.
 
 A packing with no overlaps at all (``E / N < 1e-20``) meets either criterion
-since its forces vanish. A run that stops on the step or time limit is
+since its forces vanish (its relative residual is 0). A run that stops on the step or time limit is
 reported with ``converged = False``, never as success.
 """
 
@@ -20,8 +25,12 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import openmm
 
+from openmm_sc.contacts import find_contacts
 from openmm_sc.fire import FIREIntegrator
-from openmm_sc.rods import rod_topology
+from openmm_sc.rods import find_spherocylinder_force, rod_topology
+
+METHODS = ("fire", "lbfgs", "rigid-lbfgs")
+CRITERIA = ("residual", "relative", "both", "paper")
 
 
 @dataclass(frozen=True)
@@ -33,9 +42,12 @@ class MinimizationResult:
     converged : bool
         Whether the requested criterion was met.
     stop_reason : str
-        ``"residual"``, ``"paper"``, ``"max_steps"``, ``"max_time"`` or ``"not_finite"``.
+        The criterion met (``"residual"``, ``"relative"``, ``"both"``,
+        ``"paper"``), or ``"max_steps"``, ``"max_time"``, ``"not_finite"``,
+        ``"line_search"`` (rigid L-BFGS found no descent step).
     steps : int
-        Integrator steps (FIRE) or L-BFGS rounds times their iteration cap.
+        Integrator steps (FIRE), L-BFGS rounds times their iteration cap
+        (``"lbfgs"``) or quasi-Newton iterations (``"rigid-lbfgs"``).
     energy : float
         Final potential energy (kJ/mol).
     max_force : float
@@ -47,7 +59,16 @@ class MinimizationResult:
     wall_time : float
         Seconds spent.
     method : str
-        ``"fire"`` or ``"lbfgs"``.
+        ``"fire"``, ``"lbfgs"`` or ``"rigid-lbfgs"``.
+    evaluations : int
+        Energy and force evaluations (FIRE: one a step).
+    mean_contact_force : float
+        ``f_c``, the mean magnitude of the contact forces at the end (kJ/mol/nm).
+    relative_residual : float
+        ``max_i max(|F_i| / f_c, |tau_i| / (f_c (l_i + d_i)/2))`` at the end; 0
+        without contacts (then every force vanishes).
+    pressure : float
+        Target pressure of an enthalpy minimisation (``nan`` at fixed volume).
     """
 
     converged: bool
@@ -59,6 +80,10 @@ class MinimizationResult:
     kinetic_energy: float
     wall_time: float
     method: str
+    evaluations: int = 0
+    mean_contact_force: float = float("nan")
+    relative_residual: float = float("nan")
+    pressure: float = float("nan")
 
     def as_dict(self):
         """The result as a plain dictionary (for HDF5 attributes and JSON)."""
@@ -94,6 +119,25 @@ def rod_residuals(state, topology):
     """
     x = state.getPositions(asNumpy=True).value_in_unit(openmm.unit.nanometer)
     f = state.getForces(asNumpy=True).value_in_unit(openmm.unit.kilojoule_per_mole / openmm.unit.nanometer)
+    return net_force_and_torque(x, f, topology)
+
+
+def net_force_and_torque(x, f, topology):
+    """Net force and torque on every rod from particle positions and forces.
+
+    Parameters
+    ----------
+    x, f : numpy.ndarray, shape (n_particles, 3)
+        Positions (nm) and forces (kJ/mol/nm), virtual-site forces already
+        distributed onto the real particles (as OpenMM's State reports them).
+    topology : RodTopology
+        The rods.
+
+    Returns
+    -------
+    forces, torques : numpy.ndarray, shape (N, 3)
+        See :func:`rod_residuals`.
+    """
     a, b = topology.real1, topology.real2
     single = a == b
     fb = np.where(single[:, None], 0.0, f[b])
@@ -112,37 +156,138 @@ class ConvergenceCriteria:
     torque_tolerance: float = 1e-9
     energy_tolerance: float = 1e-6
     kinetic_tolerance: float = 1e-12
+    relative_tolerance: float = 1e-6
+    volume_tolerance: float = 1e-6
 
     def __post_init__(self):
-        if self.criterion not in ("residual", "paper"):
-            raise ValueError(f"ConvergenceCriteria: criterion = {self.criterion!r}; use 'residual' or 'paper'")
-        for name in ("force_tolerance", "torque_tolerance", "energy_tolerance", "kinetic_tolerance"):
+        if self.criterion not in CRITERIA:
+            raise ValueError(f"ConvergenceCriteria: criterion = {self.criterion!r}; use one of {CRITERIA}")
+        for name in ("force_tolerance", "torque_tolerance", "energy_tolerance", "kinetic_tolerance",
+                     "relative_tolerance", "volume_tolerance"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"ConvergenceCriteria: {name} = {getattr(self, name)} must be positive")
 
+    @property
+    def needs_contacts(self):
+        """Whether the criterion needs the mean contact force."""
+        return self.criterion in ("relative", "both")
 
-def _check(context, topology, criteria, previous_energy):
+    def residual_met(self, max_force, max_torque, relative_residual=float("nan")):
+        """The criterion's name when the residuals meet it (``"residual"``, ``"relative"``, ``"both"``), else None.
+
+        ``relative_residual`` may be ``nan`` when the criterion does not need it.
+        """
+        absolute = max_force < self.force_tolerance and max_torque < self.torque_tolerance
+        relative = relative_residual < self.relative_tolerance
+        met = {"residual": absolute, "relative": relative, "both": absolute and relative}.get(self.criterion, False)
+        return self.criterion if met else None
+
+
+def rod_reach(topology, x):
+    """Half the extent of every rod, ``(l_i + d_i)/2`` (nm): the lever arm that scales its torque.
+
+    Parameters
+    ----------
+    topology : RodTopology
+        The rods.
+    x : numpy.ndarray, shape (n_particles, 3)
+        Positions, cap centres included (nm).
+    """
+    return 0.5 * (np.linalg.norm(x[topology.cap2] - x[topology.cap1], axis=1) + topology.diameters)
+
+
+def mean_contact_force(force, x, box):
+    """``f_c``: the mean magnitude of the contact forces (kJ/mol/nm); 0 without contacts.
+
+    Parameters
+    ----------
+    force : SpherocylinderForce
+        The rods' force.
+    x : numpy.ndarray, shape (n_particles, 3)
+        Positions, cap centres included (nm).
+    box : numpy.ndarray, shape (3, 3)
+        Box vectors as rows (nm).
+    """
+    contacts = find_contacts(force, x, box)
+    return float(np.mean(np.linalg.norm(contacts.force, axis=1))) if len(contacts) else 0.0
+
+
+def relative_residual(forces, torques, reach, contact_force):
+    """``max_i max(|F_i| / f_c, |tau_i| / (f_c reach_i))``; 0 when every force vanishes, inf if only f_c does.
+
+    Parameters
+    ----------
+    forces, torques : numpy.ndarray, shape (N, 3)
+        Net force and torque on every rod.
+    reach : numpy.ndarray, shape (N,)
+        Lever arm of every rod, see :func:`rod_reach` (nm).
+    contact_force : float
+        ``f_c`` (kJ/mol/nm).
+    """
+    worst = np.max(np.maximum(np.linalg.norm(forces, axis=1), np.linalg.norm(torques, axis=1) / reach), initial=0.0)
+    if worst == 0:
+        return 0.0
+    return float(worst / contact_force) if contact_force > 0 else float("inf")
+
+
+@dataclass(frozen=True)
+class ResidualCheck:
+    """One convergence check: the criterion met (or a stop reason) and the residuals."""
+
+    reason: str | None
+    energy: float
+    kinetic_energy: float
+    max_force: float
+    max_torque: float
+    mean_contact_force: float = float("nan")
+    relative_residual: float = float("nan")
+
+
+def _check(context, topology, criteria, previous_energy, with_contacts=False):
     state = context.getState(getEnergy=True, getPositions=True, getForces=True)
     energy = state.getPotentialEnergy().value_in_unit(openmm.unit.kilojoule_per_mole)
     kinetic = state.getKineticEnergy().value_in_unit(openmm.unit.kilojoule_per_mole)
+    x = state.getPositions(asNumpy=True).value_in_unit(openmm.unit.nanometer)
     forces, torques = rod_residuals(state, topology)
     max_force = float(np.max(np.linalg.norm(forces, axis=1), initial=0.0))
     max_torque = float(np.max(np.linalg.norm(torques, axis=1), initial=0.0))
     n = max(topology.n_rods, 1)
     if not (np.isfinite(energy) and np.isfinite(max_force) and np.isfinite(max_torque)):
-        return "not_finite", energy, kinetic, max_force, max_torque
-    if criteria.criterion == "residual":
-        if max_force < criteria.force_tolerance and max_torque < criteria.torque_tolerance:
-            return "residual", energy, kinetic, max_force, max_torque
+        return ResidualCheck("not_finite", energy, kinetic, max_force, max_torque)
+    contact_force = relative = float("nan")
+    if with_contacts or criteria.needs_contacts:
+        box = np.asarray(state.getPeriodicBoxVectors(asNumpy=True).value_in_unit(openmm.unit.nanometer))
+        contact_force = mean_contact_force(find_spherocylinder_force(context.getSystem()), x, box)
+        relative = relative_residual(forces, torques, rod_reach(topology, x), contact_force)
+    reason = None
+    if criteria.criterion != "paper":
+        reason = criteria.residual_met(max_force, max_torque, relative)
     elif previous_energy is not None:
         change = abs(energy - previous_energy) / max(abs(energy), 1e-300)
         if (change < criteria.energy_tolerance or energy / n < 1e-20) and kinetic / n < criteria.kinetic_tolerance:
-            return "paper", energy, kinetic, max_force, max_torque
-    return None, energy, kinetic, max_force, max_torque
+            reason = "paper"
+    return ResidualCheck(reason, energy, kinetic, max_force, max_torque, contact_force, relative)
+
+
+def check_start(context, caller="minimize"):
+    """Raise ValueError when the Context's positions are not all finite.
+
+    Parameters
+    ----------
+    context : openmm.Context
+        The Context to minimise.
+    caller : str
+        Named in the message.
+    """
+    x = context.getState(getPositions=True).getPositions(asNumpy=True).value_in_unit(openmm.unit.nanometer)
+    bad = ~np.isfinite(np.asarray(x)).all(axis=1)
+    if np.any(bad):
+        raise ValueError(f"{caller}: the start has {int(np.count_nonzero(bad))} particles with non-finite positions "
+                         f"(first: particle {int(np.argmax(bad))})")
 
 
 def minimize(context, method="fire", criteria=None, max_steps=1_000_000, max_time=None, check_interval=200,
-             progress=False, raise_on_failure=False):
+             progress=False, raise_on_failure=False, pressure=None, **qn_options):
     """Relax a rod packing to force balance.
 
     Parameters
@@ -151,31 +296,59 @@ def minimize(context, method="fire", criteria=None, max_steps=1_000_000, max_tim
         A Context whose System holds a SpherocylinderForce. With
         ``method="fire"`` its integrator must be a :class:`FIREIntegrator`;
         its step size and mixing are restarted and the velocities zeroed.
-    method : {"fire", "lbfgs"}
-        FIRE on the Context's FIREIntegrator, or OpenMM's LocalEnergyMinimizer.
+    method : {"fire", "lbfgs", "rigid-lbfgs"}
+        FIRE on the Context's FIREIntegrator, OpenMM's LocalEnergyMinimizer
+        (the rod constraints as stiff springs), or the quasi-Newton method in
+        the rods' rigid-body coordinates (:mod:`openmm_sc.rigid_lbfgs`).
     criteria : ConvergenceCriteria, optional
         Tolerances; the strict residual criterion with 1e-9 by default.
     max_steps : int
-        Step limit (FIRE steps; L-BFGS iterations).
+        Step limit (FIRE steps; L-BFGS or quasi-Newton iterations).
     max_time : float, optional
         Wall-time limit (s).
     check_interval : int
-        Steps between convergence checks.
+        Steps between convergence checks (FIRE, L-BFGS; the quasi-Newton
+        method checks every iteration).
     progress : bool
         Show a tqdm progress bar of the residual force.
     raise_on_failure : bool
         Raise :class:`MinimizationError` instead of returning a result with
         ``converged=False``.
+    pressure : float, optional
+        Minimise the enthalpy ``H = E + P V`` with the box volume as one more
+        coordinate (``"rigid-lbfgs"`` only); the volume is then converged when
+        ``|p - P| < volume_tolerance P``.
+    **qn_options
+        Passed to :func:`openmm_sc.rigid_lbfgs.minimize_rigid_lbfgs`.
 
     Returns
     -------
     MinimizationResult
     """
     criteria = ConvergenceCriteria() if criteria is None else criteria
-    if method not in ("fire", "lbfgs"):
-        raise ValueError(f"minimize: method = {method!r}; use 'fire' or 'lbfgs'")
+    if method not in METHODS:
+        raise ValueError(f"minimize: method = {method!r}; use one of {METHODS}")
     if not (isinstance(max_steps, int | np.integer) and max_steps > 0):
         raise ValueError(f"minimize: max_steps = {max_steps!r} must be a positive integer")
+    if pressure is not None and method != "rigid-lbfgs":
+        raise ValueError(f"minimize: pressure = {pressure!r} needs method='rigid-lbfgs', not {method!r}")
+    if qn_options and method != "rigid-lbfgs":
+        raise TypeError(f"minimize: options {sorted(qn_options)} are for method='rigid-lbfgs' only")
+    check_start(context)
+    if method == "rigid-lbfgs":
+        from openmm_sc.rigid_lbfgs import minimize_rigid_lbfgs  # it imports this module
+
+        result = minimize_rigid_lbfgs(context, criteria, max_steps, max_time, pressure=pressure, progress=progress,
+                                      **qn_options)
+    else:
+        result = _minimize_chunks(context, method, criteria, max_steps, max_time, check_interval, progress)
+    if raise_on_failure and not result.converged:
+        raise MinimizationError(result)
+    return result
+
+
+def _minimize_chunks(context, method, criteria, max_steps, max_time, check_interval, progress):
+    """FIRE or OpenMM's L-BFGS in chunks of ``check_interval`` steps, checking in between."""
     topology = rod_topology(context.getSystem())
     start = time.perf_counter()
     if method == "fire":
@@ -186,28 +359,30 @@ def minimize(context, method="fire", criteria=None, max_steps=1_000_000, max_tim
         context.setVelocities(np.zeros((context.getSystem().getNumParticles(), 3)))
     stepper = _fire_chunk if method == "fire" else _lbfgs_chunk
     bar = _progress_bar(progress, max_steps)
-    steps, previous, reason = 0, None, None
+    steps, previous = 0, None
     while True:
-        reason, energy, kinetic, max_force, max_torque = _check(context, topology, criteria, previous)
+        check = _check(context, topology, criteria, previous)
+        reason = check.reason
         if bar is not None:
             bar.n = steps
-            bar.set_postfix(energy=f"{energy:.3e}", force=f"{max_force:.2e}", torque=f"{max_torque:.2e}")
+            bar.set_postfix(energy=f"{check.energy:.3e}", force=f"{check.max_force:.2e}",
+                            torque=f"{check.max_torque:.2e}")
         if reason is None and steps >= max_steps:
             reason = "max_steps"
         if reason is None and max_time is not None and time.perf_counter() - start > max_time:
             reason = "max_time"
         if reason is not None:
             break
-        previous = energy
+        previous = check.energy
         chunk = min(check_interval, max_steps - steps)
         steps += stepper(context, chunk, criteria)
     if bar is not None:
         bar.close()
-    result = MinimizationResult(reason in ("residual", "paper"), reason, steps, energy, max_force, max_torque,
-                                kinetic, time.perf_counter() - start, method)
-    if raise_on_failure and not result.converged:
-        raise MinimizationError(result)
-    return result
+    if np.isnan(check.mean_contact_force) and reason != "not_finite":
+        check = _check(context, topology, criteria, None, with_contacts=True)
+    return MinimizationResult(reason in CRITERIA, reason, steps, check.energy, check.max_force, check.max_torque,
+                              check.kinetic_energy, time.perf_counter() - start, method, steps,
+                              check.mean_contact_force, check.relative_residual)
 
 
 def _fire_chunk(context, steps, criteria):

@@ -1,0 +1,547 @@
+"""Quasi-Newton minimisation in the rods' rigid-body coordinates (issue 13).
+
+Coordinates
+-----------
+Every rod has its centre ``R`` (3) and an orientation ``u``; a step rotates
+``u`` by a rotation vector ``w`` normal to ``u`` (2 degrees of freedom, spin
+about the axis is none). After every accepted step the orientations are
+re-based (``u <- rot(w) u``, ``w <- 0``), so the two real particles sit at
+``R +- a u`` and every rod is exactly rigid by construction: there are no
+penalty springs. The gradient is ``dE/dR = -F`` and ``dE/dw = -tau`` (net
+force and torque from the real particles' forces); along a line ``w = t d_w``
+the rotation axis is fixed, so ``d E / dt = -(F . d_R + tau . d_w)`` exactly.
+
+Preconditioning: the rotation coordinate is ``a w`` with ``a`` the rod's
+radius of gyration (the real particles' half separation, ``m a^2 = I``), so
+that both kinds of coordinate are displacements and the curvatures are alike.
+
+Pressure
+--------
+With a target pressure ``P`` the objective is the enthalpy ``H = E + P V``
+and ``v = ln V`` is one more coordinate: centres ``R = exp((v - v_0)/3) q``
+follow the box affinely (rods rigid). Since ``p = -dE/dV`` under affine
+scaling (the virial pressure of Eq. (6), :func:`openmm_sc.contacts.pressure_tensor`),
+``dH/dv = (P - p) V``: an unjammed state (``p = 0``) is pushed to compress
+from the first iteration on, an over-compressed one to expand. ``v`` is
+scaled by ``s_v = L sqrt(N) / 6``, the root-mean-square displacement of the
+centres per unit of ``v`` in a cubic box of edge ``L``.
+
+Minimiser
+---------
+Two-loop L-BFGS (memory ``m``, initial inverse Hessian ``s.y / y.y``) with a
+line search on the directional derivative: the energy is piecewise quadratic
+(contacts open and close along the line), so ``phi'(t)`` is continuous and
+piecewise linear and the search brackets its root by secant steps, accepting
+the strong-Wolfe curvature condition ``|phi'(t)| <= c_2 |phi'(0)|``. Energy
+decrease (Armijo) is tested only where it exceeds the energy's rounding
+(near force balance ``E`` cannot resolve the changes). A direction that is
+not a descent direction restarts the memory.
+"""
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import openmm
+
+from openmm_sc.contacts import find_contacts, pressure_tensor
+from openmm_sc.minimize import (
+    MinimizationResult,
+    mean_contact_force,
+    net_force_and_torque,
+    relative_residual,
+    rod_reach,
+)
+from openmm_sc.rods import find_spherocylinder_force, rod_topology
+
+NM = openmm.unit.nanometer
+KJ = openmm.unit.kilojoule_per_mole
+
+
+def rotate_axes(axes, rotation_vectors):
+    """Rotate unit vectors by rotation vectors (Rodrigues), one per row.
+
+    ``u' = u cos t + (k x u) sin t + k (k . u)(1 - cos t)`` with ``t = |w|``,
+    ``k = w / t``.
+
+    Parameters
+    ----------
+    axes : numpy.ndarray, shape (N, 3)
+        Unit vectors.
+    rotation_vectors : numpy.ndarray, shape (N, 3)
+        Rotation vectors ``w`` (rad).
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 3)
+        Rotated unit vectors, renormalised.
+    """
+    angle = np.linalg.norm(rotation_vectors, axis=1)
+    safe = np.where(angle > 0, angle, 1.0)
+    k = rotation_vectors / safe[:, None]
+    cos, sin = np.cos(angle)[:, None], np.sin(angle)[:, None]
+    rotated = axes * cos + np.cross(k, axes) * sin + k * np.einsum("ij,ij->i", k, axes)[:, None] * (1 - cos)
+    return rotated / np.linalg.norm(rotated, axis=1)[:, None]
+
+
+class CurvatureMemory:
+    """The last ``m`` curvature pairs ``(s, y)`` of L-BFGS and its two-loop recursion.
+
+    Parameters
+    ----------
+    memory : int
+        Pairs kept (``m``).
+    """
+
+    def __init__(self, memory):
+        if not (isinstance(memory, int | np.integer) and memory > 0):
+            raise ValueError(f"CurvatureMemory: memory = {memory!r} must be a positive integer")
+        self.memory = int(memory)
+        self.pairs = []
+
+    def clear(self):
+        """Forget every pair (a restart)."""
+        self.pairs = []
+
+    def add(self, s, y):
+        """Keep ``(s, y)`` if its curvature ``s.y`` is positive; returns whether it was kept."""
+        sy = float(s @ y)
+        if not sy > 1e-12 * np.linalg.norm(s) * np.linalg.norm(y):
+            return False
+        self.pairs.append((s, y, 1.0 / sy))
+        if len(self.pairs) > self.memory:
+            self.pairs.pop(0)
+        return True
+
+    def direction(self, gradient):
+        """``-H g`` by the two-loop recursion, ``H_0 = (s.y / y.y) I`` from the newest pair (``I`` without pairs)."""
+        q = gradient.copy()
+        alphas = []
+        for s, y, rho in reversed(self.pairs):
+            alpha = rho * float(s @ q)
+            q -= alpha * y
+            alphas.append(alpha)
+        if self.pairs:
+            s, y, rho = self.pairs[-1]
+            q *= 1.0 / (rho * float(y @ y))
+        for (s, y, rho), alpha in zip(self.pairs, reversed(alphas), strict=True):
+            q += (alpha - rho * float(y @ q)) * s
+        return -q
+
+
+@dataclass
+class LinePoint:
+    """One trial of the line search: step ``t``, value ``phi(t)``, slope ``phi'(t)`` and the evaluation."""
+
+    t: float
+    value: float
+    slope: float
+    evaluation: object = None
+
+
+def sufficient_decrease(start, trial, c1, resolution):
+    """Armijo's condition where the energy resolves it, else the trapezoid estimate of the change.
+
+    ``phi(t) <= phi(0) + c_1 t phi'(0)`` when ``|t phi'(0)|`` exceeds the
+    rounding ``resolution |phi(0)|`` a hundredfold; otherwise the change
+    ``t (phi'(0) + phi'(t)) / 2`` (exact for a quadratic) must satisfy it.
+    """
+    expected = trial.t * start.slope
+    if abs(expected) > 100 * resolution * max(abs(start.value), 1e-300):
+        return trial.value <= start.value + c1 * expected
+    return 0.5 * trial.t * (start.slope + trial.slope) <= c1 * expected
+
+
+def next_trial_step(low, high, previous, t_max):
+    """The next step of the line search: extrapolate until the slope's root is bracketed, then secant.
+
+    Parameters
+    ----------
+    low : LinePoint
+        The longest step so far that still descends steeply.
+    high : LinePoint or None
+        The shortest step that overshoots (or failed), if any.
+    previous : LinePoint or None
+        The trial before ``low`` (for the secant while extrapolating).
+    t_max : float
+        The largest step allowed.
+    """
+    if high is None:
+        guess = 4.0 * low.t
+        if previous is not None and low.slope > previous.slope:
+            guess = low.t - low.slope * (low.t - previous.t) / (low.slope - previous.slope)
+        return min(float(np.clip(guess, 1.5 * low.t, 10.0 * low.t)), t_max)
+    width = high.t - low.t
+    if np.isfinite(high.slope) and high.slope > 0 > low.slope:
+        guess = low.t - low.slope * width / (high.slope - low.slope)
+        return float(np.clip(guess, low.t + 0.05 * width, high.t - 0.05 * width))
+    return low.t + 0.5 * width
+
+
+def derivative_line_search(evaluate, start, t_initial, t_max, c1=1e-4, c2=0.9, resolution=1e-12, max_trials=30):
+    """A step along a descent direction meeting the strong-Wolfe conditions, from slopes.
+
+    Parameters
+    ----------
+    evaluate : callable
+        ``evaluate(t) -> LinePoint``.
+    start : LinePoint
+        ``t = 0`` with ``slope < 0``.
+    t_initial, t_max : float
+        First trial and largest step.
+    c1, c2 : float
+        Sufficient decrease and curvature constants.
+    resolution : float
+        Relative rounding of the values (1e-12 in double precision).
+    max_trials : int
+        Most evaluations.
+
+    Returns
+    -------
+    accepted : LinePoint or None
+        The step taken; a descending step short of the conditions when the
+        trials ran out, None when no trial decreased the objective.
+    trials : int
+        Evaluations made.
+    """
+    low, high, previous = start, None, None
+    t = min(t_initial, t_max)
+    for trial_index in range(1, max_trials + 1):
+        trial = evaluate(t)
+        finite = np.isfinite(trial.value) and np.isfinite(trial.slope)
+        if not finite or not sufficient_decrease(start, trial, c1, resolution) or trial.slope > c2 * -start.slope:
+            high = trial
+        elif trial.slope < c2 * start.slope:
+            previous, low = low, trial
+            if trial.t >= t_max:
+                return trial, trial_index
+        else:
+            return trial, trial_index
+        t = next_trial_step(low, high, previous, t_max)
+        if high is not None and high.t - low.t <= 1e-14 * high.t:
+            break
+    return (low if low.t > 0 else None), trial_index
+
+
+class RigidRodObjective:
+    """The energy (or enthalpy) of a Context's rods as a function of their rigid-body coordinates.
+
+    The coordinate vector is ``[q (3N), a w (3N), s_v v]``, the last entry only
+    with a target pressure; see the module docstring. Fixed rods (real
+    particles of zero mass) do not move: their gradient entries are zero.
+
+    Parameters
+    ----------
+    context : openmm.Context
+        Holds the rods; its positions are the start.
+    pressure : float, optional
+        Target pressure ``P`` (kJ/mol/nm^3); the volume becomes a coordinate.
+    min_edge : float, optional
+        Smallest box edge the volume may reach (nm); the minimum-image limit
+        ``2 (l_max + d_max)`` by default.
+    """
+
+    def __init__(self, context, pressure=None, min_edge=None):
+        self.context, self.pressure = context, pressure
+        system = context.getSystem()
+        self.force = find_spherocylinder_force(system)
+        self.topology = top = rod_topology(system, self.force)
+        state = context.getState(getPositions=True)
+        x = np.array(state.getPositions(asNumpy=True).value_in_unit(NM), dtype=float)
+        self.box0 = np.asarray(state.getPeriodicBoxVectors(asNumpy=True).value_in_unit(NM), dtype=float)
+        self.volume0 = float(np.linalg.det(self.box0))
+        self.positions = x
+        self.centres = 0.5 * (x[top.real1] + x[top.real2])
+        separation = x[top.real2] - x[top.real1]
+        self.half = 0.5 * np.linalg.norm(separation, axis=1)
+        is_rod = self.half > 0
+        self.axes = np.where(is_rod[:, None], separation / np.where(is_rod, 2 * self.half, 1.0)[:, None], [0, 0, 1.0])
+        self.cap_offsets = [np.einsum("ij,ij->i", x[caps] - self.centres, self.axes) for caps in (top.cap1, top.cap2)]
+        self.reach = rod_reach(top, x)
+        masses = np.array([system.getParticleMass(int(i)).value_in_unit(openmm.unit.dalton) for i in top.real1])
+        self.mobile = masses > 0
+        self.rotation_scale = np.where(is_rod, self.half, 1.0)
+        self.n = top.n_rods
+        self.volume_scale = float(np.cbrt(self.volume0) * np.sqrt(self.n) / 6)
+        edge = 2 * float(np.max(2 * self.reach)) if min_edge is None else float(min_edge)
+        self.min_log_volume = 3 * np.log(edge / np.min(np.linalg.norm(self.box0, axis=1))) if pressure else -np.inf
+        self.latest = None
+
+    @property
+    def size(self):
+        """Number of coordinates."""
+        return 6 * self.n + (1 if self.pressure else 0)
+
+    def start(self):
+        """The coordinates of the current configuration (rotations re-based to zero)."""
+        return np.concatenate([self.centres.ravel(), np.zeros(3 * self.n), [0.0] if self.pressure else []])
+
+    def split(self, coordinates):
+        """Centres ``R`` (nm), rotation vectors ``w`` (rad) and ``v - v_0``."""
+        n = self.n
+        v = coordinates[6 * n] / self.volume_scale if self.pressure else 0.0
+        q = coordinates[:3 * n].reshape(n, 3)
+        w = coordinates[3 * n:6 * n].reshape(n, 3) / self.rotation_scale[:, None]
+        return np.exp(v / 3) * q, w, v
+
+    def place(self, coordinates):
+        """Positions of every particle (real and cap centres) and the box for ``coordinates``."""
+        top, (centres, w, v) = self.topology, self.split(coordinates)
+        axes = rotate_axes(self.axes, w)
+        x = self.positions.copy()
+        x[top.real1] = centres - self.half[:, None] * axes
+        x[top.real2] = centres + self.half[:, None] * axes
+        x[top.cap1] = centres + self.cap_offsets[0][:, None] * axes
+        x[top.cap2] = centres + self.cap_offsets[1][:, None] * axes
+        return x, self.box0 * np.exp(v / 3), axes
+
+    def __call__(self, coordinates):
+        """Objective and gradient: ``(H, dH/dx, evaluation)``; ``evaluation`` holds forces, torques, pressure."""
+        x, box, axes = self.place(coordinates)
+        context = self.context
+        if self.pressure:
+            context.setPeriodicBoxVectors(*[openmm.Vec3(*row) for row in box])
+        context.setPositions(x)
+        context.computeVirtualSites()
+        state = context.getState(getEnergy=True, getForces=True)
+        energy = state.getPotentialEnergy().value_in_unit(KJ)
+        f = state.getForces(asNumpy=True).value_in_unit(KJ / NM)
+        forces, torques = net_force_and_torque(x, f, self.topology)
+        forces[~self.mobile] = 0.0
+        torques[~self.mobile] = 0.0
+        scale = np.exp(self.split(coordinates)[2] / 3)
+        gradient = [-scale * forces.ravel(), -(torques / self.rotation_scale[:, None]).ravel()]
+        evaluation = {"energy": energy, "forces": forces, "torques": torques, "x": x, "box": box, "axes": axes}
+        value = energy
+        if self.pressure:
+            volume = float(np.linalg.det(box))
+            contacts = find_contacts(self.force, x, box)
+            p = float(np.trace(pressure_tensor(contacts, volume)) / 3)
+            gradient.append([(self.pressure - p) * volume / self.volume_scale])
+            value = energy + self.pressure * volume
+            evaluation.update(pressure=p, volume=volume, contact_force=_mean_norm(contacts.force))
+        return value, np.concatenate(gradient), evaluation
+
+    def rebase(self, coordinates, evaluation):
+        """Adopt the orientations of ``evaluation`` and return ``coordinates`` with the rotations zeroed."""
+        self.axes = evaluation["axes"]
+        rebased = coordinates.copy()
+        rebased[3 * self.n:6 * self.n] = 0.0
+        return rebased
+
+    def project(self, direction):
+        """Remove the spin about each axis and the motion of fixed rods from a direction."""
+        n = self.n
+        w = direction[3 * n:6 * n].reshape(n, 3)
+        w -= np.einsum("ij,ij->i", w, self.axes)[:, None] * self.axes
+        direction[:3 * n].reshape(n, 3)[~self.mobile] = 0.0
+        w[~self.mobile] = 0.0
+        return direction
+
+    def largest_step(self, coordinates, direction, max_move, max_log_volume_step=0.05):
+        """The longest ``t`` with no rod moving more than ``max_move`` (nm) and ``ln V`` within its bounds."""
+        n = self.n
+        moves = np.concatenate([np.linalg.norm(direction[:3 * n].reshape(n, 3), axis=1),
+                                np.linalg.norm(direction[3 * n:6 * n].reshape(n, 3), axis=1)])
+        t = max_move / max(float(np.max(moves, initial=0.0)), 1e-300)
+        if self.pressure:
+            dv = direction[6 * n] / self.volume_scale
+            if dv != 0:
+                t = min(t, max_log_volume_step / abs(dv))
+            if dv < 0:
+                t = min(t, (coordinates[6 * n] / self.volume_scale - self.min_log_volume) / -dv)
+        return max(t, 0.0)
+
+
+def _mean_norm(vectors):
+    return float(np.mean(np.linalg.norm(vectors, axis=1))) if len(vectors) else 0.0
+
+
+@dataclass
+class Progress:
+    """Where the quasi-Newton iteration stands."""
+
+    iterations: int = 0
+    evaluations: int = 0
+    restarts: int = 0
+    contact_force: float = float("nan")
+    contact_force_iteration: int = -(10**9)
+
+
+def residual_state(objective, evaluation, criteria, progress, refresh=50):
+    """Absolute and relative residuals of an evaluation and the criterion met (or None).
+
+    The mean contact force ``f_c`` comes with every evaluation at a target
+    pressure; at fixed volume it is recomputed every ``refresh`` iterations
+    and whenever the residuals look converged, so a stop is always judged on
+    a current ``f_c``.
+    """
+    forces, torques = evaluation["forces"], evaluation["torques"]
+    max_force = float(np.max(np.linalg.norm(forces, axis=1), initial=0.0))
+    max_torque = float(np.max(np.linalg.norm(torques, axis=1), initial=0.0))
+    if "contact_force" in evaluation:
+        progress.contact_force, progress.contact_force_iteration = evaluation["contact_force"], progress.iterations
+    stale = progress.iterations - progress.contact_force_iteration >= refresh
+    if criteria.needs_contacts and stale:
+        _refresh_contact_force(objective, evaluation, progress)
+    relative = relative_residual(forces, torques, objective.reach, progress.contact_force)
+    reason = criteria.residual_met(max_force, max_torque, relative)
+    if reason and criteria.needs_contacts and progress.contact_force_iteration != progress.iterations:
+        _refresh_contact_force(objective, evaluation, progress)
+        relative = relative_residual(forces, torques, objective.reach, progress.contact_force)
+        reason = criteria.residual_met(max_force, max_torque, relative)
+    if reason and objective.pressure and not abs(evaluation["pressure"] - objective.pressure) < (
+            criteria.volume_tolerance * objective.pressure):
+        reason = None
+    return reason, max_force, max_torque, relative
+
+
+def _refresh_contact_force(objective, evaluation, progress):
+    progress.contact_force = mean_contact_force(objective.force, evaluation["x"], evaluation["box"])
+    progress.contact_force_iteration = progress.iterations
+
+
+def _energy_resolution(context):
+    """Relative rounding of the energy: 1e-12 in double precision, 1e-5 in single or mixed."""
+    platform = context.getPlatform()
+    if "Precision" in platform.getPropertyNames():
+        if platform.getPropertyValue(context, "Precision") != "double":
+            return 1e-5
+    return 1e-12
+
+
+def minimize_rigid_lbfgs(context, criteria, max_iterations=1_000_000, max_time=None, pressure=None, memory=20,
+                         max_move=0.3, progress=False):
+    """Relax the rods of a Context by L-BFGS in their rigid-body coordinates.
+
+    Parameters
+    ----------
+    context : openmm.Context
+        Holds the rods (any platform and integrator); left at the final
+        configuration (and box, with ``pressure``).
+    criteria : ConvergenceCriteria
+        ``"residual"``, ``"relative"`` or ``"both"`` (``"paper"`` is a FIRE
+        criterion and is refused).
+    max_iterations : int
+        Iteration limit.
+    max_time : float, optional
+        Wall-time limit (s).
+    pressure : float, optional
+        Target pressure ``P`` (kJ/mol/nm^3): minimise ``H = E + P V``.
+    memory : int
+        L-BFGS pairs ``m``.
+    max_move : float
+        Largest displacement of a rod centre or of a real particle by
+        rotation in one step (nm).
+    progress : bool
+        Show a progress bar.
+
+    Returns
+    -------
+    MinimizationResult
+        ``steps`` counts iterations, ``evaluations`` energy-and-force
+        evaluations; ``pressure`` is ``P`` (nan without).
+    """
+    if criteria.criterion == "paper":
+        raise ValueError("minimize_rigid_lbfgs: criterion = 'paper' needs kinetic energy; use 'residual', "
+                         "'relative' or 'both'")
+    if pressure is not None and not (np.isfinite(pressure) and pressure > 0):
+        raise ValueError(f"minimize_rigid_lbfgs: pressure = {pressure!r} must be positive and finite")
+    if not max_move > 0:
+        raise ValueError(f"minimize_rigid_lbfgs: max_move = {max_move!r} must be positive")
+    clock = time.perf_counter()
+    objective = RigidRodObjective(context, pressure)
+    resolution = _energy_resolution(context)
+    state, bar = Progress(), _bar(progress, max_iterations)
+    coordinates = objective.start()
+    value, gradient, evaluation = objective(coordinates)
+    state.evaluations = 1
+    curvature = CurvatureMemory(memory)
+    failures = 0
+    while True:
+        reason, max_force, max_torque, relative = residual_state(objective, evaluation, criteria, state)
+        if not (np.isfinite(value) and np.all(np.isfinite(gradient))):
+            reason = "not_finite"
+        reason = reason or _limit_reached(state, max_iterations, max_time, clock)
+        if bar is not None:
+            bar.update(state.iterations - bar.n)
+            bar.set_postfix(force=f"{max_force:.2e}", torque=f"{max_torque:.2e}", relative=f"{relative:.2e}")
+        if reason is not None:
+            break
+        step = _quasi_newton_step(objective, coordinates, value, gradient, curvature, max_move, resolution, state)
+        state.iterations += 1
+        if step is None:
+            failures += 1
+            curvature.clear()
+            state.restarts += 1
+            if failures >= 3:
+                reason = "line_search"
+                break
+            continue
+        failures = 0
+        coordinates, value, gradient, evaluation = step
+    if bar is not None:
+        bar.close()
+    if np.isnan(state.contact_force) or state.contact_force_iteration != state.iterations:
+        _refresh_contact_force(objective, evaluation, state)
+        relative = relative_residual(evaluation["forces"], evaluation["torques"], objective.reach, state.contact_force)
+    _leave_context_at(objective, evaluation)
+    converged = reason in ("residual", "relative", "both")
+    return MinimizationResult(converged, reason, state.iterations, evaluation["energy"], max_force, max_torque,
+                              0.0, time.perf_counter() - clock, "rigid-lbfgs", state.evaluations,
+                              state.contact_force, relative, float("nan") if pressure is None else float(pressure))
+
+
+def _quasi_newton_step(objective, coordinates, value, gradient, curvature, max_move, resolution, state):
+    """One L-BFGS iteration: direction, line search, curvature pair. Returns the new point or None."""
+    direction = objective.project(curvature.direction(gradient))
+    slope = float(gradient @ direction)
+    if not slope < 0:
+        curvature.clear()
+        state.restarts += 1
+        direction = objective.project(-gradient)
+        slope = float(gradient @ direction)
+        if not slope < 0:
+            return None
+    t_max = objective.largest_step(coordinates, direction, max_move)
+    if not t_max > 0:
+        return None
+
+    def evaluate(t):
+        trial = coordinates + t * direction
+        trial_value, trial_gradient, evaluation = objective(trial)
+        state.evaluations += 1
+        return LinePoint(t, trial_value, float(trial_gradient @ direction), (trial, trial_gradient, evaluation))
+
+    accepted, _ = derivative_line_search(evaluate, LinePoint(0.0, value, slope), 1.0, t_max, resolution=resolution)
+    if accepted is None:
+        return None
+    trial, trial_gradient, evaluation = accepted.evaluation
+    curvature.add(accepted.t * direction, trial_gradient - gradient)
+    return objective.rebase(trial, evaluation), accepted.value, trial_gradient, evaluation
+
+
+def _limit_reached(state, max_iterations, max_time, clock):
+    if state.iterations >= max_iterations:
+        return "max_steps"
+    if max_time is not None and time.perf_counter() - clock > max_time:
+        return "max_time"
+    return None
+
+
+def _leave_context_at(objective, evaluation):
+    """Put the Context at the reported configuration (the last evaluation may have been a rejected trial)."""
+    context = objective.context
+    if objective.pressure:
+        context.setPeriodicBoxVectors(*[openmm.Vec3(*row) for row in evaluation["box"]])
+    context.setPositions(evaluation["x"])
+    context.computeVirtualSites()
+    context.setVelocities(np.zeros((context.getSystem().getNumParticles(), 3)))
+
+
+def _bar(enabled, total):
+    if not enabled:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, unit="it", desc="rigid-lbfgs")
