@@ -1,6 +1,13 @@
 """Making packings: a random start relaxed to force balance, at a volume fraction or a pressure.
 
-``random_packing(..., pressure=P)`` first relaxes at ``phi``, then rescales
+With ``method="rigid-lbfgs"`` (the default) ``random_packing(..., pressure=P)``
+is one minimisation of the enthalpy ``H = E + P V`` with the box volume as a
+coordinate (:mod:`openmm_sc.rigid_lbfgs`), started at ``phi``; the pressure
+is then ``P`` to within ``volume_tolerance`` (1e-6, relative). Should that
+minimisation fail or miss ``pressure_tolerance``, the bisection protocol
+below continues from where it stopped.
+
+The bisection protocol (``pressure_method="bisection"``, and FIRE's) first relaxes at ``phi``, then rescales
 the box affinely (centres only; rods keep length and orientation) and relaxes
 again until the pressure of Eq. (6) is within ``pressure_tolerance`` of
 ``P`` (relative). It brackets ``P`` by growing steps in phi (along the line
@@ -21,9 +28,9 @@ class PressureNotReachedError(RuntimeError):
 
 
 def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, allow_small_box=False,
-                   pressure=None, pressure_tolerance=0.05, max_pressure_rounds=40, method="fire",
+                   pressure=None, pressure_tolerance=0.05, max_pressure_rounds=40, method="rigid-lbfgs",
                    platform="Reference", precision=None, criteria=None, max_steps=2_000_000, max_time=None,
-                   progress=False, fire_parameters=None):
+                   progress=False, fire_parameters=None, pressure_method=None):
     """Make a force-balanced random packing.
 
     Parameters
@@ -37,7 +44,7 @@ def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, a
         Relative tolerance on ``p``.
     max_pressure_rounds : int
         Most minimisations the pressure protocol may run.
-    method : {"fire", "lbfgs"}
+    method : {"rigid-lbfgs", "fire", "lbfgs"}
         Minimiser, see :func:`openmm_sc.minimize.minimize`.
     platform, precision : str
         OpenMM platform and precision.
@@ -51,14 +58,20 @@ def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, a
         Show progress bars.
     fire_parameters : dict, optional
         Passed to :class:`openmm_sc.fire.FIREIntegrator`.
+    pressure_method : {"enthalpy", "bisection"}, optional
+        How to reach ``pressure``: one enthalpy minimisation (rigid-lbfgs
+        only; its default) or relaxations at tuned volume fractions (the
+        default of the other methods, and the fallback of the enthalpy).
 
     Returns
     -------
     Packing
         With ``metadata`` holding the minimisation result (``converged``,
         ``stop_reason``, ``steps`` summed over all rounds, ``energy``,
-        ``max_force``, ``max_torque``, ``wall_time``), ``pressure``, ``phi``,
-        ``target_pressure`` and ``pressure_rounds``.
+        ``max_force``, ``max_torque``, ``wall_time``, ``evaluations``,
+        ``mean_contact_force``, ``relative_residual``), ``pressure``, ``phi``,
+        ``target_pressure``, ``pressure_method`` and ``pressure_rounds`` (the
+        bisection's minimisations after the first).
 
     Raises
     ------
@@ -67,22 +80,44 @@ def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, a
     PressureNotReachedError
         When the pressure protocol does not reach its target.
     """
+    pressure_method = _check_pressure_options(pressure, pressure_tolerance, method, pressure_method)
     start = random_rods(n, alpha, phi, seed, diameters, box_lengths, allow_small_box)
     sim = RodSimulation(start, platform=platform, precision=precision, fire_parameters=fire_parameters)
     options = dict(method=method, criteria=criteria, max_steps=max_steps, max_time=max_time, progress=progress)
-    history = [_relax(sim, options)]
+    if pressure_method == "enthalpy":
+        history = [_relax(sim, {**options, "pressure": float(pressure)})]
+    else:
+        history = [_relax(sim, options)]
     if pressure is not None:
-        if not pressure > 0:
-            raise ValueError(f"random_packing: pressure = {pressure!r} must be positive")
         history += _tune_pressure(sim, pressure, pressure_tolerance, max_pressure_rounds, options)
     final = history[-1]
     result = final["result"].as_dict()
     result["steps"] = int(sum(entry["result"].steps for entry in history))
+    result["evaluations"] = int(sum(entry["result"].evaluations for entry in history))
     result["wall_time"] = float(sum(entry["result"].wall_time for entry in history))
-    metadata = {**result, "pressure": final["pressure"], "phi": final["phi"], "phi_start": float(phi),
+    result["pressure"] = final["pressure"]
+    metadata = {**result, "phi": final["phi"], "phi_start": float(phi),
                 "target_pressure": np.nan if pressure is None else float(pressure),
-                "pressure_rounds": len(history) - 1, "platform": platform, "precision": sim.precision}
+                "pressure_method": pressure_method or "none", "pressure_rounds": len(history) - 1,
+                "platform": platform, "precision": sim.precision}
     return sim.packing(**metadata)
+
+
+def _check_pressure_options(pressure, tolerance, method, pressure_method):
+    """The pressure method to use (None without a pressure); ValueError for bad values."""
+    if pressure is None:
+        return None
+    if not (np.isfinite(pressure) and pressure > 0):
+        raise ValueError(f"random_packing: pressure = {pressure!r} must be positive and finite")
+    if not tolerance > 0:
+        raise ValueError(f"random_packing: pressure_tolerance = {tolerance!r} must be positive")
+    if pressure_method is None:
+        return "enthalpy" if method == "rigid-lbfgs" else "bisection"
+    if pressure_method not in ("enthalpy", "bisection"):
+        raise ValueError(f"random_packing: pressure_method = {pressure_method!r}; use 'enthalpy' or 'bisection'")
+    if pressure_method == "enthalpy" and method != "rigid-lbfgs":
+        raise ValueError(f"random_packing: pressure_method = 'enthalpy' needs method = 'rigid-lbfgs', not {method!r}")
+    return pressure_method
 
 
 def _relax(sim, options):

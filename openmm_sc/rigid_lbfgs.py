@@ -44,7 +44,6 @@ from dataclasses import dataclass
 import numpy as np
 import openmm
 
-from openmm_sc.contacts import find_contacts, pressure_tensor
 from openmm_sc.minimize import (
     MinimizationResult,
     mean_contact_force,
@@ -239,9 +238,11 @@ class RigidRodObjective:
     min_edge : float, optional
         Smallest box edge the volume may reach (nm); the minimum-image limit
         ``2 (l_max + d_max)`` by default.
+    rotation_scale : float
+        The rotation coordinate is ``rotation_scale a w``.
     """
 
-    def __init__(self, context, pressure=None, min_edge=None):
+    def __init__(self, context, pressure=None, min_edge=None, rotation_scale=1.0):
         self.context, self.pressure = context, pressure
         system = context.getSystem()
         self.force = find_spherocylinder_force(system)
@@ -260,7 +261,7 @@ class RigidRodObjective:
         self.reach = rod_reach(top, x)
         masses = np.array([system.getParticleMass(int(i)).value_in_unit(openmm.unit.dalton) for i in top.real1])
         self.mobile = masses > 0
-        self.rotation_scale = np.where(is_rod, self.half, 1.0)
+        self.rotation_scale = rotation_scale * np.where(is_rod, self.half, 1.0)
         self.n = top.n_rods
         self.volume_scale = float(np.cbrt(self.volume0) * np.sqrt(self.n) / 6)
         edge = 2 * float(np.max(2 * self.reach)) if min_edge is None else float(min_edge)
@@ -315,12 +316,29 @@ class RigidRodObjective:
         value = energy
         if self.pressure:
             volume = float(np.linalg.det(box))
-            contacts = find_contacts(self.force, x, box)
-            p = float(np.trace(pressure_tensor(contacts, volume)) / 3)
+            p = self.virial_pressure(forces, x, box, volume)
             gradient.append([(self.pressure - p) * volume / self.volume_scale])
             value = energy + self.pressure * volume
-            evaluation.update(pressure=p, volume=volume, contact_force=_mean_norm(contacts.force))
+            evaluation.update(pressure=p, volume=volume)
         return value, np.concatenate(gradient), evaluation
+
+    def virial_pressure(self, forces, x, box, volume, step=1e-9):
+        """``p = -dE/dV`` under affine scaling of the centres, the virial pressure of Eq. (6).
+
+        ``p = (sum_i F_i . R_i - dE/d epsilon|_x) / (3 V)``: the first term moves
+        the centres with the box, the second is the derivative of ``E`` under
+        ``box -> (1 + epsilon) box`` at fixed particle positions, which only
+        pairs interacting across the boundary feel (central difference with
+        ``epsilon = step``; the neighbour list survives such a rescaling).
+        """
+        top = self.topology
+        centres = 0.5 * (x[top.real1] + x[top.real2])
+        boundary = (self._energy_at_box(box * (1 + step)) - self._energy_at_box(box * (1 - step))) / (2 * step)
+        return float((np.einsum("ij,ij->", forces, centres) - boundary) / (3 * volume))
+
+    def _energy_at_box(self, box):
+        self.context.setPeriodicBoxVectors(*[openmm.Vec3(*row) for row in box])
+        return self.context.getState(getEnergy=True).getPotentialEnergy().value_in_unit(KJ)
 
     def rebase(self, coordinates, evaluation):
         """Adopt the orientations of ``evaluation`` and return ``coordinates`` with the rotations zeroed."""
@@ -353,10 +371,6 @@ class RigidRodObjective:
         return max(t, 0.0)
 
 
-def _mean_norm(vectors):
-    return float(np.mean(np.linalg.norm(vectors, axis=1))) if len(vectors) else 0.0
-
-
 @dataclass
 class Progress:
     """Where the quasi-Newton iteration stands."""
@@ -371,16 +385,14 @@ class Progress:
 def residual_state(objective, evaluation, criteria, progress, refresh=50):
     """Absolute and relative residuals of an evaluation and the criterion met (or None).
 
-    The mean contact force ``f_c`` comes with every evaluation at a target
-    pressure; at fixed volume it is recomputed every ``refresh`` iterations
+    The mean contact force ``f_c`` is recomputed every ``refresh`` iterations
     and whenever the residuals look converged, so a stop is always judged on
-    a current ``f_c``.
+    a current ``f_c``. At a target pressure the volume must also be converged,
+    ``|p - P| < volume_tolerance P``.
     """
     forces, torques = evaluation["forces"], evaluation["torques"]
     max_force = float(np.max(np.linalg.norm(forces, axis=1), initial=0.0))
     max_torque = float(np.max(np.linalg.norm(torques, axis=1), initial=0.0))
-    if "contact_force" in evaluation:
-        progress.contact_force, progress.contact_force_iteration = evaluation["contact_force"], progress.iterations
     stale = progress.iterations - progress.contact_force_iteration >= refresh
     if criteria.needs_contacts and stale:
         _refresh_contact_force(objective, evaluation, progress)
@@ -411,7 +423,7 @@ def _energy_resolution(context):
 
 
 def minimize_rigid_lbfgs(context, criteria, max_iterations=1_000_000, max_time=None, pressure=None, memory=20,
-                         max_move=0.3, progress=False):
+                         max_move=0.3, rotation_scale=1.0, progress=False):
     """Relax the rods of a Context by L-BFGS in their rigid-body coordinates.
 
     Parameters
@@ -433,6 +445,9 @@ def minimize_rigid_lbfgs(context, criteria, max_iterations=1_000_000, max_time=N
     max_move : float
         Largest displacement of a rod centre or of a real particle by
         rotation in one step (nm).
+    rotation_scale : float
+        Preconditioner: the rotation coordinates are ``rotation_scale a w``
+        with ``a`` the radius of gyration.
     progress : bool
         Show a progress bar.
 
@@ -450,7 +465,7 @@ def minimize_rigid_lbfgs(context, criteria, max_iterations=1_000_000, max_time=N
     if not max_move > 0:
         raise ValueError(f"minimize_rigid_lbfgs: max_move = {max_move!r} must be positive")
     clock = time.perf_counter()
-    objective = RigidRodObjective(context, pressure)
+    objective = RigidRodObjective(context, pressure, rotation_scale=rotation_scale)
     resolution = _energy_resolution(context)
     state, bar = Progress(), _bar(progress, max_iterations)
     coordinates = objective.start()

@@ -261,13 +261,29 @@ bool SpherocylinderContactFinder::listIsStale(const Vec3* box) const {
     int numRods = end1.size();
     if (!listValid || skin == 0.0 || (int) listStart.size() != numRods)
         return true;
-    if (box != NULL)
-        for (int k = 0; k < 3; k++)
-            if (box[k] != listBox[k])
-                return true;
-    double limit = 0.25*skin*skin;
+    // An isotropic rescaling of the box by lambda (affine compression, as in an enthalpy minimisation) keeps the
+    // list: compared with the rescaled configuration, no cap moved more than half of what is left of the skin after
+    // the pair distances shrank by at most |1 - lambda| (d_max + skin).
+    double scale = 1.0, margin = skin;
+    if (box != NULL) {
+        scale = box[0][0]/listBox[0][0];
+        double mismatch = 0.0;
+        for (int k = 0; k < 3; k++) {
+            Vec3 d = box[k]-listBox[k]*scale;
+            mismatch += sqrt(d.dot(d));
+        }
+        if (!(mismatch <= 1e-12*sqrt(box[0].dot(box[0]))))
+            return true;
+        double largest = 0.0;
+        for (double d : diameter)
+            largest = max(largest, d);
+        margin -= fabs(1.0-scale)*(largest+skin)+mismatch;
+        if (margin <= 0.0)
+            return true;
+    }
+    double limit = 0.25*margin*margin;
     for (int i = 0; i < numRods; i++) {
-        Vec3 d1 = capStart[i]-listStart[i], d2 = capEnd[i]-listEnd[i];
+        Vec3 d1 = capStart[i]-listStart[i]*scale, d2 = capEnd[i]-listEnd[i]*scale;
         if (d1.dot(d1) > limit || d2.dot(d2) > limit)
             return true;
     }

@@ -37,8 +37,10 @@ struct RodPairContact {
  * SpherocylinderGeometry. Candidates come from a Verlet list of the pairs
  * whose backbones lie within d_ij + skin of each other; it is built with a
  * cell list over the rod centres (cells at least l_max + d_max + skin wide, a
- * bounding-sphere test first) and rebuilt only when the box changes or some
- * cap centre has moved more than skin/2 since the last build. It is shared by the
+ * bounding-sphere test first) and rebuilt only when the box changes other than
+ * by an isotropic rescaling lambda, or some cap centre has moved more than half
+ * the remaining skin, (skin - |1 - lambda| (d_max + skin))/2, from the rescaled
+ * configuration of the last build. It is shared by the
  * Reference kernel and by SpherocylinderForce::findContacts(), so the project
  * has one contact routine.
  */
