@@ -423,7 +423,7 @@ def _energy_resolution(context):
 
 
 def minimize_rigid_lbfgs(context, criteria, max_iterations=1_000_000, max_time=None, pressure=None, memory=20,
-                         max_move=0.3, rotation_scale=1.0, progress=False):
+                         max_move=0.3, rotation_scale=2.0, progress=False):
     """Relax the rods of a Context by L-BFGS in their rigid-body coordinates.
 
     Parameters
@@ -560,3 +560,53 @@ def _bar(enabled, total):
     from tqdm.auto import tqdm
 
     return tqdm(total=total, unit="it", desc="rigid-lbfgs")
+
+
+def minimize_function(function, x0, gradient_tolerance, memory=20, max_iterations=1000):
+    """L-BFGS with the derivative line search on a plain function of a vector (the core, without rods).
+
+    Parameters
+    ----------
+    function : callable
+        ``function(x) -> (value, gradient)``.
+    x0 : array_like
+        Start.
+    gradient_tolerance : float
+        Stop when ``max |g_i|`` is below it.
+    memory : int
+        L-BFGS pairs.
+    max_iterations : int
+        Iteration limit.
+
+    Returns
+    -------
+    x : numpy.ndarray
+        The last point.
+    iterations, evaluations : int
+    converged : bool
+    """
+    x = np.array(x0, dtype=float)
+    value, gradient = function(x)
+    curvature, evaluations = CurvatureMemory(memory), 1
+    for iteration in range(max_iterations + 1):
+        if np.max(np.abs(gradient), initial=0.0) < gradient_tolerance:
+            return x, iteration, evaluations, True
+        if iteration == max_iterations:
+            break
+        direction = curvature.direction(gradient)
+        if not float(gradient @ direction) < 0:
+            curvature.clear()
+            direction = -gradient
+
+        def evaluate(t, x=x, direction=direction):
+            trial_value, trial_gradient = function(x + t * direction)
+            return LinePoint(t, trial_value, float(trial_gradient @ direction), trial_gradient)
+
+        accepted, trials = derivative_line_search(evaluate, LinePoint(0.0, value, float(gradient @ direction)), 1.0,
+                                                  np.inf)
+        evaluations += trials
+        if accepted is None:
+            break
+        curvature.add(accepted.t * direction, accepted.evaluation - gradient)
+        x, value, gradient = x + accepted.t * direction, accepted.value, accepted.evaluation
+    return x, max_iterations, evaluations, False

@@ -1,0 +1,162 @@
+"""The quasi-Newton minimiser in rigid-body coordinates and the enthalpy minimisation (issue 13)."""
+
+import h5py
+import numpy as np
+import pytest
+from test_fire import caged_rod
+
+import openmm_sc as sc
+from openmm_sc.minimize import ConvergenceCriteria, minimize
+from openmm_sc.packing import RodSimulation, random_rods
+from openmm_sc.protocol import random_packing
+from openmm_sc.rigid_lbfgs import RigidRodObjective, minimize_function
+from openmm_sc.store import read_packing, write_packing
+
+
+def quadratic_bowl(curvatures, centre):
+    return lambda x: (0.5 * np.sum(curvatures * (x - centre) ** 2), curvatures * (x - centre))
+
+
+def test_round_quadratic_bowl_converges_in_one_or_two_iterations():
+    x, iterations, evaluations, converged = minimize_function(quadratic_bowl(np.full(6, 2.0), np.arange(6.0)),
+                                                              np.zeros(6), 1e-12)
+    assert converged and iterations <= 2 and np.allclose(x, np.arange(6.0), atol=1e-12)
+
+
+def test_elongated_quadratic_bowl_converges_in_a_few_iterations_per_dimension():
+    curvatures = np.geomspace(1.0, 100.0, 10)
+    x, iterations, evaluations, converged = minimize_function(quadratic_bowl(curvatures, np.arange(10.0)),
+                                                              np.zeros(10), 1e-10)
+    assert converged and iterations <= 30 and evaluations <= 40
+    assert np.allclose(x, np.arange(10.0), atol=1e-9)
+
+
+def test_crossing_rod_relaxes_to_touching_by_rotating():
+    system, context = caged_rod(30.0)
+    result = minimize(context, method="rigid-lbfgs", max_steps=200)
+    assert result.converged and result.method == "rigid-lbfgs" and result.energy < 1e-16
+    frames = sc.rod_frames(system, context.getState(getPositions=True).getPositions(asNumpy=True)._value)
+    tilt = np.degrees(np.arcsin(abs(frames.axes[0, 1])))
+    assert tilt < np.degrees(np.arcsin(0.1 / 1.5)) + 1e-6
+    assert frames.lengths[0] == pytest.approx(3.0, abs=1e-12)
+
+
+@pytest.fixture(scope="module")
+def relaxed():
+    """A random start relaxed by rigid L-BFGS (N = 120, alpha = 2)."""
+    sim = RodSimulation(random_rods(120, 2.0, 0.72, seed=5, allow_small_box=True))
+    x0 = sim.positions()
+    result = minimize(sim.context, method="rigid-lbfgs", max_steps=20000)
+    return sim, x0, result
+
+
+def test_rod_lengths_are_exact_after_minimisation(relaxed):
+    sim, x0, result = relaxed
+    assert result.converged and result.max_force < 1e-9 and result.max_torque < 1e-9
+    x = sim.positions()
+    top = sim.topology
+    before = np.linalg.norm(x0[top.real2] - x0[top.real1], axis=1)
+    after = np.linalg.norm(x[top.real2] - x[top.real1], axis=1)
+    assert np.max(np.abs(after - before)) < 1e-12
+    lengths = sc.rod_frames(sim.system, x).lengths
+    assert np.max(np.abs(lengths - 2.0 * top.diameters)) < 1e-12
+
+
+def test_result_reports_both_residuals(relaxed):
+    sim, _, result = relaxed
+    contacts = sim.contacts()
+    assert result.mean_contact_force == pytest.approx(np.mean(np.linalg.norm(contacts.force, axis=1)), rel=1e-12)
+    assert 0 < result.relative_residual < 1e-9 / result.mean_contact_force * 10
+    assert result.evaluations >= result.steps > 0
+
+
+def test_quasi_newton_and_fire_reach_the_same_minimum_from_nearby():
+    sim = RodSimulation(random_rods(120, 2.0, 0.72, seed=5, allow_small_box=True))
+    assert minimize(sim.context, method="rigid-lbfgs", max_steps=20000).converged
+    start = sim.packing()
+    rng = np.random.default_rng(7)
+    start.centers = start.centers + 1e-4 * rng.normal(size=start.centers.shape)
+    outcomes = []
+    for method in ("rigid-lbfgs", "fire"):
+        other = RodSimulation(start)
+        assert minimize(other.context, method=method, max_steps=400000).converged
+        contacts = other.contacts()
+        outcomes.append((set(zip(contacts.rod_i, contacts.rod_j, strict=True)), other.pressure()))
+    assert outcomes[0][0] == outcomes[1][0]
+    assert outcomes[0][1] == pytest.approx(outcomes[1][1], rel=1e-6)
+
+
+def test_capped_runs_are_reported_as_not_converged():
+    sim = RodSimulation(random_rods(120, 2.0, 0.72, seed=5, allow_small_box=True))
+    result = minimize(sim.context, method="rigid-lbfgs", max_steps=5)
+    assert not result.converged and result.stop_reason == "max_steps" and result.steps == 5
+    result = minimize(sim.context, method="rigid-lbfgs", max_time=0.0)
+    assert not result.converged and result.stop_reason == "max_time"
+
+
+def test_relative_criterion_is_relative_to_the_mean_contact_force():
+    sim = RodSimulation(random_rods(120, 2.0, 0.72, seed=5, allow_small_box=True))
+    criteria = ConvergenceCriteria("relative", relative_tolerance=1e-4)
+    result = minimize(sim.context, method="rigid-lbfgs", criteria=criteria, max_steps=20000)
+    assert result.converged and result.stop_reason == "relative"
+    assert result.relative_residual < 1e-4
+    # Judged on the mean contact force of the final configuration.
+    assert result.max_force / result.mean_contact_force <= result.relative_residual * (1 + 1e-12)
+
+
+def test_bad_input_gives_clear_errors():
+    sim = RodSimulation(random_rods(120, 2.0, 0.72, seed=5, allow_small_box=True))
+    with pytest.raises(ValueError, match="pressure"):
+        minimize(sim.context, method="rigid-lbfgs", pressure=0.0)
+    with pytest.raises(ValueError, match="pressure"):
+        minimize(sim.context, method="rigid-lbfgs", pressure=-1e-3)
+    with pytest.raises(ValueError, match="needs method='rigid-lbfgs'"):
+        minimize(sim.context, method="fire", pressure=1e-3)
+    with pytest.raises(ValueError, match="paper"):
+        minimize(sim.context, method="rigid-lbfgs", criteria=ConvergenceCriteria("paper"))
+    with pytest.raises(ValueError, match="random_packing: pressure"):
+        random_packing(120, 2.0, 0.62, seed=5, allow_small_box=True, pressure=0.0)
+    x = sim.positions()
+    x[3] = np.nan
+    sim.context.setPositions(x)
+    with pytest.raises(ValueError, match="non-finite positions"):
+        minimize(sim.context, method="rigid-lbfgs")
+
+
+def test_volume_gradient_is_the_derivative_of_the_enthalpy():
+    sim = RodSimulation(random_rods(120, 2.0, 0.6, seed=3, allow_small_box=True))
+    contact_pressure = sim.pressure()
+    objective = RigidRodObjective(sim.context, pressure=0.01)
+    x = objective.start()
+    _, gradient, evaluation = objective(x)
+    # The virial pressure from forces and the box-only difference is Eq. (6) from the contact table.
+    assert evaluation["pressure"] == pytest.approx(contact_pressure, rel=1e-6)
+    # dH/dv = (P - p) V against a central difference of H = E + P V in the volume coordinate.
+    step = 1e-6
+    plus, minus = x.copy(), x.copy()
+    plus[-1] += step
+    minus[-1] -= step
+    difference = (objective(plus)[0] - objective(minus)[0]) / (2 * step)
+    assert gradient[-1] == pytest.approx(difference, rel=1e-6)
+    assert np.sign(gradient[-1]) == np.sign(0.01 - contact_pressure)
+
+
+@pytest.mark.parametrize("target", [3e-3, 3e-4])
+def test_enthalpy_minimisation_reaches_the_pressure_and_agrees_with_bisection(target, tmp_path):
+    enthalpy = random_packing(120, 2.0, 0.5, seed=2, allow_small_box=True, pressure=target)
+    meta = enthalpy.metadata
+    assert meta["converged"] and meta["pressure_method"] == "enthalpy" and meta["pressure_rounds"] == 0
+    assert abs(meta["pressure"] - target) <= 1e-5 * target
+    assert meta["max_force"] < 1e-9 and meta["max_torque"] < 1e-9
+    bisection = random_packing(120, 2.0, 0.5, seed=2, allow_small_box=True, pressure=target,
+                               pressure_method="bisection")
+    assert bisection.metadata["converged"] and bisection.metadata["pressure_rounds"] >= 1
+    assert abs(bisection.metadata["pressure"] - target) <= 0.05 * target
+    # Different paths, different minima of one ensemble: the volume fractions agree closely.
+    assert enthalpy.phi == pytest.approx(bisection.phi, rel=0.02)
+    write_packing(tmp_path / "p.h5", "p", enthalpy)
+    with h5py.File(tmp_path / "p.h5") as h5:
+        attrs = h5["packings/p"].attrs
+        assert attrs["relative_residual"] == pytest.approx(meta["relative_residual"])
+        assert attrs["mean_contact_force"] > 0 and attrs["evaluations"] == meta["evaluations"]
+    assert read_packing(tmp_path / "p.h5", "p").metadata["pressure_method"] == "enthalpy"
