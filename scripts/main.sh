@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
-# The main job: set everything up, make a small jammed packing (300 rods,
-# alpha = 3, phi = 0.66) with FIRE on this CPU, and measure it end to end.
+# The main job: set everything up, make a jammed packing in the paper's range (1000 rods, alpha = 10, at the
+# pressure p = 1e-3, from a random start at phi = 0.4) with the rigid-body quasi-Newton minimiser on this CPU,
+# and measure it end to end (contacts, then the bulk and shear moduli).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
 OUT="${OUT:-results/main.h5}"
 mkdir -p "$(dirname "$OUT")"
 echo "== pack"
-.venv/bin/openmm-sc pack --n 300 --alpha 3 --phi 0.66 --seed 1 --out "$OUT" --name main
+.venv/bin/openmm-sc pack --n 1000 --alpha 10 --phi 0.4 --pressure 1e-3 --allow-small-box --seed 1 --out "$OUT" --name main
 if .venv/bin/openmm-sc --help | grep -q analyze; then
     echo "== analyze"
     .venv/bin/openmm-sc analyze "$OUT"

@@ -71,17 +71,17 @@ def test_result_reports_both_residuals(relaxed):
 
 
 def test_quasi_newton_and_fire_reach_the_same_minimum_from_nearby():
-    sim = RodSimulation(random_rods(120, 2.0, 0.72, seed=5, allow_small_box=True))
-    assert minimize(sim.context, method="rigid-lbfgs", max_steps=20000).converged
-    start = sim.packing()
+    start = random_packing(120, 2.0, 0.5, seed=2, allow_small_box=True, pressure=3e-3)
+    assert start.metadata["converged"]
     rng = np.random.default_rng(7)
-    start.centers = start.centers + 1e-4 * rng.normal(size=start.centers.shape)
+    start.centers = start.centers + 1e-6 * rng.normal(size=start.centers.shape)
     outcomes = []
     for method in ("rigid-lbfgs", "fire"):
         other = RodSimulation(start)
-        assert minimize(other.context, method=method, max_steps=400000).converged
+        assert minimize(other.context, method=method, max_steps=200000).converged
         contacts = other.contacts()
         outcomes.append((set(zip(contacts.rod_i, contacts.rod_j, strict=True)), other.pressure()))
+    assert len(outcomes[0][0]) > 120
     assert outcomes[0][0] == outcomes[1][0]
     assert outcomes[0][1] == pytest.approx(outcomes[1][1], rel=1e-6)
 

@@ -19,7 +19,7 @@ def add_arguments(parser):
     parser.add_argument("--steps", type=int, default=8, help="number of steps; the fit has steps + 1 points")
     parser.add_argument("--platform", default="Reference", help="OpenMM platform")
     parser.add_argument("--precision", choices=["single", "mixed", "double"], help="GPU precision")
-    parser.add_argument("--method", choices=["fire", "lbfgs"], default="fire")
+    parser.add_argument("--method", choices=["rigid-lbfgs", "fire", "lbfgs"], default="rigid-lbfgs")
     parser.add_argument("--force-tolerance", type=float, default=1e-9, help="max net force per rod (k_n d)")
     parser.add_argument("--torque-tolerance", type=float, default=1e-9, help="max torque per rod (k_n d^2)")
     parser.add_argument("--max-steps", type=int, default=500_000, help="step limit per minimisation")
