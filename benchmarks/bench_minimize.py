@@ -1,12 +1,15 @@
-"""FIRE against L-BFGS: wall time and steps to the same residual force, from the same random starts.
+"""Rigid-body quasi-Newton against FIRE (and OpenMM's L-BFGS): wall time, evaluations and steps to the same
+residual, from the same random starts; and the target pressure in one enthalpy minimisation.
 
-Cases (issue 3): alpha = 10 at a jamming phi (N = 1000, 4000) and alpha = 3, phi = 0.66 (N = 300, 1000),
-the box rule relaxed where N is too small for 3 rod lengths. Each minimisation is capped in wall time
-(``--max-time``); a capped run is reported with converged = false and its residuals. For L-BFGS,
-``steps`` is the sum of the iteration caps of its rounds (OpenMM does not report iterations used).
+Cases (issues 3 and 13): fixed phi near jamming (alpha = 3: phi = 0.66; alpha = 10: phi = 0.45) and a target
+pressure from a start at phi_start (alpha = 10: 0.4; alpha = 3: 0.6), the box rule relaxed where N is too small
+for 3 rod lengths. alpha = 40 does not fit: at N = 1000 the minimum-image box (edge >= 2 (l + d)) caps phi at
+0.04, far below jamming, and at N = 4000 at 0.16. Each minimisation is capped in wall time (``--max-time``); a
+capped run is reported with converged = false and its residuals. ``steps`` are FIRE steps, rigid-lbfgs
+iterations, or (``lbfgs``) the sum of OpenMM's iteration caps; ``evaluations`` are energy-and-force evaluations.
 
-    .venv/bin/python benchmarks/bench_minimize.py [--cases small|all] [--max-time 600] [--methods fire lbfgs]
-        [--out FILE]
+    .venv/bin/python benchmarks/bench_minimize.py [--cases default|pressure|platforms|large|fire-lbfgs]
+        [--max-time 600] [--out FILE]
 """
 
 import argparse
@@ -14,18 +17,28 @@ import datetime
 import json
 import os
 import platform
+import time
 from pathlib import Path
 
 import openmm
 
 from openmm_sc.minimize import ConvergenceCriteria, minimize
 from openmm_sc.packing import RodSimulation, random_rods
+from openmm_sc.protocol import random_packing
 
+# (n, alpha, phi, target pressure or None, method, platform, precision)
 CASES = {
-    "small": [(300, 3.0, 0.66), (1000, 3.0, 0.66)],
-    "alpha10": [(1000, 10.0, 0.45)],
-    "alpha10-large": [(4000, 10.0, 0.45)],
-    "all": [(300, 3.0, 0.66), (1000, 3.0, 0.66), (1000, 10.0, 0.45), (4000, 10.0, 0.45)],
+    "default": [(1000, 10.0, 0.45, None, "rigid-lbfgs", "Reference", None),
+                (1000, 10.0, 0.45, None, "fire", "Reference", None),
+                (1000, 3.0, 0.66, None, "rigid-lbfgs", "Reference", None),
+                (1000, 3.0, 0.66, None, "fire", "Reference", None)],
+    "pressure": [(1000, 10.0, 0.4, pressure, "rigid-lbfgs", "Reference", None) for pressure in (1e-3, 1e-4, 1e-5)],
+    "platforms": [(1000, 10.0, 0.45, None, "rigid-lbfgs", "CPU", None),
+                  (1000, 10.0, 0.45, None, "rigid-lbfgs", "OpenCL", "double")],
+    "large": [(4000, 10.0, 0.45, None, "rigid-lbfgs", "Reference", None),
+              (4000, 10.0, 0.4, 1e-3, "rigid-lbfgs", "Reference", None)],
+    "fire-lbfgs": [(300, 3.0, 0.66, None, "fire", "Reference", None),
+                   (300, 3.0, 0.66, None, "lbfgs", "Reference", None)],
 }
 
 
@@ -40,43 +53,62 @@ def machine():
             "openmm": openmm.__version__}
 
 
-def run_case(n, alpha, phi, method, max_time, tolerance, seed=1):
-    start = random_rods(n, alpha, phi, seed=seed, allow_small_box=True)
-    sim = RodSimulation(start, platform="Reference")  # L-BFGS ignores the Context's FIREIntegrator
+def run_case(n, alpha, phi, pressure, method, platform_name, precision, max_time, tolerance, seed=1):
     criteria = ConvergenceCriteria(force_tolerance=tolerance, torque_tolerance=tolerance)
+    if pressure is not None:
+        start = time.perf_counter()
+        packing = random_packing(n, alpha, phi, seed, allow_small_box=True, pressure=pressure, method=method,
+                                 platform=platform_name, precision=precision, criteria=criteria, max_steps=10**8,
+                                 max_time=max_time)
+        meta = packing.metadata
+        row = {key: meta[key] for key in ("converged", "stop_reason", "steps", "evaluations", "energy", "max_force",
+                                          "max_torque", "relative_residual", "wall_time", "pressure",
+                                          "pressure_method", "pressure_rounds")}
+        row["total_time"] = time.perf_counter() - start
+        return {"n": n, "alpha": alpha, "phi_start": phi, "phi": packing.phi, "target_pressure": pressure,
+                "method": method, "platform": platform_name, "precision": precision, "seed": seed, **row}
+    start = random_rods(n, alpha, phi, seed=seed, allow_small_box=True)
+    sim = RodSimulation(start, platform=platform_name, precision=precision)  # L-BFGS ignores the FIREIntegrator
     result = minimize(sim.context, method=method, criteria=criteria, max_steps=10**8, max_time=max_time,
                       check_interval=1000 if method == "fire" else 500)
     contacts = sim.contacts()
-    return {"n": n, "alpha": alpha, "phi": phi, "seed": seed, "method": method, **result.as_dict(),
-            "z": 2 * len(contacts) / n, "pressure": sim.pressure(), "box": float(start.box[0, 0])}
+    return {"n": n, "alpha": alpha, "phi": phi, "target_pressure": None, "platform": platform_name,
+            "precision": precision, "seed": seed, **result.as_dict(), "z": 2 * len(contacts) / n,
+            "pressure": sim.pressure(), "box": float(start.box[0, 0])}
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--cases", choices=sorted(CASES), default="small")
-    parser.add_argument("--max-time", type=float, default=600.0, help="wall-time cap per minimisation (s)")
+    parser.add_argument("--cases", choices=sorted(CASES), default="default")
+    parser.add_argument("--max-time", type=float, default=900.0, help="wall-time cap per minimisation (s)")
     parser.add_argument("--tolerance", type=float, default=1e-9, help="residual force and torque per rod")
-    parser.add_argument("--methods", nargs="+", choices=("fire", "lbfgs"), default=["fire", "lbfgs"])
-    parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "minimize.json"))
+    parser.add_argument("--out", help="JSON file (default results/minimize_<cases>.json)")
     args = parser.parse_args()
+    out = args.out or str(Path(__file__).parent / "results" / f"minimize_{args.cases}.json")
     rows = []
-    for n, alpha, phi in CASES[args.cases]:
-        for method in args.methods:
-            row = run_case(n, alpha, phi, method, args.max_time, args.tolerance)
-            rows.append(row)
-            print(f"N={n:5d} alpha={alpha:4g} phi={phi:.2f} {method:5s} converged={row['converged']!s:5s} "
-                  f"steps={row['steps']:7d} time={row['wall_time']:7.1f}s max_force={row['max_force']:.2e} "
-                  f"max_torque={row['max_torque']:.2e} z={row['z']:.2f}", flush=True)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    with open(args.out, "w") as handle:
-        json.dump({"benchmark": "FIRE vs L-BFGS to the same residual", "machine": machine(),
+    for case in CASES[args.cases]:
+        row = run_case(*case, args.max_time, args.tolerance)
+        rows.append(row)
+        print(table_row(row), flush=True)
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    with open(out, "w") as handle:
+        json.dump({"benchmark": "rigid-body quasi-Newton vs FIRE to the same residual", "machine": machine(),
                    "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                    "max_time": args.max_time, "tolerance": args.tolerance, "results": rows}, handle, indent=2)
-    print("| N | alpha | phi | method | converged | steps | wall time (s) | max force | max torque |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| N | alpha | phi | P | method | platform | converged | steps | evaluations | wall time (s) | "
+          "max force | max torque |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for row in rows:
-        print(f"| {row['n']} | {row['alpha']:g} | {row['phi']:.2f} | {row['method']} | {row['converged']} | "
-              f"{row['steps']} | {row['wall_time']:.1f} | {row['max_force']:.1e} | {row['max_torque']:.1e} |")
+        print(table_row(row))
+
+
+def table_row(row):
+    """One Markdown row of the results table."""
+    target = "-" if row["target_pressure"] is None else f"{row['target_pressure']:g}"
+    where = row["platform"] + (f" ({row['precision']})" if row["precision"] else "")
+    return (f"| {row['n']} | {row['alpha']:g} | {row['phi']:.4f} | {target} | {row['method']} | {where} | "
+            f"{row['converged']} | {row['steps']} | {row['evaluations']} | {row['wall_time']:.1f} | "
+            f"{row['max_force']:.1e} | {row['max_torque']:.1e} |")
 
 
 if __name__ == "__main__":

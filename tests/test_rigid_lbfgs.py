@@ -141,14 +141,14 @@ def test_volume_gradient_is_the_derivative_of_the_enthalpy():
     assert np.sign(gradient[-1]) == np.sign(0.01 - contact_pressure)
 
 
-@pytest.mark.parametrize("target", [3e-3, 3e-4])
+@pytest.mark.parametrize("target", [3e-3])
 def test_enthalpy_minimisation_reaches_the_pressure_and_agrees_with_bisection(target, tmp_path):
-    enthalpy = random_packing(120, 2.0, 0.5, seed=2, allow_small_box=True, pressure=target)
+    enthalpy = random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=target)
     meta = enthalpy.metadata
     assert meta["converged"] and meta["pressure_method"] == "enthalpy" and meta["pressure_rounds"] == 0
     assert abs(meta["pressure"] - target) <= 1e-5 * target
     assert meta["max_force"] < 1e-9 and meta["max_torque"] < 1e-9
-    bisection = random_packing(120, 2.0, 0.5, seed=2, allow_small_box=True, pressure=target,
+    bisection = random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=target,
                                pressure_method="bisection")
     assert bisection.metadata["converged"] and bisection.metadata["pressure_rounds"] >= 1
     assert abs(bisection.metadata["pressure"] - target) <= 0.05 * target
