@@ -53,8 +53,8 @@ def machine():
             "openmm": openmm.__version__}
 
 
-def run_case(n, alpha, phi, pressure, method, platform_name, precision, max_time, tolerance, seed=1):
-    criteria = ConvergenceCriteria(force_tolerance=tolerance, torque_tolerance=tolerance)
+def run_case(n, alpha, phi, pressure, method, platform_name, precision, max_time, tolerance, criterion, seed=1):
+    criteria = ConvergenceCriteria(criterion, force_tolerance=tolerance, torque_tolerance=tolerance)
     if pressure is not None:
         start = time.perf_counter()
         packing = random_packing(n, alpha, phi, seed, allow_small_box=True, pressure=pressure, method=method,
@@ -82,19 +82,22 @@ def main():
     parser.add_argument("--cases", choices=sorted(CASES), default="default")
     parser.add_argument("--max-time", type=float, default=900.0, help="wall-time cap per minimisation (s)")
     parser.add_argument("--tolerance", type=float, default=1e-9, help="residual force and torque per rod")
+    parser.add_argument("--criterion", choices=("both", "residual", "relative"), default="both",
+                        help="'both' (the CLI's): absolute tolerance and 1e-6 of the mean contact force")
     parser.add_argument("--out", help="JSON file (default results/minimize_<cases>.json)")
     args = parser.parse_args()
     out = args.out or str(Path(__file__).parent / "results" / f"minimize_{args.cases}.json")
     rows = []
     for case in CASES[args.cases]:
-        row = run_case(*case, args.max_time, args.tolerance)
+        row = run_case(*case, args.max_time, args.tolerance, args.criterion)
         rows.append(row)
         print(table_row(row), flush=True)
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     with open(out, "w") as handle:
         json.dump({"benchmark": "rigid-body quasi-Newton vs FIRE to the same residual", "machine": machine(),
                    "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-                   "max_time": args.max_time, "tolerance": args.tolerance, "results": rows}, handle, indent=2)
+                   "max_time": args.max_time, "tolerance": args.tolerance, "criterion": args.criterion,
+                   "load_average": os.getloadavg(), "results": rows}, handle, indent=2)
     print("| N | alpha | phi | P | method | platform | converged | steps | evaluations | wall time (s) | "
           "max force | max torque |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")

@@ -94,7 +94,8 @@ def test_affine_deformation_keeps_rods_rigid_and_scales_centres():
 
 
 def test_pressure_protocol_reaches_the_target():
-    packing = random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=3e-3, pressure_tolerance=0.05)
+    packing = random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=3e-3, pressure_tolerance=0.05,
+                             method="fire")
     meta = packing.metadata
     assert meta["converged"]
     assert abs(meta["pressure"] - 3e-3) <= 0.05 * 3e-3

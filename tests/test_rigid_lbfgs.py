@@ -160,3 +160,13 @@ def test_enthalpy_minimisation_reaches_the_pressure_and_agrees_with_bisection(ta
         assert attrs["relative_residual"] == pytest.approx(meta["relative_residual"])
         assert attrs["mean_contact_force"] > 0 and attrs["evaluations"] == meta["evaluations"]
     assert read_packing(tmp_path / "p.h5", "p").metadata["pressure_method"] == "enthalpy"
+
+
+def test_context_energy_stays_exact_while_the_box_is_rescaled_isotropically():
+    # The Verlet list survives isotropic rescalings; no pair that comes into contact may be missed.
+    sim = RodSimulation(random_rods(200, 3.0, 0.45, seed=4, allow_small_box=True))
+    for _ in range(12):
+        sim.scale_volume(0.985)
+        energy = sim.context.getState(getEnergy=True).getPotentialEnergy()._value
+        assert energy == pytest.approx(float(np.sum(sim.contacts().energy)), rel=1e-10, abs=1e-14)
+    assert energy > 0
