@@ -44,7 +44,9 @@ class MinimizationResult:
     stop_reason : str
         The criterion met (``"residual"``, ``"relative"``, ``"both"``,
         ``"paper"``), or ``"max_steps"``, ``"max_time"``, ``"not_finite"``,
-        ``"line_search"`` (rigid L-BFGS found no descent step).
+        ``"line_search"`` (rigid L-BFGS found no descent step) or ``"min_volume"``
+        (the enthalpy minimisation reached the smallest box the minimum image
+        allows: the target pressure is too high for this box rule).
     steps : int
         Integrator steps (FIRE), L-BFGS rounds times their iteration cap
         (``"lbfgs"``) or quasi-Newton iterations (``"rigid-lbfgs"``).

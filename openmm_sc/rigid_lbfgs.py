@@ -356,6 +356,10 @@ class RigidRodObjective:
         w[~self.mobile] = 0.0
         return direction
 
+    def at_volume_limit(self, coordinates):
+        """Whether ``ln V`` is within 1e-9 of its lower bound (the minimum-image box)."""
+        return bool(self.pressure) and coordinates[6 * self.n] / self.volume_scale - self.min_log_volume < 1e-9
+
     def largest_step(self, coordinates, direction, max_move, max_log_volume_step=0.05):
         """The longest ``t`` with no rod moving more than ``max_move`` (nm) and ``ln V`` within its bounds."""
         n = self.n
@@ -490,7 +494,7 @@ def minimize_rigid_lbfgs(context, criteria, max_iterations=1_000_000, max_time=N
             curvature.clear()
             state.restarts += 1
             if failures >= 3:
-                reason = "line_search"
+                reason = "min_volume" if objective.at_volume_limit(coordinates) else "line_search"
                 break
             continue
         failures = 0
