@@ -55,18 +55,30 @@ def machine():
 
 def run_case(n, alpha, phi, pressure, method, platform_name, precision, max_time, tolerance, criterion, seed=1):
     criteria = ConvergenceCriteria(criterion, force_tolerance=tolerance, torque_tolerance=tolerance)
-    if pressure is not None:
-        start = time.perf_counter()
-        packing = random_packing(n, alpha, phi, seed, allow_small_box=True, pressure=pressure, method=method,
-                                 platform=platform_name, precision=precision, criteria=criteria, max_steps=10**8,
-                                 max_time=max_time)
-        meta = packing.metadata
-        row = {key: meta[key] for key in ("converged", "stop_reason", "steps", "evaluations", "energy", "max_force",
-                                          "max_torque", "relative_residual", "wall_time", "pressure",
-                                          "pressure_method", "pressure_rounds")}
-        row["total_time"] = time.perf_counter() - start
-        return {"n": n, "alpha": alpha, "phi_start": phi, "phi": packing.phi, "target_pressure": pressure,
-                "method": method, "platform": platform_name, "precision": precision, "seed": seed, **row}
+    cpu = time.process_time()
+    row = _pressure_case(n, alpha, phi, pressure, method, platform_name, precision, max_time, criteria, seed) if (
+        pressure is not None) else _fixed_phi_case(n, alpha, phi, method, platform_name, precision, max_time,
+                                                   criteria, seed)
+    # CPU seconds of this process: on the shared machine a steadier measure of the work than the wall time.
+    row["cpu_time"] = time.process_time() - cpu
+    return row
+
+
+def _pressure_case(n, alpha, phi, pressure, method, platform_name, precision, max_time, criteria, seed):
+    start = time.perf_counter()
+    packing = random_packing(n, alpha, phi, seed, allow_small_box=True, pressure=pressure, method=method,
+                             platform=platform_name, precision=precision, criteria=criteria, max_steps=10**8,
+                             max_time=max_time)
+    meta = packing.metadata
+    row = {key: meta[key] for key in ("converged", "stop_reason", "steps", "evaluations", "energy", "max_force",
+                                      "max_torque", "relative_residual", "wall_time", "pressure",
+                                      "pressure_method", "pressure_rounds")}
+    row["total_time"] = time.perf_counter() - start
+    return {"n": n, "alpha": alpha, "phi_start": phi, "phi": packing.phi, "target_pressure": pressure,
+            "method": method, "platform": platform_name, "precision": precision, "seed": seed, **row}
+
+
+def _fixed_phi_case(n, alpha, phi, method, platform_name, precision, max_time, criteria, seed):
     start = random_rods(n, alpha, phi, seed=seed, allow_small_box=True)
     sim = RodSimulation(start, platform=platform_name, precision=precision)  # L-BFGS ignores the FIREIntegrator
     result = minimize(sim.context, method=method, criteria=criteria, max_steps=10**8, max_time=max_time,
