@@ -8,7 +8,7 @@ for 3 rod lengths. alpha = 40 does not fit: at N = 1000 the minimum-image box (e
 capped run is reported with converged = false and its residuals. ``steps`` are FIRE steps, rigid-lbfgs
 iterations, or (``lbfgs``) the sum of OpenMM's iteration caps; ``evaluations`` are energy-and-force evaluations.
 
-    .venv/bin/python benchmarks/bench_minimize.py [--cases default|pressure|platforms|large|fire-lbfgs]
+    .venv/bin/python benchmarks/bench_minimize.py [--cases default|alpha10|pressure|platforms|large|fire-lbfgs]
         [--max-time 600] [--out FILE]
 """
 
@@ -32,6 +32,8 @@ CASES = {
                 (1000, 10.0, 0.45, None, "fire", "Reference", None),
                 (1000, 3.0, 0.66, None, "rigid-lbfgs", "Reference", None),
                 (1000, 3.0, 0.66, None, "fire", "Reference", None)],
+    "alpha10": [(1000, 10.0, 0.45, None, "rigid-lbfgs", "Reference", None),
+                (1000, 10.0, 0.45, None, "fire", "Reference", None)],
     "pressure": [(1000, 10.0, 0.4, pressure, "rigid-lbfgs", "Reference", None) for pressure in (1e-3, 1e-4, 1e-5)],
     "platforms": [(1000, 10.0, 0.45, None, "rigid-lbfgs", "CPU", None),
                   (1000, 10.0, 0.45, None, "rigid-lbfgs", "OpenCL", "double")],
