@@ -98,9 +98,9 @@ def main():
     parser.add_argument("--tolerance", type=float, default=1e-9, help="residual force and torque per rod")
     parser.add_argument("--criterion", choices=("both", "residual", "relative"), default="both",
                         help="'both' (the CLI's): absolute tolerance and 1e-6 of the mean contact force")
-    parser.add_argument("--out", help="JSON file (default results/minimize_<cases>.json)")
+    parser.add_argument("--out", help="JSON file (default results/minimize_qn_<cases>.json)")
     args = parser.parse_args()
-    out = args.out or str(Path(__file__).parent / "results" / f"minimize_{args.cases}.json")
+    out = args.out or str(Path(__file__).parent / "results" / f"minimize_qn_{args.cases}.json")
     rows = []
     for case in CASES[args.cases]:
         row = run_case(*case, args.max_time, args.tolerance, args.criterion)

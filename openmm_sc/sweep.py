@@ -178,10 +178,10 @@ class TaskSettings:
     allow_small_box: bool = False
     pressure_tolerance: float = 0.05
     max_pressure_rounds: int = 40
-    method: str = "fire"
+    method: str = "rigid-lbfgs"
     platform: str = "Reference"
     precision: str | None = None
-    criterion: str = "residual"
+    criterion: str = "both"
     force_tolerance: float = 1e-9
     torque_tolerance: float = 1e-9
     max_steps: int = 2_000_000
