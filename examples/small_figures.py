@@ -46,7 +46,7 @@ def main(argv=None):
     points = []
     for alpha, (n, phis) in STATE_POINTS.items():
         points += state_points([alpha], n=n, seeds=args.seeds, phis=phis)
-    settings = TaskSettings(allow_small_box=True, criterion="paper", max_steps=200_000)
+    settings = TaskSettings(allow_small_box=True, method="fire", criterion="paper", max_steps=200_000)
     start = time.perf_counter()
     report = run_sweep(points, args.store, settings, n_workers=args.workers)
     print(report.summary())
