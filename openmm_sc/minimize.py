@@ -174,11 +174,15 @@ class ConvergenceCriteria:
         """Whether the criterion needs the mean contact force."""
         return self.criterion in ("relative", "both")
 
-    def residual_met(self, max_force, max_torque, relative_residual=float("nan")):
+    def residual_met(self, max_force, max_torque, relative_residual=float("nan"), energy_per_rod=float("nan")):
         """The criterion's name when the residuals meet it (``"residual"``, ``"relative"``, ``"both"``), else None.
 
         ``relative_residual`` may be ``nan`` when the criterion does not need it.
+        A packing without overlaps (``E / N < 1e-20``) meets every criterion:
+        its contact forces are rounding, so a residual relative to them means nothing.
         """
+        if energy_per_rod < 1e-20:
+            return self.criterion
         absolute = max_force < self.force_tolerance and max_torque < self.torque_tolerance
         relative = relative_residual < self.relative_tolerance
         met = {"residual": absolute, "relative": relative, "both": absolute and relative}.get(self.criterion, False)
@@ -263,7 +267,7 @@ def _check(context, topology, criteria, previous_energy, with_contacts=False):
         relative = relative_residual(forces, torques, rod_reach(topology, x), contact_force)
     reason = None
     if criteria.criterion != "paper":
-        reason = criteria.residual_met(max_force, max_torque, relative)
+        reason = criteria.residual_met(max_force, max_torque, relative, energy / n)
     elif previous_energy is not None:
         change = abs(energy - previous_energy) / max(abs(energy), 1e-300)
         if (change < criteria.energy_tolerance or energy / n < 1e-20) and kinetic / n < criteria.kinetic_tolerance:

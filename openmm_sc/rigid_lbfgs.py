@@ -401,11 +401,12 @@ def residual_state(objective, evaluation, criteria, progress, refresh=50):
     if criteria.needs_contacts and stale:
         _refresh_contact_force(objective, evaluation, progress)
     relative = relative_residual(forces, torques, objective.reach, progress.contact_force)
-    reason = criteria.residual_met(max_force, max_torque, relative)
+    energy_per_rod = evaluation["energy"] / max(objective.n, 1)
+    reason = criteria.residual_met(max_force, max_torque, relative, energy_per_rod)
     if reason and criteria.needs_contacts and progress.contact_force_iteration != progress.iterations:
         _refresh_contact_force(objective, evaluation, progress)
         relative = relative_residual(forces, torques, objective.reach, progress.contact_force)
-        reason = criteria.residual_met(max_force, max_torque, relative)
+        reason = criteria.residual_met(max_force, max_torque, relative, energy_per_rod)
     if reason and objective.pressure and not abs(evaluation["pressure"] - objective.pressure) < (
             criteria.volume_tolerance * objective.pressure):
         reason = None

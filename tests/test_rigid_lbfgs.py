@@ -170,3 +170,11 @@ def test_context_energy_stays_exact_while_the_box_is_rescaled_isotropically():
         energy = sim.context.getState(getEnergy=True).getPotentialEnergy()._value
         assert energy == pytest.approx(float(np.sum(sim.contacts().energy)), rel=1e-10, abs=1e-14)
     assert energy > 0
+
+
+def test_a_packing_without_overlaps_meets_the_relative_criterion():
+    # Unjammed: the last contact forces are rounding (about 1e-16), so relative to them nothing balances;
+    # E / N < 1e-20 is "no overlaps" and meets every criterion, as for FIRE.
+    packing = random_packing(60, 1.0, 0.64, 0, allow_small_box=True, criteria=ConvergenceCriteria("both"))
+    meta = packing.metadata
+    assert meta["converged"] and meta["energy"] / 60 < 1e-20
