@@ -132,5 +132,5 @@ def test_plot_command_draws_every_figure_from_a_real_store(real_store, tmp_path,
         assert f"{name}: " in printed and "skipped" not in printed
         _not_empty(tmp_path / f"{name}.png")
     summary = load_store(real_store).summary
-    jammed = summary[summary["p"] > 0]
+    jammed = summary[summary["p"] > 1e-9]  # an unjammed packing may keep overlaps of ~1e-10 (E/N < 1e-20)
     assert len(jammed) == 2 and (jammed["K"] > 0).all() and np.isfinite(jammed["mu"]).all()
