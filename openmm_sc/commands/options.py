@@ -11,15 +11,18 @@ import sys
 
 from openmm_sc.minimize import ConvergenceCriteria
 
-MINIMIZER_METHODS = ["fire", "lbfgs"]
+MINIMIZER_METHODS = ["rigid-lbfgs", "fire", "lbfgs"]
+CRITERIA = ["both", "residual", "relative", "paper"]
 PRECISIONS = ["single", "mixed", "double"]
 
 # (flags, argparse keywords): the options of every command that minimises.
 MINIMIZER_OPTIONS = [
     (("--platform",), dict(default="Reference", help="OpenMM platform")),
     (("--precision",), dict(choices=PRECISIONS, help="GPU precision")),
-    (("--method",), dict(choices=MINIMIZER_METHODS, default="fire", help="minimiser")),
-    (("--criterion",), dict(choices=["residual", "paper"], default="residual", help="convergence criterion")),
+    (("--method",), dict(choices=MINIMIZER_METHODS, default="rigid-lbfgs", help="minimiser")),
+    (("--criterion",), dict(choices=CRITERIA, default="both",
+                                   help="convergence criterion (both: the absolute residual and the one relative "
+                                        "to the mean contact force)")),
     (("--force-tolerance",), dict(type=float, default=1e-9, help="max net force per rod (k_n d)")),
     (("--torque-tolerance",), dict(type=float, default=1e-9, help="max torque per rod (k_n d^2)")),
 ]

@@ -118,9 +118,10 @@ class TaskSettings:
     max_pressure_rounds : int
         Most minimisations of the pressure protocol.
     method, platform, precision, criterion, force_tolerance, torque_tolerance, max_steps, max_time
-        The minimiser (``"fire"`` or ``"lbfgs"``), the OpenMM platform and GPU
-        precision, and the convergence criterion (``"residual"`` or
-        ``"paper"``), tolerances and limits of every minimisation, as
+        The minimiser (``"rigid-lbfgs"``, ``"fire"`` or ``"lbfgs"``), the OpenMM
+        platform and GPU precision, and the convergence criterion (``"both"``,
+        ``"residual"``, ``"relative"`` or ``"paper"``), tolerances and limits of
+        every minimisation, as
         :func:`openmm_sc.minimize.minimize` takes them.
     spring_constant, parallel_threshold : float
         ``k_n`` and ``theta_thres`` (rad) of the force.
@@ -137,10 +138,10 @@ class TaskSettings:
     allow_small_box: bool = False
     pressure_tolerance: float = 0.05
     max_pressure_rounds: int = 40
-    method: str = "fire"
+    method: str = "rigid-lbfgs"
     platform: str = "Reference"
     precision: str | None = None
-    criterion: str = "residual"
+    criterion: str = "both"
     force_tolerance: float = 1e-9
     torque_tolerance: float = 1e-9
     max_steps: int = 2_000_000

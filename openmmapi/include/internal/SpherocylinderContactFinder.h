@@ -47,13 +47,14 @@ struct RodPairContact {
  * cell list over the rod centres (cells at least (l_max + d_max + skin)/2 wide
  * and a stencil of two cells each way; a bounding-sphere test, then the
  * distance of each centre from the other rod's axis line, then the exact
- * backbone distance) and rebuilt only when the box changes or some cap centre
- * has moved more than skin/2 since the last build. It is shared by the
- * Reference and CPU kernels and by SpherocylinderForce::findContacts(), so the
- * project has one contact routine. Given a thread pool (the CPU platform's), it
- * builds the list and evaluates the pairs in chunks on all its threads; the
- * chunks are joined in order, so the list and the contacts are the same on any
- * number of threads.
+ * backbone distance) and rebuilt only when the box changes other than by an
+ * isotropic rescaling lambda, or some cap centre has moved more than half the
+ * remaining skin, (skin - |1 - lambda| (d_max + skin))/2, from the rescaled
+ * configuration of the last build. It is shared by the Reference and CPU
+ * kernels and by SpherocylinderForce::findContacts(), so the project has one
+ * contact routine. Given a thread pool (the CPU platform's), it builds the list
+ * and evaluates the pairs in chunks on all its threads; the chunks are joined in
+ * order, so the list and the contacts are the same on any number of threads.
  */
 class OPENMM_EXPORT_SC SpherocylinderContactFinder {
 public:
