@@ -134,8 +134,8 @@ class ReproductionConfig:
     n : dict, optional
         ``{alpha: N}`` overriding the rule (tiny test runs).
     settings : TaskSettings
-        Minimiser (``method``: the project's default ``"fire"``; any name
-        :func:`openmm_sc.minimize.minimize` accepts, e.g. ``"rigid-lbfgs"``),
+        Minimiser (``method``: the project's default ``"rigid-lbfgs"``; any name
+        :func:`openmm_sc.minimize.minimize` accepts, e.g. ``"fire"``),
         platform, criterion, tolerances, moduli.
     stability_max_n : int
         The dense Hessian of :mod:`openmm_sc.stability` is run only up to
@@ -182,12 +182,14 @@ def tiny_config(**changes):
     100 to 200 for the minimum-image limit, and already alpha = 1.5 (N = 96)
     took 8 minutes per packing on the loaded 2-core machine, against 20 s to
     1 minute at alpha = 1. Tolerances are loosened to 1e-7 and the moduli
-    take 2 strain steps. The nematic limit is 0.3: the largest eigenvalue of
+    take 2 strain steps. The minimiser is FIRE with the absolute residual
+    criterion, as when the test store ``tests/data/reproduction_tiny`` was made
+    (a store refuses tasks of other settings). The nematic limit is 0.3: the largest eigenvalue of
     ``Q`` of 64 random axes is itself about 0.1 on average (it falls as ``N^-1/2``), so
     0.1 would call isotropic tiny packings ordered.
     """
     settings = TaskSettings(moduli=True, moduli_steps=2, force_tolerance=1e-7, torque_tolerance=1e-7,
-                            max_steps=400_000, allow_small_box=True)
+                            max_steps=400_000, allow_small_box=True, method="fire", criterion="residual")
     values = dict(alphas=(1.0,), pressures=(1e-2, 3e-3), seeds=2, beyond={}, box_rule="2(l+d)",
                   settings=settings, stability_max_n=200, nematic_limit=0.3)
     values.update(changes)
