@@ -60,7 +60,7 @@ def _parser():
                         "<store>/report with --tiny)")
     parser.add_argument("--doc", help="the Markdown page (docs/reproduction.md; <out>/reproduction.md with --tiny)")
     parser.add_argument("--tiny", action="store_true", help="the tiny test configuration")
-    parser.add_argument("--method", choices=MINIMIZER_METHODS, help="minimiser (default: the project's, fire)")
+    parser.add_argument("--method", choices=MINIMIZER_METHODS, help="minimiser (default: the project's, rigid-lbfgs)")
     parser.add_argument("--platform", help="OpenMM platform (default Reference)")
     parser.add_argument("--precision", choices=["single", "mixed", "double"], help="GPU precision")
     parser.add_argument("--max-time", type=float, help="wall-time limit per minimisation (s)")
