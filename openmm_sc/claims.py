@@ -19,7 +19,7 @@ the points carry errors), so a fit through scattered points gets the error
 its scatter implies, and a fit of few points is not trusted beyond the
 points' own errors. Errors of ``x`` are ignored.
 
-The claims (C. Heussinger, PRE 102, 022903 (2020); /work/shared/science.md):
+The claims (C. Heussinger, PRE 102, 022903 (2020); observables as in ``docs/model.md``):
 ``z_e/z`` falls faster than ``1/alpha``; ``f_0 ~ alpha^-2``; ``p`` vanishes at
 ``z_c = 8 + 2 f_0``; ``p ~ dz^t`` with ``t`` in [1, 1.5]; ``<delta^2> ~ dz``
 above ``dz* ~ alpha^-3`` and the collapse ``alpha^-a F(dz alpha^b)`` with

@@ -407,7 +407,7 @@ matrix); alpha = 40 (N = 11,712) would need a 27 GB matrix and is skipped until 
 solver exists.
 
 Smallest dz reached per alpha (included packings; the paper's smallest dz is to be read off its Figs. 3-6,
-science.md does not state it):
+its text does not state it as a number):
 
 {smallest}
 
