@@ -281,12 +281,21 @@ def f0_by_alpha(summary):
     return result
 
 
+def _exponent_in_alpha(per_alpha):
+    """The alphas and the exponent ``b`` (with its error) of a weighted power fit ``y ~ alpha^b``.
+
+    ``per_alpha`` maps alpha to ``(y, y_err, ...)``; ``b`` is NaN when the fit has too few points.
+    """
+    alphas = sorted(per_alpha)
+    fit = power_fit(alphas, [per_alpha[a][0] for a in alphas], [per_alpha[a][1] for a in alphas])
+    value, error = (fit.slope, fit.slope_error) if _enough(fit) else (math.nan, math.nan)
+    return alphas, value, error
+
+
 def claim_f0(summary):
     """``f_0 ~ alpha^-2``: a power fit of the per-alpha ``f_0``."""
     f0 = f0_by_alpha(summary)
-    alphas = sorted(f0)
-    fit = power_fit(alphas, [f0[a][0] for a in alphas], [f0[a][1] for a in alphas])
-    value, error = (fit.slope, fit.slope_error) if _enough(fit) else (math.nan, math.nan)
+    alphas, value, error = _exponent_in_alpha(f0)
     return ClaimResult("f_0 ∝ α^-2", f"f_0 ∝ α^b, b = {_pm(value, error)} ({len(alphas)} α with f_0)",
                        verdict_equal(value, error, -2.0), "agree if |b + 2| ≤ 2σ", value, error,
                        {"f0": {a: f0[a] for a in alphas}})
@@ -411,9 +420,7 @@ def plateau_modulus(summary):
 def claim_plateau(summary):
     """A plateau ``K_0 ~ alpha^-2.9``: a power fit of :func:`plateau_modulus` over alpha."""
     plateau = plateau_modulus(summary)
-    alphas = sorted(plateau)
-    fit = power_fit(alphas, [plateau[a][0] for a in alphas], [plateau[a][1] for a in alphas])
-    value, error = (fit.slope, fit.slope_error) if _enough(fit) else (math.nan, math.nan)
+    alphas, value, error = _exponent_in_alpha(plateau)
     flat = [a for a in alphas if plateau[a][2]]
     verdict = verdict_equal(value, error, -2.9)
     if verdict == "agree" and len(flat) < len(alphas):
