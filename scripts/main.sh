@@ -15,6 +15,7 @@ if .venv/bin/openmm-sc --help | grep -q analyze; then
 fi
 if .venv/bin/openmm-sc --help | grep -q moduli; then
     echo "== moduli"
-    .venv/bin/openmm-sc moduli "$OUT" --bulk --shear
+    # Strain steps of 1e-6: at p = 1e-3 steps of 1e-5 change contacts and the fits are flagged non-linear.
+    .venv/bin/openmm-sc moduli "$OUT" --bulk --shear --strain-step 1e-6
 fi
 echo "== wrote $OUT"
