@@ -15,7 +15,8 @@ if .venv/bin/openmm-sc --help | grep -q analyze; then
 fi
 if .venv/bin/openmm-sc --help | grep -q moduli; then
     echo "== moduli"
-    # Strain steps of 1e-6: at p = 1e-3 steps of 1e-5 change contacts and the fits are flagged non-linear.
-    .venv/bin/openmm-sc moduli "$OUT" --bulk --shear --strain-step 1e-6
+    # Strain steps of 1e-7: at p = 1e-3 steps of 1e-5, and on some packings 1e-6, change a contact and the fits
+    # are flagged non-linear (README, main job).
+    .venv/bin/openmm-sc moduli "$OUT" --bulk --shear --strain-step 1e-7
 fi
 echo "== wrote $OUT"
