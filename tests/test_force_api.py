@@ -260,7 +260,7 @@ def test_find_contacts_needs_a_box_when_periodic():
 
 
 def test_cpu_platform_matches_reference(rng):
-    """The Reference kernel factory also serves OpenMM's CPU platform."""
+    """The CPU platform's kernel (platforms/cpu) gives Reference's energies and forces on a triclinic box."""
     assert "Reference" not in openmm_sc.plugin_load_failures()
     box = np.array([[10.0, 0, 0], [2.0, 10.0, 0], [-3.0, 4.0, 10.0]])
     scenes = [RodScene(box=box, platform=name) for name in ("Reference", "CPU")]
