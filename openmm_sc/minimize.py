@@ -69,7 +69,7 @@ class MinimizationResult:
     relative_residual : float
         ``max_i max(|F_i| / f_c, |tau_i| / (f_c (l_i + d_i)/2))`` at the end; 0
         without contacts (then every force vanishes).
-    pressure : float
+    target_pressure : float
         Target pressure of an enthalpy minimisation (``nan`` at fixed volume).
     """
 
@@ -85,7 +85,7 @@ class MinimizationResult:
     evaluations: int = 0
     mean_contact_force: float = float("nan")
     relative_residual: float = float("nan")
-    pressure: float = float("nan")
+    target_pressure: float = float("nan")
 
     def as_dict(self):
         """The result as a plain dictionary (for HDF5 attributes and JSON)."""

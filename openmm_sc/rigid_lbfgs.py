@@ -51,6 +51,7 @@ from openmm_sc.minimize import (
     relative_residual,
     rod_reach,
 )
+from openmm_sc.packing import box_volume
 from openmm_sc.rods import find_spherocylinder_force, rod_topology
 
 NM = openmm.unit.nanometer
@@ -308,6 +309,8 @@ class RigidRodObjective:
         energy = state.getPotentialEnergy().value_in_unit(KJ)
         f = state.getForces(asNumpy=True).value_in_unit(KJ / NM)
         forces, torques = net_force_and_torque(x, f, self.topology)
+        # The virial sums over every rod, fixed ones included; only mobile rods move.
+        p = self.virial_pressure(forces, x, box, box_volume(box)) if self.pressure else None
         forces[~self.mobile] = 0.0
         torques[~self.mobile] = 0.0
         scale = np.exp(self.split(coordinates)[2] / 3)
@@ -315,8 +318,7 @@ class RigidRodObjective:
         evaluation = {"energy": energy, "forces": forces, "torques": torques, "x": x, "box": box, "axes": axes}
         value = energy
         if self.pressure:
-            volume = float(np.linalg.det(box))
-            p = self.virial_pressure(forces, x, box, volume)
+            volume = box_volume(box)
             gradient.append([(self.pressure - p) * volume / self.volume_scale])
             value = energy + self.pressure * volume
             evaluation.update(pressure=p, volume=volume)
@@ -381,7 +383,6 @@ class Progress:
 
     iterations: int = 0
     evaluations: int = 0
-    restarts: int = 0
     contact_force: float = float("nan")
     contact_force_iteration: int = -(10**9)
 
@@ -493,7 +494,6 @@ def minimize_rigid_lbfgs(context, criteria, max_iterations=1_000_000, max_time=N
         if step is None:
             failures += 1
             curvature.clear()
-            state.restarts += 1
             if failures >= 3:
                 reason = "min_volume" if objective.at_volume_limit(coordinates) else "line_search"
                 break
@@ -518,7 +518,6 @@ def _quasi_newton_step(objective, coordinates, value, gradient, curvature, max_m
     slope = float(gradient @ direction)
     if not slope < 0:
         curvature.clear()
-        state.restarts += 1
         direction = objective.project(-gradient)
         slope = float(gradient @ direction)
         if not slope < 0:
