@@ -290,7 +290,7 @@ const vector<vector<RodPairContact> >& SpherocylinderContactFinder::findContactC
     }
     if (box != NULL)
         SpherocylinderForceImpl::checkPeriodicBox(box, maxLength+maxDiameter);
-    if (listIsStale(box))
+    if (listIsStale(box, maxDiameter))
         buildNeighbourList(box, maxLength+maxDiameter);
     // Chunks of the list in order, so that the contacts come out in the same order on any number of threads.
     int numPairs = neighbourPairs.size();
@@ -311,7 +311,7 @@ const vector<vector<RodPairContact> >& SpherocylinderContactFinder::findContactC
     return chunkContacts;
 }
 
-bool SpherocylinderContactFinder::listIsStale(const Vec3* box) const {
+bool SpherocylinderContactFinder::listIsStale(const Vec3* box, double maxDiameter) const {
     int numRods = end1.size();
     if (!listValid || skin == 0.0 || (int) listStart.size() != numRods)
         return true;
@@ -328,10 +328,7 @@ bool SpherocylinderContactFinder::listIsStale(const Vec3* box) const {
         }
         if (!(mismatch <= 1e-12*sqrt(box[0].dot(box[0]))))
             return true;
-        double largest = 0.0;
-        for (double d : diameter)
-            largest = max(largest, d);
-        margin -= fabs(1.0-scale)*(largest+skin)+mismatch;
+        margin -= fabs(1.0-scale)*(maxDiameter+skin)+mismatch;
         if (margin <= 0.0)
             return true;
     }

@@ -12,13 +12,9 @@ int main() {
     try {
         Platform::loadPluginsFromDirectory(OPENMM_PLUGIN_DIR);
         registerSpherocylinderCpuKernelFactories();
-        try {
-            platform = &Platform::getPlatformByName("CPU");
-        }
-        catch (const exception& e) {
-            cout << "SKIPPED: OpenMM has no CPU platform here (" << e.what() << ")" << endl;
-            return 77;
-        }
+        platform = findUsablePlatform("CPU", "OpenMM's CPU plugin did not load");
+        if (platform == NULL)
+            return SKIP_TEST;
         for (string threads : {"1", "2", "3"}) {
             platformProperties["Threads"] = threads;
             runSpherocylinderForceTests();

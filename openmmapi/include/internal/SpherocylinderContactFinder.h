@@ -109,7 +109,7 @@ public:
         return end2;
     }
 private:
-    bool listIsStale(const OpenMM::Vec3* box) const;
+    bool listIsStale(const OpenMM::Vec3* box, double maxDiameter) const;
     void buildNeighbourList(const OpenMM::Vec3* box, double reach) const;
     struct SweepArrays;
     template <bool PERIODIC>

@@ -1,9 +1,7 @@
 #include "ReferenceSpherocylinderKernels.h"
-#include "openmm/OpenMMException.h"
 #include "openmm/VirtualSite.h"
 #include "openmm/internal/ContextImpl.h"
 #include "openmm/reference/ReferencePlatform.h"
-#include <sstream>
 
 using namespace OpenMMSC;
 using namespace OpenMM;
@@ -26,10 +24,8 @@ void ReferenceCalcSpherocylinderForceKernel::initialize(const System& system, co
         if (!system.isVirtualSite(p))
             continue;
         const TwoParticleAverageSite* site = dynamic_cast<const TwoParticleAverageSite*>(&system.getVirtualSite(p));
-        if (site == NULL) {
-            v.particle1 = -1; // velocity unknown: only an error if damping needs it
-            continue;
-        }
+        if (site == NULL)
+            continue; // the ForceImpl refuses damping on such a cap, so its velocity is never needed
         v.particle1 = site->getParticle(0);
         v.particle2 = site->getParticle(1);
         v.weight1 = site->getWeight(0);
@@ -39,12 +35,6 @@ void ReferenceCalcSpherocylinderForceKernel::initialize(const System& system, co
 
 Vec3 ReferenceCalcSpherocylinderForceKernel::capVelocity(int particle, const vector<Vec3>& velocities) const {
     const CapVelocity& v = capVelocities[particle];
-    if (v.particle1 < 0) {
-        stringstream msg;
-        msg << "SpherocylinderForce: damping needs the velocity of cap centre " << particle
-            << ", which is a virtual site of a type other than TwoParticleAverageSite";
-        throw OpenMMException(msg.str());
-    }
     return velocities[v.particle1]*v.weight1 + velocities[v.particle2]*v.weight2;
 }
 
