@@ -11,11 +11,15 @@ of the packings at each alpha's lowest pressure (:func:`stability_hook`).
 ``stability.csv``, the figures (as ``openmm-sc plot`` draws them) and the
 Markdown page with the claim table (:mod:`openmm_sc.claims`).
 
-N rule (the paper: "box at least 3 rod lengths"): the smallest multiple of
-:data:`N_MULTIPLE` for which the cubic box at the *expected jammed* volume
-fraction has an edge of at least 3 lengths of the longer rods
-(``l_max = 1.4 alpha``), or, with ``box_rule="2(l+d)"``, at least
-``2 (l_max + d_max)`` (the minimum-image limit). The box shrinks as the
+N rule: the smallest multiple of :data:`N_MULTIPLE` for which the cubic box
+at the *expected jammed* volume fraction has an edge of at least
+``2 (l_max + d_max)`` (``box_rule="2(l+d)"``, the default: the minimum-image
+limit, ``l_max = 1.4 alpha`` the longer rods' length), or of at least 3
+lengths of the longer rods (``box_rule="3l"``, the paper's "box at least 3
+rod lengths", 2.6 times as many rods at alpha = 10 and 3.1 times at alpha =
+40). The default is the smaller box because that is what the 2-core machine
+can run at alpha = 40; its effect is measured at alpha = 10 by the same run
+with ``--box-rule 3l`` into a second store (docs/reproduction.md). The box shrinks as the
 pressure protocol compresses, so the check must hold at the final ``phi``,
 not the start's; the expected jammed ``phi`` is :func:`jammed_phi_estimate`,
 :data:`PHI_MARGIN` times the random-contact ``phi`` of Eq. (9) at ``z = 8``
@@ -39,6 +43,9 @@ PHI_MARGIN = 1.6
 N_MULTIPLE = 16
 DIAMETERS = (1.0, 1.4)
 NEMATIC_LIMIT = 0.1
+# The moduli's strain step over the target pressure: 1e-7 at p = 1e-3, where the main job's packing (alpha = 10,
+# N = 1000) kept its contacts in steps of 1e-7 and gained one in steps of 1e-6 (README, main job).
+STRAIN_PER_PRESSURE = 1e-4
 
 
 def jammed_phi_estimate(alpha, margin=PHI_MARGIN):
@@ -150,9 +157,10 @@ class ReproductionConfig:
     pressures: tuple = PAPER_PRESSURES
     seeds: int = 3
     beyond: dict = field(default_factory=lambda: dict(BEYOND))
-    box_rule: str = "3l"
+    box_rule: str = "2(l+d)"
     n: dict = field(default_factory=dict)
-    settings: TaskSettings = field(default_factory=lambda: TaskSettings(moduli=True))
+    settings: TaskSettings = field(default_factory=lambda: TaskSettings(moduli=True,
+                                                                        strain_per_pressure=STRAIN_PER_PRESSURE))
     stability_max_n: int = 2400
     nematic_limit: float = NEMATIC_LIMIT
 

@@ -301,6 +301,12 @@ def _hypostatic_text(summary):
             f"section): {items}.")
 
 
+def _strain_rule(settings):
+    if settings.strain_per_pressure is None:
+        return f"{settings.strain_step:g}"
+    return f"{settings.strain_per_pressure:g} p, i.e. 1e-7 at p = 1e-3"
+
+
 def _how_to_run(config):
     return f"""One command runs the whole reproduction and resumes it after an interruption (a killed run, the end
 of a session): every packing is a task with its own file in the store, and a rerun skips finished tasks and
@@ -314,7 +320,7 @@ resumes unfinished ones after their last finished stage (`openmm_sc.sweep`).
 ', '.join(f'{p:g}' for p in v) for a, v in config.beyond.items()) or 'none'}), cheapest first (N times the
 decades of pressure below 1e-2), each minimised (`--method`, default `{config.settings.method}`, criterion
 `{config.settings.criterion}` to {config.settings.force_tolerance:g}), analysed, and strained for K and mu
-({config.settings.moduli_steps} steps of {config.settings.strain_step:g}); then the stability analysis of the packings
+({config.settings.moduli_steps} steps of {_strain_rule(config.settings)}); then the stability analysis of the packings
 at each alpha's lowest pressure (up to N = {config.stability_max_n}). `report` writes `docs/reproduction/summary.csv`,
 `excluded.csv`, `stability.csv`, the figures (as `openmm-sc plot runs/reproduction --out
 docs/reproduction/figures --nematic-limit {config.nematic_limit:g}` draws them) and this page. Commit those; the HDF5

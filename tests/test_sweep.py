@@ -215,3 +215,17 @@ def test_state_points_and_names():
         state_points([1], n=10, phis=[0.3], pressures=[1e-3])
     with pytest.raises(ValueError, match="exactly one"):
         StatePoint(1.0, 10, 0)
+
+
+def test_strain_step_scales_with_the_target_pressure_and_is_part_of_the_task():
+    scaled = TaskSettings(allow_small_box=True, moduli=True, strain_per_pressure=1e-4)
+    at_pressure = StatePoint(1.0, 40, 0, pressure=1e-3)
+    at_phi = StatePoint(1.0, 40, 0, phi=0.45)
+    assert scaled.strain_step_at(at_pressure) == pytest.approx(1e-7, rel=1e-12)
+    assert scaled.strain_step_at(at_phi) == scaled.strain_step
+    from openmm_sc.sweep.task import task_parameters
+
+    # The effective step is what a stored task is checked against: another rule is another task.
+    assert task_parameters(at_pressure, scaled)["strain_step"] == pytest.approx(1e-7, rel=1e-12)
+    other = TaskSettings(allow_small_box=True, moduli=True, strain_per_pressure=1e-3)
+    assert task_parameters(at_pressure, other)["strain_step"] != task_parameters(at_pressure, scaled)["strain_step"]

@@ -129,6 +129,11 @@ class TaskSettings:
         Also measure ``K`` and ``mu``.
     strain_step : float
         Strain per step of the moduli.
+    strain_per_pressure : float, optional
+        If given, the strain step of a task at a target pressure ``p`` is
+        ``strain_per_pressure * p`` instead of ``strain_step`` (the strain that
+        keeps the contact network unchanged shrinks with the overlaps, which
+        scale with ``p``); fixed-phi tasks keep ``strain_step``.
     moduli_steps : int
         Strain steps of each modulus.
     """
@@ -151,6 +156,13 @@ class TaskSettings:
     moduli: bool = False
     strain_step: float = 1e-5
     moduli_steps: int = 8
+    strain_per_pressure: float | None = None
+
+    def strain_step_at(self, point):
+        """The moduli's strain step for this state point (dimensionless): see ``strain_per_pressure``."""
+        if self.strain_per_pressure is not None and point.pressure is not None:
+            return float(self.strain_per_pressure) * float(point.pressure)
+        return float(self.strain_step)
 
     def criteria(self):
         """The :class:`~openmm_sc.minimize.ConvergenceCriteria` of these settings."""
@@ -210,6 +222,7 @@ def task_parameters(point, settings):
     """The state point and settings of a task as one plain dictionary (stored as JSON)."""
     values = {**asdict(point), **asdict(settings)}
     values["phi_start"] = point.start_phi
+    values["strain_step"] = settings.strain_step_at(point)
     values["diameters"] = [float(d) for d in settings.diameters]
     return values
 
@@ -335,8 +348,8 @@ def _make_packing(point, settings):
                           max_steps=settings.max_steps, max_time=settings.max_time)
 
 
-def _moduli_options(settings):
-    return dict(strain_step=settings.strain_step, steps=settings.moduli_steps, platform=settings.platform,
+def _moduli_options(settings, point):
+    return dict(strain_step=settings.strain_step_at(point), steps=settings.moduli_steps, platform=settings.platform,
                 precision=settings.precision, criteria=settings.criteria(), method=settings.method,
                 max_steps=settings.max_steps, max_time=settings.max_time, spring_constant=settings.spring_constant,
                 parallel_threshold=settings.parallel_threshold)
@@ -448,7 +461,7 @@ def _run_stages(path, point, settings, done):
     if settings.moduli and "moduli" not in done:
         from openmm_sc.moduli import bulk_modulus, shear_modulus
 
-        options = _moduli_options(settings)
+        options = _moduli_options(settings, point)
         write_moduli(path, name, bulk=bulk_modulus(packing, **options), shear=shear_modulus(packing, **options))
         write_task_record(path, stage_moduli=True)
         ran.append("moduli")
