@@ -24,7 +24,8 @@ pressure protocol compresses, so the check must hold at the final ``phi``,
 not the start's; the expected jammed ``phi`` is :func:`jammed_phi_estimate`,
 :data:`PHI_MARGIN` times the random-contact ``phi`` of Eq. (9) at ``z = 8``
 (measured: ``phi = 0.437`` at alpha = 10, p = 1e-3, i.e. 1.46 times
-``phi_rc(8) = 0.299``). :func:`box_check` reports the edge actually reached.
+``phi_rc(8) = 0.299``; with a margin of 1.6 the packings at p = 1e-2 compressed
+into the minimum-image limit, so the margin is 2). :func:`box_check` reports the edge actually reached.
 """
 
 import math
@@ -39,7 +40,7 @@ from openmm_sc.sweep import StatePoint, TaskSettings, run_sweep
 PAPER_ALPHAS = (10.0, 15.0, 20.0, 40.0)
 PAPER_PRESSURES = (1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 1e-5)
 BEYOND = {10.0: (1e-6,), 40.0: (1e-6,)}
-PHI_MARGIN = 1.6
+PHI_MARGIN = 2.0
 N_MULTIPLE = 16
 DIAMETERS = (1.0, 1.4)
 NEMATIC_LIMIT = 0.1
