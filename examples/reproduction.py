@@ -6,6 +6,7 @@
     python examples/reproduction.py points                          # the state points and N, cheapest first
     python examples/reproduction.py check --packing FRESH.h5        # z, f of a fresh packing against summary.csv
     python examples/reproduction.py run --tiny --store /tmp/tiny    # the tiny test configuration
+    python examples/reproduction.py archive --store runs/reproduction [--archive data/reproduction]
 
 ``run`` makes every packing of :class:`openmm_sc.reproduction.ReproductionConfig`
 (alpha = 10, 15, 20, 40; p = 1e-2 ... 1e-5; 3 seeds; K and mu; plus alpha =
@@ -16,6 +17,12 @@ resume after their last finished stage. ``report`` writes ``summary.csv``,
 ``excluded.csv``, ``stability.csv``, the figures and the Markdown page from
 the store. A store belongs to one minimiser: packings made with another
 ``--method`` are refused as conflicts, so give each method its own store.
+
+The store lives in ``runs/`` (not committed: the files hold the contact
+tables, about 1 MB a packing). ``archive`` copies its task files without
+the contact tables into ``data/reproduction`` (committed, about 180 kB a
+packing at alpha = 10), and ``run`` first restores from there the files the
+store lacks, so a fresh checkout resumes where the last archived run stopped.
 
 ``--tiny`` runs alpha = 1 with N = 64 at p = 1e-2 and 3e-3, two seeds (the tests' configuration);
 its report goes to ``<store>/report`` unless told otherwise, never to
@@ -28,9 +35,17 @@ from dataclasses import replace
 from pathlib import Path
 
 from openmm_sc.commands.options import MINIMIZER_METHODS
-from openmm_sc.reproduction import ReproductionConfig, packing_cost, run_reproduction, tiny_config
+from openmm_sc.reproduction import (
+    ReproductionConfig,
+    archive_store,
+    packing_cost,
+    restore_store,
+    run_reproduction,
+    tiny_config,
+)
 from openmm_sc.reproduction_report import read_estimate, write_report
 
+ARCHIVE = Path(__file__).resolve().parent.parent / "data" / "reproduction"
 ESTIMATE = Path(__file__).resolve().parent.parent / "benchmarks" / "results" / "reproduction_cost.json"
 
 
@@ -53,9 +68,11 @@ def config_from(args):
 
 def _parser():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("action", choices=["run", "report", "points", "check"])
+    parser.add_argument("action", choices=["run", "report", "points", "check", "archive"])
     parser.add_argument("--packing", help="check: an HDF5 file of `openmm-sc pack ... --pressure P` + `analyze`")
     parser.add_argument("--store", default="runs/reproduction", help="store directory")
+    parser.add_argument("--archive", help="committed compact copy of the store (data/reproduction; "
+                        "none with --tiny)")
     parser.add_argument("--out", help="directory of the CSV files and figures (docs/reproduction; "
                         "<store>/report with --tiny)")
     parser.add_argument("--doc", help="the Markdown page (docs/reproduction.md; <out>/reproduction.md with --tiny)")
@@ -119,8 +136,17 @@ def main(argv=None):
         return 0
     if args.action == "check":
         return check_packing(args.packing, _outputs(args)[0] / "summary.csv")
+    archive = Path(args.archive) if args.archive else (None if args.tiny else ARCHIVE)
+    if args.action == "archive":
+        if archive is None:
+            raise SystemExit("archive: --archive DIR is needed with --tiny")
+        written = archive_store(args.store, archive)
+        print(f"archived {len(written)} task files into {archive}")
+        return 0
     status = 0
     if args.action == "run":
+        if archive is not None and archive.is_dir():
+            print(f"restored {len(restore_store(archive, args.store))} task files from {archive}")
         sweep, _ = run_reproduction(config, args.store, n_workers=args.workers, progress=args.progress,
                                     beyond=not args.no_beyond, stability=not args.no_stability)
         print(sweep.summary())

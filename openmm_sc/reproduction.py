@@ -29,7 +29,9 @@ into the minimum-image limit, so the margin is 2). :func:`box_check` reports the
 """
 
 import math
+import shutil
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -231,6 +233,52 @@ def run_reproduction(config, store, n_workers=None, client=None, progress=None, 
                        progress=progress, log=log)
     rows = stability_hook(config, store) if stability else []
     return report, rows
+
+
+# --- the archive: the store in git, without the contact tables ------------------------------------------------
+
+
+def archive_store(store, archive):
+    """Copy every task file of ``store`` that is new or changed into ``archive`` as a compact copy.
+
+    The archive (committed, so that the run resumes in a later session on a
+    fresh checkout) holds :func:`openmm_sc.store.compact_copy` copies: packing,
+    analysis attributes, moduli, stability and task record, without the
+    per-contact tables. A file is copied again when the store's is newer.
+
+    Returns
+    -------
+    list of Path
+        The archive files written.
+    """
+    from openmm_sc.store import compact_copy
+
+    archive, written = Path(archive), []
+    archive.mkdir(parents=True, exist_ok=True)
+    for source in sorted(Path(store).glob("*.h5")):
+        target = archive / source.name
+        if not target.exists() or target.stat().st_mtime < source.stat().st_mtime:
+            compact_copy(source, target)
+            written.append(target)
+    return written
+
+
+def restore_store(archive, store):
+    """Copy the archive's task files that ``store`` lacks into it (the run then skips them as finished).
+
+    Returns
+    -------
+    list of Path
+        The store files restored.
+    """
+    store, restored = Path(store), []
+    store.mkdir(parents=True, exist_ok=True)
+    for source in sorted(Path(archive).glob("*.h5")):
+        target = store / source.name
+        if not target.exists():
+            shutil.copy2(source, target)
+            restored.append(target)
+    return restored
 
 
 # --- beyond the paper: stability at the lowest pressures, the smallest dz ------------------------------------

@@ -152,6 +152,53 @@ def atomic_update(path):
             yield h5
 
 
+COMPACT_LEAVE_OUT = ("analysis/contacts",)
+
+
+def compact_copy(source, target, leave_out=COMPACT_LEAVE_OUT):
+    """Copy an HDF5 file without its per-contact tables, datasets gzip-compressed (for archiving a store).
+
+    Every group, dataset and attribute of ``source`` is copied except the
+    groups ``packings/<name>/<part>`` for each ``part`` in ``leave_out``; by
+    default the contact tables of the analyses, about 85 % of a packing's
+    file, which :func:`openmm_sc.analysis.analyze_packing` recomputes from the
+    packing. The stored attributes (analysis, moduli, task record) are kept,
+    so a sweep counts the copy as finished (:func:`openmm_sc.sweep.task_state`).
+    The target is written atomically.
+
+    Parameters
+    ----------
+    source, target : str or Path
+        The file to copy and the copy (replaced if present).
+    leave_out : tuple of str
+        Group paths under each packing to leave out.
+    """
+    with h5py.File(source, "r") as h5, _replacing(Path(target)) as temporary, h5py.File(temporary, "w") as out:
+        _copy_attributes(h5, out)
+        h5.visititems(lambda name, item: _compact_item(name, item, out, leave_out))
+
+
+def _copy_attributes(source, target):
+    for key, value in source.attrs.items():
+        target.attrs[key] = value
+
+
+def _left_out(name, leave_out):
+    parts = name.split("/")
+    return len(parts) >= 3 and parts[0] == "packings" and any(
+        "/".join(parts[2:]).startswith(part) for part in leave_out)
+
+
+def _compact_item(name, item, out, leave_out):
+    if _left_out(name, leave_out):
+        return
+    if isinstance(item, h5py.Group):
+        _copy_attributes(item, out.require_group(name))
+    else:
+        options = dict(compression="gzip", shuffle=True) if item.ndim and item.size > 1 else {}
+        _copy_attributes(item, out.create_dataset(name, data=item[()], **options))
+
+
 def write_json(path, data):
     """Write ``data`` as JSON to ``path`` atomically (same permissions rule as the HDF5 files)."""
     with _replacing(path) as temporary, open(temporary, "w") as stream:

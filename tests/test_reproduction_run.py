@@ -104,3 +104,23 @@ def test_report_from_the_tiny_store(tmp_path):
     row = summary[summary["seeds"] >= 2].iloc[0]
     same = included[(included["alpha"] == row["alpha"]) & (included["target_pressure"] == row["target_pressure"])]
     assert check_packing(same["file"].iloc[0], report.files["summary"]) == 0
+
+
+def test_the_archive_drops_the_contact_tables_and_a_run_resumes_from_it(tmp_path):
+    from openmm_sc.reproduction import archive_store, restore_store
+
+    config, archive = tiny_config(), tmp_path / "archive"
+    written = archive_store(FIXTURE, archive)
+    assert sorted(p.name for p in written) == sorted(p.name for p in FIXTURE.glob("*.h5"))
+    for copy in written:
+        original = FIXTURE / copy.name
+        assert copy.stat().st_size < original.stat().st_size
+        kept, full = read_attributes(copy), read_attributes(original)
+        assert not [group for group in kept if group.endswith("analysis/contacts")]
+        assert [group for group in full if group.endswith("analysis/contacts")]
+        assert repr({group: full[group] for group in kept}) == repr(kept)  # every attribute kept (NaN too)
+    assert archive_store(FIXTURE, archive) == []  # nothing newer: nothing copied again
+    store = tmp_path / "store"
+    assert len(restore_store(archive, store)) == len(written)
+    assert {task_state(task_path(store, p), p, config.task_settings())[0] for p in config.points()} == {"complete"}
+    assert restore_store(archive, store) == []  # files already there are left alone
