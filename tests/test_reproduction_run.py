@@ -124,3 +124,16 @@ def test_the_archive_drops_the_contact_tables_and_a_run_resumes_from_it(tmp_path
     assert len(restore_store(archive, store)) == len(written)
     assert {task_state(task_path(store, p), p, config.task_settings())[0] for p in config.points()} == {"complete"}
     assert restore_store(archive, store) == []  # files already there are left alone
+
+
+def test_measured_wall_times_add_up_the_finished_tasks(tmp_path):
+    from openmm_sc.reproduction_report import measured_wall_times
+
+    rows, total, hosts = measured_wall_times(FIXTURE)
+    records = [read_attributes(path)[""] for path in sorted(FIXTURE.glob("*.h5"))]
+    finished = [r for r in records if r.get("task_status") == "complete"]
+    assert sum(row["tasks"] for row in rows) == len(finished) > 0
+    assert total == pytest.approx(sum(r["task_wall_time"] for r in finished) / 3600, rel=1e-12)
+    assert {(row["alpha"], row["target_pressure"]) for row in rows} == {
+        (r["point_alpha"], r["point_pressure"]) for r in finished}
+    assert hosts and measured_wall_times(tmp_path / "none") == ([], 0, [])
