@@ -17,20 +17,48 @@ Convergence criteria (docs/model.md, "Minimisation and convergence criteria"):
 A packing with no overlaps at all (``E / N < 1e-20``) meets either criterion
 since its forces vanish (its relative residual is 0). A run that stops on the step or time limit is
 reported with ``converged = False``, never as success.
+
+Double-precision polish (GPU platforms)
+---------------------------------------
+On OpenCL and CUDA a minimisation can stop short of the criterion at the
+platform's numerical floor: in mixed precision OpenMM rounds every particle's
+force to float (a residual of ~1e-9 to 1e-8 on rods with contact forces of
+order 1e-3), in single precision the positions are float, and in double the
+forces are 64-bit fixed point (2^-32). It stops there with ``"line_search"``
+(rigid L-BFGS finds no descent step) or ``"stalled"`` (FIRE and L-BFGS: the
+residual, in units of its tolerance, has not fallen below 0.9 of its best for
+``stall_steps`` steps; watched only where a polish may follow). :func:`minimize` then, by default on
+a GPU platform, copies the box and positions into a Context of the same
+System on the CPU platform (Reference where the CPU platform is missing),
+finishes there with the same method to the same criterion, copies the result
+back into the GPU Context and reads the GPU's own residual at it
+(``floor_max_force``, ``floor_max_torque``). The result says so:
+``polished``, ``polish_platform``, ``polish_steps``, ``polish_evaluations``,
+``polish_wall_time``, ``gpu_stop_reason`` and the residual before and after
+(``max_force_before_polish`` ..., ``max_force_after_polish`` ...);
+``converged``, ``max_force`` and ``max_torque`` are the polish's, measured in
+double precision. ``polish=False`` switches it off: a stop at the floor is
+then reported with ``converged = False``.
 """
 
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 import openmm
 
+from openmm_sc._plugin import plugin_load_failures
 from openmm_sc.contacts import find_contacts
 from openmm_sc.fire import FIREIntegrator
 from openmm_sc.rods import find_spherocylinder_force, rod_topology
 
 METHODS = ("fire", "lbfgs", "rigid-lbfgs")
 CRITERIA = ("residual", "relative", "both", "paper")
+GPU_PLATFORMS = ("OpenCL", "CUDA", "HIP")
+# Stop reasons of a minimisation that ended at its platform's numerical floor (a polish may finish it).
+FLOOR_REASONS = ("line_search", "stalled")
+# Steps (FIRE, L-BFGS) or iterations (rigid L-BFGS) without progress that make a stall, by method.
+STALL_STEPS = {"fire": 20_000, "lbfgs": 20_000, "rigid-lbfgs": 2_000}
 
 
 @dataclass(frozen=True)
@@ -44,9 +72,13 @@ class MinimizationResult:
     stop_reason : str
         The criterion met (``"residual"``, ``"relative"``, ``"both"``,
         ``"paper"``), or ``"max_steps"``, ``"max_time"``, ``"not_finite"``,
-        ``"line_search"`` (rigid L-BFGS found no descent step) or ``"min_volume"``
-        (the enthalpy minimisation reached the smallest box the minimum image
-        allows: the target pressure is too high for this box rule).
+        ``"line_search"`` (rigid L-BFGS found no descent step), ``"stalled"``
+        (a minimisation on a GPU platform made no progress for ``stall_steps``),
+        ``"position_rounding"`` (the polish converged, but the GPU Context's
+        float positions, in single precision, round its result off the criterion)
+        or ``"min_volume"`` (the enthalpy minimisation reached the smallest box
+        the minimum image allows: the target pressure is too high for this box
+        rule). After a polish: the polish's.
     steps : int
         Integrator steps (FIRE), L-BFGS rounds times their iteration cap
         (``"lbfgs"``) or quasi-Newton iterations (``"rigid-lbfgs"``).
@@ -71,6 +103,29 @@ class MinimizationResult:
         without contacts (then every force vanishes).
     target_pressure : float
         Target pressure of an enthalpy minimisation (``nan`` at fixed volume).
+    polished : bool
+        Whether a double-precision polish finished the minimisation (see the
+        module docstring); then ``steps``, ``evaluations`` and ``wall_time``
+        are the sums over both stages and the residuals are the polish's.
+    polish_platform : str
+        The polish's platform (``"CPU"`` or ``"Reference"``; ``"none"``).
+    polish_steps, polish_evaluations : int
+        Steps and evaluations of the polish alone.
+    polish_wall_time : float
+        Seconds of the polish alone (Context creation included).
+    gpu_stop_reason : str
+        Why the minimisation on the GPU platform stopped before the polish
+        (``"line_search"`` or ``"stalled"``; ``"none"`` without a polish).
+    max_force_before_polish, max_torque_before_polish : float
+        Residual on the GPU platform when the polish took over (kJ/mol/nm, kJ/mol).
+    max_force_after_polish, max_torque_after_polish : float
+        Residual at the end of the polish, in double precision. ``max_force``
+        and ``max_torque`` are those of the configuration copied back into
+        the GPU Context, evaluated in double precision: the same except in
+        single precision, where the copy rounds the positions to float.
+    floor_max_force, floor_max_torque : float
+        The GPU platform's own residual at the polished configuration: its
+        numerical floor.
     """
 
     converged: bool
@@ -86,6 +141,18 @@ class MinimizationResult:
     mean_contact_force: float = float("nan")
     relative_residual: float = float("nan")
     target_pressure: float = float("nan")
+    polished: bool = False
+    polish_platform: str = "none"
+    polish_steps: int = 0
+    polish_evaluations: int = 0
+    polish_wall_time: float = 0.0
+    gpu_stop_reason: str = "none"
+    max_force_before_polish: float = float("nan")
+    max_torque_before_polish: float = float("nan")
+    max_force_after_polish: float = float("nan")
+    max_torque_after_polish: float = float("nan")
+    floor_max_force: float = float("nan")
+    floor_max_torque: float = float("nan")
 
     def as_dict(self):
         """The result as a plain dictionary (for HDF5 attributes and JSON)."""
@@ -96,8 +163,9 @@ class MinimizationError(RuntimeError):
     """Raised by :func:`minimize` with ``raise_on_failure=True`` when it did not converge."""
 
     def __init__(self, result):
+        polish = f", after a double-precision polish on {result.polish_platform}" if result.polished else ""
         super().__init__(
-            f"minimize: did not converge ({result.stop_reason} after {result.steps} steps; "
+            f"minimize: did not converge ({result.stop_reason} after {result.steps} steps{polish}; "
             f"max force {result.max_force:.3g}, max torque {result.max_torque:.3g}, energy {result.energy:.6g})")
         self.result = result
 
@@ -293,7 +361,8 @@ def check_start(context, caller="minimize"):
 
 
 def minimize(context, method="fire", criteria=None, max_steps=1_000_000, max_time=None, check_interval=200,
-             progress=False, raise_on_failure=False, pressure=None, **qn_options):
+             progress=False, raise_on_failure=False, pressure=None, polish=None, stall_steps=None,
+             **qn_options):
     """Relax a rod packing to force balance.
 
     Parameters
@@ -324,6 +393,18 @@ def minimize(context, method="fire", criteria=None, max_steps=1_000_000, max_tim
         Minimise the enthalpy ``H = E + P V`` with the box volume as one more
         coordinate (``"rigid-lbfgs"`` only); the volume is then converged when
         ``|p - P| < volume_tolerance P``.
+    polish : bool, optional
+        Finish in double precision on the CPU (see the module docstring) when
+        the minimisation stops at a GPU platform's floor. ``None`` (default)
+        and ``True``: on for OpenCL, CUDA and HIP Contexts (CPU and Reference
+        are double precision already and are never polished); ``False``: off.
+    stall_steps : int, optional
+        Steps (iterations) without progress, the residual in units of its
+        tolerance not below 0.9 of its best, after which a minimisation that
+        may be polished stops as ``"stalled"`` (default :data:`STALL_STEPS`
+        of the method); not watched otherwise. Rigid L-BFGS is then run in
+        rounds of ``stall_steps`` iterations (its memory restarts between
+        rounds) and compared at their ends.
     **qn_options
         Passed to :func:`openmm_sc.rigid_lbfgs.minimize_rigid_lbfgs`.
 
@@ -340,20 +421,195 @@ def minimize(context, method="fire", criteria=None, max_steps=1_000_000, max_tim
         raise ValueError(f"minimize: pressure = {pressure!r} needs method='rigid-lbfgs', not {method!r}")
     if qn_options and method != "rigid-lbfgs":
         raise TypeError(f"minimize: options {sorted(qn_options)} are for method='rigid-lbfgs' only")
+    if polish not in (None, True, False):
+        raise ValueError(f"minimize: polish = {polish!r}; use None, True or False")
+    stall_steps = STALL_STEPS[method] if stall_steps is None else stall_steps
+    if not (isinstance(stall_steps, int | np.integer) and stall_steps > 0):
+        raise ValueError(f"minimize: stall_steps = {stall_steps!r} must be a positive integer")
     check_start(context)
-    if method == "rigid-lbfgs":
-        from openmm_sc.rigid_lbfgs import minimize_rigid_lbfgs  # it imports this module
-
-        result = minimize_rigid_lbfgs(context, criteria, max_steps, max_time, pressure=pressure, progress=progress,
-                                      **qn_options)
-    else:
-        result = _minimize_chunks(context, method, criteria, max_steps, max_time, check_interval, progress)
+    polishing = polish is not False and needs_polish_platform(context)
+    run = _MinimizationRun(method, criteria, max_steps, max_time, check_interval, progress, pressure, qn_options,
+                           stall_steps if polishing else None)
+    result = run.on(context)
+    if polishing and result.stop_reason in FLOOR_REASONS:
+        result = polish_in_double(context, result, run)
     if raise_on_failure and not result.converged:
         raise MinimizationError(result)
     return result
 
 
-def _minimize_chunks(context, method, criteria, max_steps, max_time, check_interval, progress):
+@dataclass(frozen=True)
+class _MinimizationRun:
+    """One minimisation's settings, to run on a Context (the GPU's, then the polish's)."""
+
+    method: str
+    criteria: ConvergenceCriteria
+    max_steps: int
+    max_time: float | None
+    check_interval: int
+    progress: bool
+    pressure: float | None
+    qn_options: dict
+    stall_steps: int | None
+
+    def on(self, context, max_time=None, watch_stall=True):
+        """Minimise ``context`` (within ``max_time`` s if given, else this run's limit; stalls watched if asked)."""
+        max_time = self.max_time if max_time is None else max_time
+        stall_steps = self.stall_steps if watch_stall else None
+        if self.method == "rigid-lbfgs":
+            return self._rigid_lbfgs_rounds(context, max_time, stall_steps)
+        return _minimize_chunks(context, self.method, self.criteria, self.max_steps, max_time, self.check_interval,
+                                self.progress, stall_steps)
+
+    def _rigid_lbfgs_rounds(self, context, max_time, stall_steps):
+        """Rigid L-BFGS in one call, or in rounds of ``stall_steps`` iterations that stop when they stall."""
+        from openmm_sc.rigid_lbfgs import minimize_rigid_lbfgs  # it imports this module
+
+        watch, rounds = StallWatch(None if stall_steps is None else 1), []
+        while True:
+            done = sum(r.steps for r in rounds)
+            spent = sum(r.wall_time for r in rounds)
+            cap = self.max_steps - done if stall_steps is None else min(stall_steps, self.max_steps - done)
+            limit = None if max_time is None else max(max_time - spent, 0.0)
+            result = minimize_rigid_lbfgs(context, self.criteria, cap, limit, pressure=self.pressure,
+                                          progress=self.progress, **self.qn_options)
+            rounds.append(result)
+            if result.stop_reason != "max_steps" or done + result.steps >= self.max_steps:
+                break
+            if watch.stalled(tolerance_units(result, self.criteria), len(rounds)):
+                result = replace(result, stop_reason="stalled")
+                break
+        return replace(result, steps=sum(r.steps for r in rounds), evaluations=sum(r.evaluations for r in rounds),
+                       wall_time=sum(r.wall_time for r in rounds))
+
+
+def needs_polish_platform(context):
+    """Whether ``context`` runs on a GPU platform (OpenCL, CUDA, HIP), whose floor a polish may pass."""
+    return context.getPlatform().getName() in GPU_PLATFORMS
+
+
+def polish_platform_name():
+    """The platform of the double-precision polish: ``"CPU"`` where the plugin runs on it, else ``"Reference"``."""
+    names = {openmm.Platform.getPlatform(i).getName() for i in range(openmm.Platform.getNumPlatforms())}
+    return "CPU" if "CPU" in names and "CPU" not in plugin_load_failures() else "Reference"
+
+
+def _polish_integrator(integrator):
+    """An integrator for the polish Context: a FIREIntegrator like ``integrator``, else a plain Verlet one."""
+    if isinstance(integrator, FIREIntegrator):
+        return FIREIntegrator(variant=integrator.variant, **integrator.parameters)
+    return openmm.VerletIntegrator(0.001)
+
+
+def copy_configuration(source, target):
+    """Put ``source``'s box and positions into ``target``, place the cap sites again, zero the velocities.
+
+    Parameters
+    ----------
+    source, target : openmm.Context
+        Contexts of the same System (any platforms).
+    """
+    state = source.getState(getPositions=True)
+    target.setPeriodicBoxVectors(*state.getPeriodicBoxVectors())
+    target.setPositions(state.getPositions(asNumpy=True))
+    target.computeVirtualSites()
+    target.setVelocities(np.zeros((target.getSystem().getNumParticles(), 3)))
+
+
+def polish_in_double(context, first, run):
+    """Finish a minimisation that stopped at a GPU platform's floor in double precision on the CPU.
+
+    Parameters
+    ----------
+    context : openmm.Context
+        The GPU Context, at the configuration where ``first`` stopped; left
+        at the polished configuration (and box).
+    first : MinimizationResult
+        The minimisation on the GPU platform.
+    run : _MinimizationRun
+        Its settings; the polish uses the same method, criterion and step
+        limit, and what is left of the time limit.
+
+    Returns
+    -------
+    MinimizationResult
+        The polish's outcome and residuals, with ``steps``, ``evaluations`` and
+        ``wall_time`` summed over both stages and the ``polish_*`` fields set.
+    """
+    start = time.perf_counter()
+    platform = polish_platform_name()
+    double = openmm.Context(context.getSystem(), _polish_integrator(context.getIntegrator()),
+                            openmm.Platform.getPlatformByName(platform))
+    copy_configuration(context, double)
+    remaining = None if run.max_time is None else max(run.max_time - first.wall_time, 0.0)
+    second = run.on(double, max_time=remaining, watch_stall=False)
+    copy_configuration(double, context)
+    topology = rod_topology(context.getSystem())
+    floor = _check(context, topology, run.criteria, None)
+    held = _held_configuration_check(context, double, topology, run.criteria)
+    del double
+    converged, reason = second.converged, second.stop_reason
+    if converged and run.criteria.criterion != "paper" and held.reason is None:
+        converged, reason = False, "position_rounding"
+    wall = time.perf_counter() - start
+    return MinimizationResult(
+        converged, reason, first.steps + second.steps, held.energy, held.max_force, held.max_torque,
+        second.kinetic_energy, first.wall_time + wall, first.method, first.evaluations + second.evaluations,
+        held.mean_contact_force, held.relative_residual, second.target_pressure, polished=True,
+        polish_platform=platform, polish_steps=second.steps, polish_evaluations=second.evaluations,
+        polish_wall_time=wall, gpu_stop_reason=first.stop_reason, max_force_before_polish=first.max_force,
+        max_torque_before_polish=first.max_torque, max_force_after_polish=second.max_force,
+        max_torque_after_polish=second.max_torque, floor_max_force=floor.max_force,
+        floor_max_torque=floor.max_torque)
+
+
+def _held_configuration_check(context, double, topology, criteria):
+    """The residual, in double precision, of the configuration the GPU Context holds after the copy back.
+
+    In single precision the GPU Context stores float positions, so the polished
+    configuration comes back rounded; this is what a caller then reads and stores.
+    """
+    copy_configuration(context, double)
+    return _check(double, topology, criteria, None, with_contacts=True)
+
+
+def tolerance_units(check, criteria):
+    """The residual of a check in units of its tolerance (``< 1`` meets the criterion); nan for ``"paper"``.
+
+    ``"residual"``: ``max(max_force / force_tolerance, max_torque / torque_tolerance)``;
+    ``"relative"``: ``relative_residual / relative_tolerance``; ``"both"``: the larger.
+    """
+    absolute = max(check.max_force / criteria.force_tolerance, check.max_torque / criteria.torque_tolerance)
+    relative = check.relative_residual / criteria.relative_tolerance
+    return {"residual": absolute, "relative": relative, "both": max(absolute, relative)}.get(criteria.criterion,
+                                                                                            float("nan"))
+
+
+class StallWatch:
+    """Whether a residual has stopped falling: not below ``factor`` times its best for ``steps`` steps.
+
+    Parameters
+    ----------
+    steps : int or None
+        Steps without progress that make a stall (None: never).
+    factor : float
+        A new best must be below ``factor`` times the old one.
+    """
+
+    def __init__(self, steps, factor=0.9):
+        self.steps, self.factor = steps, factor
+        self.best, self.best_step = float("inf"), 0
+
+    def stalled(self, value, step):
+        """Record ``value`` (nan is ignored) at ``step``; True once it has stalled."""
+        if self.steps is None or not np.isfinite(value):
+            return False
+        if value < self.factor * self.best:
+            self.best, self.best_step = value, step
+        return step - self.best_step >= self.steps
+
+
+def _minimize_chunks(context, method, criteria, max_steps, max_time, check_interval, progress, stall_steps=None):
     """FIRE or OpenMM's L-BFGS in chunks of ``check_interval`` steps, checking in between."""
     topology = rod_topology(context.getSystem())
     start = time.perf_counter()
@@ -366,9 +622,12 @@ def _minimize_chunks(context, method, criteria, max_steps, max_time, check_inter
     stepper = _fire_chunk if method == "fire" else _lbfgs_chunk
     bar = _progress_bar(progress, max_steps)
     steps, previous = 0, None
+    watch = StallWatch(stall_steps)
     while True:
         check = _check(context, topology, criteria, previous)
         reason = check.reason
+        if reason is None and watch.stalled(tolerance_units(check, criteria), steps):
+            reason = "stalled"
         if bar is not None:
             bar.n = steps
             bar.set_postfix(energy=f"{check.energy:.3e}", force=f"{check.max_force:.2e}",

@@ -179,6 +179,11 @@ class ModulusResult:
         """Largest residual torque on a rod over all minimisations (k_n d^2)."""
         return max((m.max_torque for m in self.minimizations), default=float("nan"))
 
+    @property
+    def polished(self):
+        """How many of the minimisations a double-precision polish finished (see :mod:`openmm_sc.minimize`)."""
+        return sum(bool(m.polished) for m in self.minimizations)
+
 
 def _check_protocol(strain_step, steps):
     if not (np.isfinite(strain_step) and strain_step != 0):
@@ -218,11 +223,11 @@ def _strain_steps(kind, sim, strain_step, steps, options, spring_constant, on_st
 
 
 def _protocol(kind, packing, strain_step, steps, platform, precision, criteria, method, max_steps, max_time,
-              spring_constant, parallel_threshold, fire_parameters, linearity_tolerance, on_step):
+              spring_constant, parallel_threshold, fire_parameters, linearity_tolerance, on_step, polish):
     _check_protocol(strain_step, steps)
     sim = RodSimulation(packing, platform=platform, precision=precision, spring_constant=spring_constant,
                         parallel_threshold=parallel_threshold, fire_parameters=fire_parameters)
-    options = dict(method=method, criteria=criteria, max_steps=max_steps, max_time=max_time)
+    options = dict(method=method, criteria=criteria, max_steps=max_steps, max_time=max_time, polish=polish)
     records, minimizations, pairs = _strain_steps(kind, sim, strain_step, steps, options, spring_constant, on_step)
     strain, stress, side, energy, volume, n_contacts = (np.array(column) for column in zip(*records, strict=True))
     total = linear_fit(strain, stress)
@@ -259,7 +264,7 @@ _PROTOCOL_PARAMETERS = """
     criteria : ConvergenceCriteria, optional
         Convergence criteria of every minimisation (residual force and torque
         below 1e-9 by default).
-    method : {{"fire", "lbfgs"}}
+    method : {{"fire", "lbfgs", "rigid-lbfgs"}}
         Minimiser.
     max_steps : int
         Step limit of each minimisation.
@@ -276,6 +281,10 @@ _PROTOCOL_PARAMETERS = """
     on_step : callable, optional
         Called with ``k`` after the minimisation of each point ``k = 0 .. steps``
         (e.g. to advance a progress bar).
+    polish : bool, optional
+        Finish every minimisation that stops at a GPU platform's floor in
+        double precision on the CPU (default on OpenCL and CUDA; ``False``
+        switches it off), see :func:`openmm_sc.minimize.minimize`.
 
     Returns
     -------
@@ -285,7 +294,7 @@ _PROTOCOL_PARAMETERS = """
 
 def bulk_modulus(packing, strain_step=1e-5, steps=8, platform="Reference", criteria=None, max_steps=500_000,
                  method="fire", precision=None, max_time=None, spring_constant=1.0, parallel_threshold=0.01,
-                 fire_parameters=None, linearity_tolerance=LINEARITY_TOLERANCE, on_step=None):
+                 fire_parameters=None, linearity_tolerance=LINEARITY_TOLERANCE, on_step=None, polish=None):
     """Bulk modulus ``K`` from compression steps ``d gamma = -dV/V``: fit ``p = p_0 + K gamma``.
 
     ``V_k = V_0 exp(-k strain_step)``, centres scaled affinely, rods rigid;
@@ -293,12 +302,12 @@ def bulk_modulus(packing, strain_step=1e-5, steps=8, platform="Reference", crite
     side contacts, ``K_end = K - K_s``. Units ``k_n / d``.
     """
     return _protocol("bulk", packing, strain_step, steps, platform, precision, criteria, method, max_steps, max_time,
-                     spring_constant, parallel_threshold, fire_parameters, linearity_tolerance, on_step)
+                     spring_constant, parallel_threshold, fire_parameters, linearity_tolerance, on_step, polish)
 
 
 def shear_modulus(packing, strain_step=1e-5, steps=8, platform="Reference", criteria=None, max_steps=500_000,
                   method="fire", precision=None, max_time=None, spring_constant=1.0, parallel_threshold=0.01,
-                  fire_parameters=None, linearity_tolerance=LINEARITY_TOLERANCE, on_step=None):
+                  fire_parameters=None, linearity_tolerance=LINEARITY_TOLERANCE, on_step=None, polish=None):
     """Shear modulus ``mu`` from steps of the affine shear ``x += gamma y``: fit ``sigma = sigma_0 + mu gamma``.
 
     The stress is ``sigma = -P_xy = (1/V) dE/d gamma`` (note the sign: ``P``
@@ -307,7 +316,8 @@ def shear_modulus(packing, strain_step=1e-5, steps=8, platform="Reference", crit
     ``k_n / d``.
     """
     return _protocol("shear", packing, strain_step, steps, platform, precision, criteria, method, max_steps,
-                     max_time, spring_constant, parallel_threshold, fire_parameters, linearity_tolerance, on_step)
+                     max_time, spring_constant, parallel_threshold, fire_parameters, linearity_tolerance, on_step,
+                     polish)
 
 
 bulk_modulus.__doc__ += _PROTOCOL_PARAMETERS.format(negative="expand")

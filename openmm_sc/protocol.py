@@ -30,7 +30,7 @@ class PressureNotReachedError(RuntimeError):
 def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, allow_small_box=False,
                    pressure=None, pressure_tolerance=0.05, max_pressure_rounds=40, method="rigid-lbfgs",
                    platform="Reference", precision=None, criteria=None, max_steps=2_000_000, max_time=None,
-                   progress=False, fire_parameters=None, pressure_method=None):
+                   progress=False, fire_parameters=None, pressure_method=None, polish=None):
     """Make a force-balanced random packing.
 
     Parameters
@@ -62,6 +62,10 @@ def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, a
         How to reach ``pressure``: one enthalpy minimisation (rigid-lbfgs
         only; its default) or relaxations at tuned volume fractions (the
         default of the other methods, and the fallback of the enthalpy).
+    polish : bool, optional
+        Finish every minimisation that stops at a GPU platform's floor in
+        double precision on the CPU (default on OpenCL and CUDA; ``False``
+        switches it off), see :func:`openmm_sc.minimize.minimize`.
 
     Returns
     -------
@@ -69,7 +73,11 @@ def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, a
         With ``metadata`` holding the minimisation result (``converged``,
         ``stop_reason``, ``steps`` summed over all rounds, ``energy``,
         ``max_force``, ``max_torque``, ``wall_time``, ``evaluations``,
-        ``mean_contact_force``, ``relative_residual``), ``pressure``, ``phi``,
+        ``mean_contact_force``, ``relative_residual``, the last
+        minimisation's ``polished``, ``polish_platform``, residuals before and
+        after the polish and ``floor_max_force``, ``floor_max_torque``, with
+        ``polish_steps``, ``polish_evaluations``, ``polish_wall_time`` summed
+        and ``polish_runs`` counted over all rounds), ``pressure``, ``phi``,
         ``target_pressure``, ``pressure_method`` and ``pressure_rounds`` (the
         bisection's minimisations after the first).
 
@@ -83,7 +91,8 @@ def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, a
     pressure_method = _check_pressure_options(pressure, pressure_tolerance, method, pressure_method)
     start = random_rods(n, alpha, phi, seed, diameters, box_lengths, allow_small_box)
     sim = RodSimulation(start, platform=platform, precision=precision, fire_parameters=fire_parameters)
-    options = dict(method=method, criteria=criteria, max_steps=max_steps, max_time=max_time, progress=progress)
+    options = dict(method=method, criteria=criteria, max_steps=max_steps, max_time=max_time, progress=progress,
+                   polish=polish)
     if pressure_method == "enthalpy":
         history = [_relax(sim, {**options, "pressure": float(pressure)})]
     else:
@@ -92,9 +101,10 @@ def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, a
         history += _tune_pressure(sim, pressure, pressure_tolerance, max_pressure_rounds, options)
     final = history[-1]
     result = final["result"].as_dict()
-    result["steps"] = int(sum(entry["result"].steps for entry in history))
-    result["evaluations"] = int(sum(entry["result"].evaluations for entry in history))
-    result["wall_time"] = float(sum(entry["result"].wall_time for entry in history))
+    for key, kind in (("steps", int), ("evaluations", int), ("wall_time", float), ("polish_steps", int),
+                      ("polish_evaluations", int), ("polish_wall_time", float)):
+        result[key] = kind(sum(getattr(entry["result"], key) for entry in history))
+    result["polish_runs"] = sum(bool(entry["result"].polished) for entry in history)
     result["pressure"] = final["pressure"]
     metadata = {**result, "phi": final["phi"], "phi_start": float(phi),
                 "target_pressure": np.nan if pressure is None else float(pressure),

@@ -12,7 +12,13 @@ Layout of one file (all floating-point data float64)::
         box          (3, 3)  rows are OpenMM's box vectors a, b, c (d)
         attributes: n, alpha, phi, seed, converged, stop_reason, steps, energy,
                     max_force, max_torque, wall_time, platform, precision,
-                    method, version, and whatever else the producer recorded
+                    method, version, the double-precision polish (polished,
+                    polish_platform, polish_steps, polish_evaluations,
+                    polish_wall_time, polish_runs, gpu_stop_reason,
+                    max_force_before_polish, max_torque_before_polish,
+                    max_force_after_polish, max_torque_after_polish,
+                    floor_max_force, floor_max_torque; see openmm_sc.minimize),
+                    and whatever else the producer recorded
                     (pressure, target_pressure, phi_start, pressure_rounds ...)
     /packings/<name>/analysis        :func:`write_analysis`
     /packings/<name>/analysis/stability   :func:`write_stability`
@@ -425,14 +431,26 @@ def _modulus_group(result):
                 "minimization_converged": np.array([m.converged for m in steps], dtype=bool),
                 "minimization_steps": np.array([m.steps for m in steps], dtype=np.int64),
                 "max_force": np.array([m.max_force for m in steps], dtype=float),
-                "max_torque": np.array([m.max_torque for m in steps], dtype=float)}
+                "max_torque": np.array([m.max_torque for m in steps], dtype=float),
+                "polished": np.array([m.polished for m in steps], dtype=bool),
+                "polish_steps": np.array([m.polish_steps for m in steps], dtype=np.int64),
+                "max_force_before_polish": np.array([m.max_force_before_polish for m in steps], dtype=float),
+                "max_torque_before_polish": np.array([m.max_torque_before_polish for m in steps], dtype=float),
+                "floor_max_force": np.array([m.floor_max_force for m in steps], dtype=float),
+                "floor_max_torque": np.array([m.floor_max_torque for m in steps], dtype=float)}
     attributes = {symbol: result.modulus, f"{symbol}_side": result.modulus_side, f"{symbol}_end": result.modulus_end,
                   f"{symbol}_error": result.modulus_error, "intercept": result.intercept,
                   "fit_residual": result.fit_residual, "relative_residual": result.relative_residual,
                   "n_points": result.n_points, "strain_step": result.strain_step,
                   "contacts_changed": result.contacts_changed, "contacts_gained": result.contacts_gained,
-                  "contacts_lost": result.contacts_lost, "converged": result.converged, "linear": result.linear}
+                  "contacts_lost": result.contacts_lost, "converged": result.converged, "linear": result.linear,
+                  "polished_minimizations": result.polished, "polish_platform": _polish_platforms(steps)}
     return datasets, attributes
+
+
+def _polish_platforms(minimizations):
+    """The polish platforms of a protocol's minimisations, comma-separated (``"none"`` without a polish)."""
+    return ",".join(sorted({m.polish_platform for m in minimizations if m.polished})) or "none"
 
 
 def write_moduli(path, name, bulk=None, shear=None):
@@ -441,10 +459,14 @@ def write_moduli(path, name, bulk=None, shear=None):
     ``moduli/bulk``: datasets ``strain``, ``pressure``, ``pressure_side``,
     ``energy``, ``volume``, ``n_contacts`` and per-minimisation
     ``minimization_converged``, ``minimization_steps``, ``max_force``,
-    ``max_torque``; attributes ``K``, ``K_side``, ``K_end``, ``K_error``,
+    ``max_torque``, ``polished``, ``polish_steps``,
+    ``max_force_before_polish``, ``max_torque_before_polish``,
+    ``floor_max_force``, ``floor_max_torque`` (nan where no polish ran);
+    attributes ``K``, ``K_side``, ``K_end``, ``K_error``,
     ``intercept``, ``fit_residual``, ``relative_residual``, ``n_points``,
     ``strain_step``, ``contacts_changed``, ``contacts_gained``,
-    ``contacts_lost``, ``converged``, ``linear``. ``moduli/shear``: the same
+    ``contacts_lost``, ``converged``, ``linear``, ``polished_minimizations``
+    and ``polish_platform``. ``moduli/shear``: the same
     with ``stress``, ``stress_side`` and ``mu``, ``mu_side`` ... A group that
     is not given is left as it is.
 

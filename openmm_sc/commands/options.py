@@ -25,6 +25,10 @@ MINIMIZER_OPTIONS = [
                                         "to the mean contact force)")),
     (("--force-tolerance",), dict(type=float, default=1e-9, help="max net force per rod (k_n d)")),
     (("--torque-tolerance",), dict(type=float, default=1e-9, help="max torque per rod (k_n d^2)")),
+    (("--polish",), dict(action=argparse.BooleanOptionalAction, default=True,
+                         help="on OpenCL/CUDA, finish a minimisation that stops at the platform's numerical floor "
+                              "in double precision on the CPU (default: on; --no-polish reports such a stop as not "
+                              "converged)")),
 ]
 
 
@@ -51,7 +55,7 @@ def criteria_from(args):
 def minimizer_options(args):
     """Keyword arguments for the library's minimising functions from the parsed minimiser options."""
     return dict(platform=args.platform, precision=args.precision, method=args.method, criteria=criteria_from(args),
-                max_steps=args.max_steps)
+                max_steps=args.max_steps, polish=args.polish)
 
 
 def add_progress_argument(parser):

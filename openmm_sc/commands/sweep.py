@@ -39,7 +39,8 @@ def settings_from(args):
                         pressure_tolerance=args.pressure_tolerance, method=args.method, platform=args.platform,
                         precision=args.precision, criterion=args.criterion, force_tolerance=args.force_tolerance,
                         torque_tolerance=args.torque_tolerance, max_steps=args.max_steps, max_time=args.max_time,
-                        moduli=args.moduli, strain_step=args.strain_step, moduli_steps=args.moduli_steps)
+                        moduli=args.moduli, strain_step=args.strain_step, moduli_steps=args.moduli_steps,
+                        polish=args.polish)
 
 
 def run(args):

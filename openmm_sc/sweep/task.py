@@ -131,6 +131,10 @@ class TaskSettings:
         Strain per step of the moduli.
     moduli_steps : int
         Strain steps of each modulus.
+    polish : bool, optional
+        Finish minimisations that stop at a GPU platform's floor in double
+        precision on the CPU (default on OpenCL and CUDA), see
+        :func:`openmm_sc.minimize.minimize`.
     """
 
     diameters: tuple = (1.0, 1.4)
@@ -151,6 +155,7 @@ class TaskSettings:
     moduli: bool = False
     strain_step: float = 1e-5
     moduli_steps: int = 8
+    polish: bool | None = None
 
     def criteria(self):
         """The :class:`~openmm_sc.minimize.ConvergenceCriteria` of these settings."""
@@ -332,14 +337,14 @@ def _make_packing(point, settings):
                           pressure=point.pressure, pressure_tolerance=settings.pressure_tolerance,
                           max_pressure_rounds=settings.max_pressure_rounds, method=settings.method,
                           platform=settings.platform, precision=settings.precision, criteria=settings.criteria(),
-                          max_steps=settings.max_steps, max_time=settings.max_time)
+                          max_steps=settings.max_steps, max_time=settings.max_time, polish=settings.polish)
 
 
 def _moduli_options(settings):
     return dict(strain_step=settings.strain_step, steps=settings.moduli_steps, platform=settings.platform,
                 precision=settings.precision, criteria=settings.criteria(), method=settings.method,
                 max_steps=settings.max_steps, max_time=settings.max_time, spring_constant=settings.spring_constant,
-                parallel_threshold=settings.parallel_threshold)
+                parallel_threshold=settings.parallel_threshold, polish=settings.polish)
 
 
 def run_task(store, point, settings=None, overwrite=False, retry_failed=True):
