@@ -18,27 +18,27 @@ A packing with no overlaps at all (``E / N < 1e-20``) meets either criterion
 since its forces vanish (its relative residual is 0). A run that stops on the step or time limit is
 reported with ``converged = False``, never as success.
 
-Double-precision polish (GPU platforms)
----------------------------------------
-On OpenCL and CUDA a minimisation can stop short of the criterion at the
-platform's numerical floor: in mixed precision OpenMM rounds every particle's
-force to float (a residual of ~1e-9 to 1e-8 on rods with contact forces of
-order 1e-3), in single precision the positions are float, and in double the
-forces are 64-bit fixed point (2^-32). It stops there with ``"line_search"``
-(rigid L-BFGS finds no descent step) or ``"stalled"`` (FIRE and L-BFGS: the
+Double-precision check and polish (GPU platforms)
+-------------------------------------------------
+On OpenCL and CUDA the residual is only as good as the platform's arithmetic:
+in mixed precision OpenMM rounds every particle's force to float, in single
+precision the positions are float, and in mixed and double the forces are
+64-bit fixed point (2^-32 kJ/mol/nm, so a residual below ~1e-10 reads as 0). A
+minimisation there can stop short of the criterion at that floor, with
+``"line_search"`` (rigid L-BFGS finds no descent step) or ``"stalled"`` (the
 residual, in units of its tolerance, has not fallen below 0.9 of its best for
-``stall_steps`` steps; watched only where a polish may follow). :func:`minimize` then, by default on
-a GPU platform, copies the box and positions into a Context of the same
-System on the CPU platform (Reference where the CPU platform is missing),
-finishes there with the same method to the same criterion, copies the result
-back into the GPU Context and reads the GPU's own residual at it
-(``floor_max_force``, ``floor_max_torque``). The result says so:
-``polished``, ``polish_platform``, ``polish_steps``, ``polish_evaluations``,
-``polish_wall_time``, ``gpu_stop_reason`` and the residual before and after
-(``max_force_before_polish`` ..., ``max_force_after_polish`` ...);
-``converged``, ``max_force`` and ``max_torque`` are the polish's, measured in
-double precision. ``polish=False`` switches it off: a stop at the floor is
-then reported with ``converged = False``.
+``stall_steps`` steps; watched only where a polish may follow), or meet the
+criterion only as the platform reads it. In either case :func:`minimize`, by
+default on a GPU platform, copies the box and positions into a Context of the
+same System on the CPU platform (Reference where the CPU platform is missing),
+continues there with the same method to the same criterion (no step at all
+when the configuration already meets it in double precision), copies the
+result back into the GPU Context and reads the GPU's own residual at it
+(``floor_max_force``, ``floor_max_torque``). ``converged``, ``max_force`` and
+``max_torque`` are then measured in double precision, on the configuration
+the GPU Context holds. ``polish=False`` switches this off: a stop at the
+floor is then reported with ``converged = False`` and a converged result is
+the GPU's own reading. A stop on the step or time limit is never polished.
 """
 
 import time
@@ -103,28 +103,32 @@ class MinimizationResult:
         without contacts (then every force vanishes).
     target_pressure : float
         Target pressure of an enthalpy minimisation (``nan`` at fixed volume).
-    polished : bool
-        Whether a double-precision polish finished the minimisation (see the
-        module docstring); then ``steps``, ``evaluations`` and ``wall_time``
-        are the sums over both stages and the residuals are the polish's.
     polish_platform : str
-        The polish's platform (``"CPU"`` or ``"Reference"``; ``"none"``).
+        Platform of the double-precision check and polish on a GPU Context
+        (``"CPU"`` or ``"Reference"``; ``"none"`` where none ran). Then
+        ``steps``, ``evaluations`` and ``wall_time`` are sums over both stages.
+    polished : bool
+        Whether the polish moved the rods (``polish_steps > 0``); False where
+        the GPU's result met the criterion in double precision as it was.
     polish_steps, polish_evaluations : int
         Steps and evaluations of the polish alone.
     polish_wall_time : float
-        Seconds of the polish alone (Context creation included).
+        Seconds of the check and polish (Context creation included).
     gpu_stop_reason : str
-        Why the minimisation on the GPU platform stopped before the polish
-        (``"line_search"`` or ``"stalled"``; ``"none"`` without a polish).
+        Why the minimisation on the GPU platform stopped (the criterion it
+        met as the platform reads it, ``"line_search"`` or ``"stalled"``;
+        ``"none"`` without a check).
     max_force_before_polish, max_torque_before_polish : float
-        Residual on the GPU platform when the polish took over (kJ/mol/nm, kJ/mol).
+        The GPU platform's own residual where it stopped (kJ/mol/nm, kJ/mol).
+    double_max_force_before_polish, double_max_torque_before_polish : float
+        The same configuration's residual in double precision.
     max_force_after_polish, max_torque_after_polish : float
         Residual at the end of the polish, in double precision. ``max_force``
         and ``max_torque`` are those of the configuration copied back into
         the GPU Context, evaluated in double precision: the same except in
         single precision, where the copy rounds the positions to float.
     floor_max_force, floor_max_torque : float
-        The GPU platform's own residual at the polished configuration: its
+        The GPU platform's own residual at the final configuration: its
         numerical floor.
     """
 
@@ -141,14 +145,16 @@ class MinimizationResult:
     mean_contact_force: float = float("nan")
     relative_residual: float = float("nan")
     target_pressure: float = float("nan")
-    polished: bool = False
     polish_platform: str = "none"
+    polished: bool = False
     polish_steps: int = 0
     polish_evaluations: int = 0
     polish_wall_time: float = 0.0
     gpu_stop_reason: str = "none"
     max_force_before_polish: float = float("nan")
     max_torque_before_polish: float = float("nan")
+    double_max_force_before_polish: float = float("nan")
+    double_max_torque_before_polish: float = float("nan")
     max_force_after_polish: float = float("nan")
     max_torque_after_polish: float = float("nan")
     floor_max_force: float = float("nan")
@@ -361,7 +367,7 @@ def check_start(context, caller="minimize"):
 
 
 def minimize(context, method="fire", criteria=None, max_steps=1_000_000, max_time=None, check_interval=200,
-             progress=False, raise_on_failure=False, pressure=None, polish=None, stall_steps=None,
+             progress=False, raise_on_failure=False, pressure=None, polish=True, stall_steps=None,
              **qn_options):
     """Relax a rod packing to force balance.
 
@@ -393,11 +399,11 @@ def minimize(context, method="fire", criteria=None, max_steps=1_000_000, max_tim
         Minimise the enthalpy ``H = E + P V`` with the box volume as one more
         coordinate (``"rigid-lbfgs"`` only); the volume is then converged when
         ``|p - P| < volume_tolerance P``.
-    polish : bool, optional
-        Finish in double precision on the CPU (see the module docstring) when
-        the minimisation stops at a GPU platform's floor. ``None`` (default)
-        and ``True``: on for OpenCL, CUDA and HIP Contexts (CPU and Reference
-        are double precision already and are never polished); ``False``: off.
+    polish : bool
+        Check the result in double precision on the CPU and finish there when
+        it falls short (see the module docstring): on OpenCL, CUDA and HIP
+        Contexts only (CPU and Reference are double precision already), with
+        the residual criteria (not ``"paper"``). ``False`` switches it off.
     stall_steps : int, optional
         Steps (iterations) without progress, the residual in units of its
         tolerance not below 0.9 of its best, after which a minimisation that
@@ -421,17 +427,17 @@ def minimize(context, method="fire", criteria=None, max_steps=1_000_000, max_tim
         raise ValueError(f"minimize: pressure = {pressure!r} needs method='rigid-lbfgs', not {method!r}")
     if qn_options and method != "rigid-lbfgs":
         raise TypeError(f"minimize: options {sorted(qn_options)} are for method='rigid-lbfgs' only")
-    if polish not in (None, True, False):
-        raise ValueError(f"minimize: polish = {polish!r}; use None, True or False")
+    if not isinstance(polish, bool | np.bool_):
+        raise ValueError(f"minimize: polish = {polish!r}; use True or False")
     stall_steps = STALL_STEPS[method] if stall_steps is None else stall_steps
     if not (isinstance(stall_steps, int | np.integer) and stall_steps > 0):
         raise ValueError(f"minimize: stall_steps = {stall_steps!r} must be a positive integer")
     check_start(context)
-    polishing = polish is not False and needs_polish_platform(context)
+    polishing = bool(polish) and needs_polish_platform(context)
     run = _MinimizationRun(method, criteria, max_steps, max_time, check_interval, progress, pressure, qn_options,
                            stall_steps if polishing else None)
     result = run.on(context)
-    if polishing and result.stop_reason in FLOOR_REASONS:
+    if polishing and criteria.criterion != "paper" and (result.converged or result.stop_reason in FLOOR_REASONS):
         result = polish_in_double(context, result, run)
     if raise_on_failure and not result.converged:
         raise MinimizationError(result)
@@ -517,7 +523,7 @@ def copy_configuration(source, target):
 
 
 def polish_in_double(context, first, run):
-    """Finish a minimisation that stopped at a GPU platform's floor in double precision on the CPU.
+    """Check a GPU minimisation's result in double precision on the CPU and finish it there if it falls short.
 
     Parameters
     ----------
@@ -525,7 +531,8 @@ def polish_in_double(context, first, run):
         The GPU Context, at the configuration where ``first`` stopped; left
         at the polished configuration (and box).
     first : MinimizationResult
-        The minimisation on the GPU platform.
+        The minimisation on the GPU platform (converged as it reads it, or
+        stopped at its floor).
     run : _MinimizationRun
         Its settings; the polish uses the same method, criterion and step
         limit, and what is left of the time limit.
@@ -533,32 +540,36 @@ def polish_in_double(context, first, run):
     Returns
     -------
     MinimizationResult
-        The polish's outcome and residuals, with ``steps``, ``evaluations`` and
-        ``wall_time`` summed over both stages and the ``polish_*`` fields set.
+        The outcome and residuals in double precision, with ``steps``,
+        ``evaluations`` and ``wall_time`` summed over both stages and the
+        ``polish_*`` fields set.
     """
     start = time.perf_counter()
     platform = polish_platform_name()
     double = openmm.Context(context.getSystem(), _polish_integrator(context.getIntegrator()),
                             openmm.Platform.getPlatformByName(platform))
+    topology = rod_topology(context.getSystem())
     copy_configuration(context, double)
+    handed = _check(double, topology, run.criteria, None)
     remaining = None if run.max_time is None else max(run.max_time - first.wall_time, 0.0)
     second = run.on(double, max_time=remaining, watch_stall=False)
-    copy_configuration(double, context)
-    topology = rod_topology(context.getSystem())
+    if second.steps > 0:
+        copy_configuration(double, context)
     floor = _check(context, topology, run.criteria, None)
     held = _held_configuration_check(context, double, topology, run.criteria)
     del double
     converged, reason = second.converged, second.stop_reason
-    if converged and run.criteria.criterion != "paper" and held.reason is None:
+    if converged and held.reason is None:
         converged, reason = False, "position_rounding"
     wall = time.perf_counter() - start
     return MinimizationResult(
         converged, reason, first.steps + second.steps, held.energy, held.max_force, held.max_torque,
         second.kinetic_energy, first.wall_time + wall, first.method, first.evaluations + second.evaluations,
-        held.mean_contact_force, held.relative_residual, second.target_pressure, polished=True,
-        polish_platform=platform, polish_steps=second.steps, polish_evaluations=second.evaluations,
+        held.mean_contact_force, held.relative_residual, second.target_pressure, polish_platform=platform,
+        polished=second.steps > 0, polish_steps=second.steps, polish_evaluations=second.evaluations,
         polish_wall_time=wall, gpu_stop_reason=first.stop_reason, max_force_before_polish=first.max_force,
-        max_torque_before_polish=first.max_torque, max_force_after_polish=second.max_force,
+        max_torque_before_polish=first.max_torque, double_max_force_before_polish=handed.max_force,
+        double_max_torque_before_polish=handed.max_torque, max_force_after_polish=second.max_force,
         max_torque_after_polish=second.max_torque, floor_max_force=floor.max_force,
         floor_max_torque=floor.max_torque)
 

@@ -181,7 +181,7 @@ class ModulusResult:
 
     @property
     def polished(self):
-        """How many of the minimisations a double-precision polish finished (see :mod:`openmm_sc.minimize`)."""
+        """How many of the minimisations a double-precision polish moved on (see :mod:`openmm_sc.minimize`)."""
         return sum(bool(m.polished) for m in self.minimizations)
 
 
@@ -281,9 +281,9 @@ _PROTOCOL_PARAMETERS = """
     on_step : callable, optional
         Called with ``k`` after the minimisation of each point ``k = 0 .. steps``
         (e.g. to advance a progress bar).
-    polish : bool, optional
+    polish : bool
         Finish every minimisation that stops at a GPU platform's floor in
-        double precision on the CPU (default on OpenCL and CUDA; ``False``
+        double precision on the CPU (OpenCL and CUDA only; ``False``
         switches it off), see :func:`openmm_sc.minimize.minimize`.
 
     Returns
@@ -294,7 +294,7 @@ _PROTOCOL_PARAMETERS = """
 
 def bulk_modulus(packing, strain_step=1e-5, steps=8, platform="Reference", criteria=None, max_steps=500_000,
                  method="fire", precision=None, max_time=None, spring_constant=1.0, parallel_threshold=0.01,
-                 fire_parameters=None, linearity_tolerance=LINEARITY_TOLERANCE, on_step=None, polish=None):
+                 fire_parameters=None, linearity_tolerance=LINEARITY_TOLERANCE, on_step=None, polish=True):
     """Bulk modulus ``K`` from compression steps ``d gamma = -dV/V``: fit ``p = p_0 + K gamma``.
 
     ``V_k = V_0 exp(-k strain_step)``, centres scaled affinely, rods rigid;
@@ -307,7 +307,7 @@ def bulk_modulus(packing, strain_step=1e-5, steps=8, platform="Reference", crite
 
 def shear_modulus(packing, strain_step=1e-5, steps=8, platform="Reference", criteria=None, max_steps=500_000,
                   method="fire", precision=None, max_time=None, spring_constant=1.0, parallel_threshold=0.01,
-                  fire_parameters=None, linearity_tolerance=LINEARITY_TOLERANCE, on_step=None, polish=None):
+                  fire_parameters=None, linearity_tolerance=LINEARITY_TOLERANCE, on_step=None, polish=True):
     """Shear modulus ``mu`` from steps of the affine shear ``x += gamma y``: fit ``sigma = sigma_0 + mu gamma``.
 
     The stress is ``sigma = -P_xy = (1/V) dE/d gamma`` (note the sign: ``P``

@@ -30,7 +30,7 @@ class PressureNotReachedError(RuntimeError):
 def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, allow_small_box=False,
                    pressure=None, pressure_tolerance=0.05, max_pressure_rounds=40, method="rigid-lbfgs",
                    platform="Reference", precision=None, criteria=None, max_steps=2_000_000, max_time=None,
-                   progress=False, fire_parameters=None, pressure_method=None, polish=None):
+                   progress=False, fire_parameters=None, pressure_method=None, polish=True):
     """Make a force-balanced random packing.
 
     Parameters
@@ -62,9 +62,9 @@ def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, a
         How to reach ``pressure``: one enthalpy minimisation (rigid-lbfgs
         only; its default) or relaxations at tuned volume fractions (the
         default of the other methods, and the fallback of the enthalpy).
-    polish : bool, optional
+    polish : bool
         Finish every minimisation that stops at a GPU platform's floor in
-        double precision on the CPU (default on OpenCL and CUDA; ``False``
+        double precision on the CPU (OpenCL and CUDA only; ``False``
         switches it off), see :func:`openmm_sc.minimize.minimize`.
 
     Returns

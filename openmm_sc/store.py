@@ -12,12 +12,14 @@ Layout of one file (all floating-point data float64)::
         box          (3, 3)  rows are OpenMM's box vectors a, b, c (d)
         attributes: n, alpha, phi, seed, converged, stop_reason, steps, energy,
                     max_force, max_torque, wall_time, platform, precision,
-                    method, version, the double-precision polish (polished,
-                    polish_platform, polish_steps, polish_evaluations,
-                    polish_wall_time, polish_runs, gpu_stop_reason,
-                    max_force_before_polish, max_torque_before_polish,
-                    max_force_after_polish, max_torque_after_polish,
-                    floor_max_force, floor_max_torque; see openmm_sc.minimize),
+                    method, version, the double-precision check and polish of
+                    GPU runs (polish_platform, polished, polish_steps,
+                    polish_evaluations, polish_wall_time, polish_runs,
+                    gpu_stop_reason, max_force_before_polish,
+                    max_torque_before_polish, double_max_force_before_polish,
+                    double_max_torque_before_polish, max_force_after_polish,
+                    max_torque_after_polish, floor_max_force,
+                    floor_max_torque; see openmm_sc.minimize),
                     and whatever else the producer recorded
                     (pressure, target_pressure, phi_start, pressure_rounds ...)
     /packings/<name>/analysis        :func:`write_analysis`
@@ -436,6 +438,10 @@ def _modulus_group(result):
                 "polish_steps": np.array([m.polish_steps for m in steps], dtype=np.int64),
                 "max_force_before_polish": np.array([m.max_force_before_polish for m in steps], dtype=float),
                 "max_torque_before_polish": np.array([m.max_torque_before_polish for m in steps], dtype=float),
+                "double_max_force_before_polish": np.array([m.double_max_force_before_polish for m in steps],
+                                                           dtype=float),
+                "double_max_torque_before_polish": np.array([m.double_max_torque_before_polish for m in steps],
+                                                            dtype=float),
                 "floor_max_force": np.array([m.floor_max_force for m in steps], dtype=float),
                 "floor_max_torque": np.array([m.floor_max_torque for m in steps], dtype=float)}
     attributes = {symbol: result.modulus, f"{symbol}_side": result.modulus_side, f"{symbol}_end": result.modulus_end,
@@ -449,8 +455,8 @@ def _modulus_group(result):
 
 
 def _polish_platforms(minimizations):
-    """The polish platforms of a protocol's minimisations, comma-separated (``"none"`` without a polish)."""
-    return ",".join(sorted({m.polish_platform for m in minimizations if m.polished})) or "none"
+    """The check-and-polish platforms of a protocol's minimisations, comma-separated (``"none"`` without one)."""
+    return ",".join(sorted({m.polish_platform for m in minimizations} - {"none"})) or "none"
 
 
 def write_moduli(path, name, bulk=None, shear=None):
@@ -461,7 +467,8 @@ def write_moduli(path, name, bulk=None, shear=None):
     ``minimization_converged``, ``minimization_steps``, ``max_force``,
     ``max_torque``, ``polished``, ``polish_steps``,
     ``max_force_before_polish``, ``max_torque_before_polish``,
-    ``floor_max_force``, ``floor_max_torque`` (nan where no polish ran);
+    ``double_max_force_before_polish``, ``double_max_torque_before_polish``,
+    ``floor_max_force``, ``floor_max_torque`` (nan where no check ran);
     attributes ``K``, ``K_side``, ``K_end``, ``K_error``,
     ``intercept``, ``fit_residual``, ``relative_residual``, ``n_points``,
     ``strain_step``, ``contacts_changed``, ``contacts_gained``,

@@ -29,6 +29,8 @@ def _line(name, result, symbol):
         flags.append(f"contacts changed (+{result.contacts_gained} -{result.contacts_lost})")
     if not result.linear:
         flags.append("NOT LINEAR")
+    if result.polished:
+        flags.append(f"{result.polished} of {len(result.minimizations)} polished in double precision")
     return (f"{name:<32} {symbol:>3} {result.modulus:>12.5e} {result.modulus_error:>10.2e} "
             f"{result.modulus_side:>12.5e} {result.modulus_end:>12.5e} {result.intercept:>12.5e} "
             f"{result.relative_residual:>9.2e} {result.n_points:>3d}  {', '.join(flags) or 'ok'}")

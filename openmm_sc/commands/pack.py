@@ -43,4 +43,18 @@ def run(args):
           + ("" if np.isnan(meta["target_pressure"]) else f" (target {meta['target_pressure']:g})"))
     print(f"  {status} ({meta['stop_reason']}) after {meta['steps']} steps in {meta['wall_time']:.1f} s; "
           f"E = {meta['energy']:.6g}, max force {meta['max_force']:.2e}, max torque {meta['max_torque']:.2e}")
+    if meta.get("polish_platform", "none") != "none":
+        print(f"  {polish_summary(meta)}")
     return 0 if meta["converged"] else 2
+
+
+def polish_summary(meta):
+    """One line on the double-precision check and polish of a packing's (last) minimisation (its metadata)."""
+    line = (f"checked in double precision on {meta['polish_platform']}: the {meta['precision']} run stopped "
+            f"({meta['gpu_stop_reason']}) at {meta['max_force_before_polish']:.2e} / "
+            f"{meta['max_torque_before_polish']:.2e} as it reads it, {meta['double_max_force_before_polish']:.2e} / "
+            f"{meta['double_max_torque_before_polish']:.2e} in double")
+    if meta["polish_runs"]:
+        line += (f"; polished {meta['polish_runs']} of {meta['pressure_rounds'] + 1} minimisations "
+                 f"({meta['polish_steps']} steps, {meta['polish_wall_time']:.1f} s)")
+    return line + f"; its own residual at the result {meta['floor_max_force']:.2e} / {meta['floor_max_torque']:.2e}"

@@ -131,9 +131,9 @@ class TaskSettings:
         Strain per step of the moduli.
     moduli_steps : int
         Strain steps of each modulus.
-    polish : bool, optional
+    polish : bool
         Finish minimisations that stop at a GPU platform's floor in double
-        precision on the CPU (default on OpenCL and CUDA), see
+        precision on the CPU (OpenCL and CUDA only), see
         :func:`openmm_sc.minimize.minimize`.
     """
 
@@ -155,7 +155,7 @@ class TaskSettings:
     moduli: bool = False
     strain_step: float = 1e-5
     moduli_steps: int = 8
-    polish: bool | None = None
+    polish: bool = True
 
     def criteria(self):
         """The :class:`~openmm_sc.minimize.ConvergenceCriteria` of these settings."""
