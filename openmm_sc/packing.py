@@ -137,6 +137,52 @@ def random_rods(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, allo
                    {"phi_start": float(phi)})
 
 
+def average_sites(system):
+    """The System's ``TwoParticleAverageSite`` s (the rods' cap centres) as arrays.
+
+    Returns
+    -------
+    sites, first, second : numpy.ndarray of int
+        Each site and its two particles.
+    weights : numpy.ndarray, shape (n_sites, 2)
+        Their weights, in double precision.
+    """
+    rows = []
+    for index in range(system.getNumParticles()):
+        if system.isVirtualSite(index):
+            site = system.getVirtualSite(index)
+            if isinstance(site, openmm.TwoParticleAverageSite):
+                rows.append((index, site.getParticle(0), site.getParticle(1), site.getWeight(0), site.getWeight(1)))
+    table = np.array(rows, dtype=float).reshape(-1, 5)
+    as_int = table[:, :3].astype(int)
+    return as_int[:, 0], as_int[:, 1], as_int[:, 2], table[:, 3:]
+
+
+def place_average_sites(x, sites):
+    """Place the cap-centre sites from their particles in double precision, in place.
+
+    OpenMM's OpenCL and CUDA platforms place them with weights in float
+    (in mixed precision off by up to ~1e-9 nm near the origin and ~1e-6 nm
+    at |x| ~ 200); what the rods are, and every observable, should come from
+    the real particles exactly.
+
+    Parameters
+    ----------
+    x : numpy.ndarray, shape (n_particles, 3)
+        Positions (nm); the sites' rows are overwritten.
+    sites : tuple
+        From :func:`average_sites`.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``x``.
+    """
+    index, first, second, weights = sites
+    x[index] = weights[:, :1] * x[first] + weights[:, 1:] * x[second]
+    return x
+
+
 def _triclinic_ready_context(system, integrator, platform, properties, box):
     """A Context whose box may later be made triclinic (a shear), on every platform.
 
@@ -192,6 +238,7 @@ class RodSimulation:
         self.force.setSpringConstant(spring_constant)
         self.force.setParallelThreshold(parallel_threshold)
         self.topology = rod_topology(self.system, self.force)
+        self.sites = average_sites(self.system)
         self.integrator = FIREIntegrator(**(fire_parameters or {}))
         properties = {}
         if precision is not None and platform in ("OpenCL", "CUDA", "HIP"):
@@ -212,8 +259,9 @@ class RodSimulation:
         return np.asarray(vectors.value_in_unit(openmm.unit.nanometer))
 
     def positions(self):
-        """Positions of all particles (nm)."""
-        return self.state().getPositions(asNumpy=True).value_in_unit(openmm.unit.nanometer)
+        """Positions of all particles (nm), the cap-centre sites placed from the real particles in double precision."""
+        x = np.array(self.state().getPositions(asNumpy=True).value_in_unit(openmm.unit.nanometer), dtype=float)
+        return place_average_sites(x, self.sites)
 
     def packing(self, **metadata):
         """The current configuration as a :class:`Packing` (axes and lengths from the cap centres)."""
