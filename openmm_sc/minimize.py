@@ -550,11 +550,17 @@ def polish_in_double(context, first, run):
                             openmm.Platform.getPlatformByName(platform))
     topology = rod_topology(context.getSystem())
     copy_configuration(context, double)
-    handed = _check(double, topology, run.criteria, None)
+    handed = _check(double, topology, run.criteria, None, with_contacts=True)
+    if first.converged and handed.reason is not None:  # it holds in double precision as it is
+        del double
+        return replace(first, max_force=handed.max_force, max_torque=handed.max_torque, energy=handed.energy,
+                       mean_contact_force=handed.mean_contact_force, relative_residual=handed.relative_residual,
+                       wall_time=first.wall_time + time.perf_counter() - start,
+                       **_polish_fields(platform, first, handed, None, time.perf_counter() - start))
+    _restore_constraints(double, context.getIntegrator().getConstraintTolerance())
     remaining = None if run.max_time is None else max(run.max_time - first.wall_time, 0.0)
     second = run.on(double, max_time=remaining, watch_stall=False)
-    if second.steps > 0:
-        copy_configuration(double, context)
+    copy_configuration(double, context)
     floor = _check(context, topology, run.criteria, None)
     held = _held_configuration_check(context, double, topology, run.criteria)
     del double
@@ -565,13 +571,31 @@ def polish_in_double(context, first, run):
     return MinimizationResult(
         converged, reason, first.steps + second.steps, held.energy, held.max_force, held.max_torque,
         second.kinetic_energy, first.wall_time + wall, first.method, first.evaluations + second.evaluations,
-        held.mean_contact_force, held.relative_residual, second.target_pressure, polish_platform=platform,
-        polished=second.steps > 0, polish_steps=second.steps, polish_evaluations=second.evaluations,
-        polish_wall_time=wall, gpu_stop_reason=first.stop_reason, max_force_before_polish=first.max_force,
-        max_torque_before_polish=first.max_torque, double_max_force_before_polish=handed.max_force,
-        double_max_torque_before_polish=handed.max_torque, max_force_after_polish=second.max_force,
-        max_torque_after_polish=second.max_torque, floor_max_force=floor.max_force,
-        floor_max_torque=floor.max_torque)
+        held.mean_contact_force, held.relative_residual, second.target_pressure,
+        **_polish_fields(platform, first, handed, second, wall, floor))
+
+
+def _polish_fields(platform, first, handed, second, wall, floor=None):
+    """The ``polish_*`` fields of a result: the GPU stage, the double check at the handover, the polish."""
+    fields = dict(polish_platform=platform, polish_wall_time=wall, gpu_stop_reason=first.stop_reason,
+                  max_force_before_polish=first.max_force, max_torque_before_polish=first.max_torque,
+                  double_max_force_before_polish=handed.max_force, double_max_torque_before_polish=handed.max_torque,
+                  floor_max_force=first.max_force if floor is None else floor.max_force,
+                  floor_max_torque=first.max_torque if floor is None else floor.max_torque)
+    if second is not None:
+        fields.update(polished=second.steps > 0, polish_steps=second.steps, polish_evaluations=second.evaluations,
+                      max_force_after_polish=second.max_force, max_torque_after_polish=second.max_torque)
+    return fields
+
+
+def _restore_constraints(context, tolerance):
+    """Put the rods back at their constraint lengths (GPU constraints drift by ~1e-8 nm) before the polish.
+
+    A FIRE start off the constraints is projected back by the first step, which
+    raises the energy; the uphill guard then undoes the step, every step.
+    """
+    context.applyConstraints(tolerance)
+    context.computeVirtualSites()
 
 
 def _held_configuration_check(context, double, topology, criteria):
