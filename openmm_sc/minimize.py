@@ -25,9 +25,10 @@ in mixed precision OpenMM rounds every particle's force to float, in single
 precision the positions are float, and in mixed and double the forces are
 64-bit fixed point (2^-32 kJ/mol/nm, so a residual below ~1e-10 reads as 0). A
 minimisation there can stop short of the criterion at that floor, with
-``"line_search"`` (rigid L-BFGS finds no descent step) or ``"stalled"`` (the
-residual, in units of its tolerance, has not fallen below 0.9 of its best for
-``stall_steps`` steps; watched only where a polish may follow), or meet the
+``"line_search"`` (rigid L-BFGS finds no descent step) or ``"stalled"``
+(for ``stall_steps`` steps neither the residual, in units of its tolerance,
+fell below 0.9 of its best nor the energy by more than 1e-12 of itself;
+watched only where a polish may follow), or meet the
 criterion only as the platform reads it. In either case :func:`minimize`, by
 default on a GPU platform, copies the box and positions into a Context of the
 same System on the CPU platform (Reference where the CPU platform is missing),
@@ -405,8 +406,7 @@ def minimize(context, method="fire", criteria=None, max_steps=1_000_000, max_tim
         Contexts only (CPU and Reference are double precision already), with
         the residual criteria (not ``"paper"``). ``False`` switches it off.
     stall_steps : int, optional
-        Steps (iterations) without progress, the residual in units of its
-        tolerance not below 0.9 of its best, after which a minimisation that
+        Steps (iterations) without progress (see :class:`StallWatch`) after which a minimisation that
         may be polished stops as ``"stalled"`` (default :data:`STALL_STEPS`
         of the method); not watched otherwise. Rigid L-BFGS is then run in
         rounds of ``stall_steps`` iterations (its memory restarts between
@@ -482,7 +482,7 @@ class _MinimizationRun:
             rounds.append(result)
             if result.stop_reason != "max_steps" or done + result.steps >= self.max_steps:
                 break
-            if watch.stalled(tolerance_units(result, self.criteria), len(rounds)):
+            if watch.stalled(tolerance_units(result, self.criteria), len(rounds), result.energy):
                 result = replace(result, stop_reason="stalled")
                 break
         return replace(result, steps=sum(r.steps for r in rounds), evaluations=sum(r.evaluations for r in rounds),
@@ -621,26 +621,35 @@ def tolerance_units(check, criteria):
 
 
 class StallWatch:
-    """Whether a residual has stopped falling: not below ``factor`` times its best for ``steps`` steps.
+    """Whether a minimisation has reached its floor: neither its residual nor its energy falls any more.
+
+    Progress is a residual below ``factor`` times its best, or an energy
+    below the one at the last progress by more than ``energy_drop |E|``. A
+    stall is ``steps`` steps without progress. (Far from the floor, during a
+    rearrangement, the largest residual may stay put for a long time while the
+    energy still falls; at the floor neither moves beyond its rounding.)
 
     Parameters
     ----------
     steps : int or None
         Steps without progress that make a stall (None: never).
     factor : float
-        A new best must be below ``factor`` times the old one.
+        A new best residual must be below ``factor`` times the old one.
+    energy_drop : float
+        Relative energy decrease that counts as progress.
     """
 
-    def __init__(self, steps, factor=0.9):
-        self.steps, self.factor = steps, factor
-        self.best, self.best_step = float("inf"), 0
+    def __init__(self, steps, factor=0.9, energy_drop=1e-12):
+        self.steps, self.factor, self.energy_drop = steps, factor, energy_drop
+        self.best, self.best_step, self.energy = float("inf"), 0, float("inf")
 
-    def stalled(self, value, step):
-        """Record ``value`` (nan is ignored) at ``step``; True once it has stalled."""
+    def stalled(self, value, step, energy=float("nan")):
+        """Record the residual ``value`` (nan is ignored) and ``energy`` at ``step``; True once it has stalled."""
         if self.steps is None or not np.isfinite(value):
             return False
-        if value < self.factor * self.best:
-            self.best, self.best_step = value, step
+        if value < self.factor * self.best or energy < self.energy - self.energy_drop * abs(energy):
+            self.best_step, self.energy = step, min(energy, self.energy) if np.isfinite(energy) else self.energy
+            self.best = min(value, self.best)
         return step - self.best_step >= self.steps
 
 
@@ -661,7 +670,7 @@ def _minimize_chunks(context, method, criteria, max_steps, max_time, check_inter
     while True:
         check = _check(context, topology, criteria, previous)
         reason = check.reason
-        if reason is None and watch.stalled(tolerance_units(check, criteria), steps):
+        if reason is None and watch.stalled(tolerance_units(check, criteria), steps, check.energy):
             reason = "stalled"
         if bar is not None:
             bar.n = steps

@@ -200,6 +200,10 @@ def test_stall_watch_and_tolerance_units():
     watch = StallWatch(3)
     assert [watch.stalled(v, k) for k, v in enumerate([10.0, 5.0, 4.8, 4.7, 4.6])] == [False] * 4 + [True]
     assert not StallWatch(None).stalled(1.0, 10**9)
+    falling = StallWatch(3)  # the residual stays put, the energy still falls: no stall
+    assert not any(falling.stalled(1.0, k, energy) for k, energy in enumerate([1.0, 0.9, 0.8, 0.7, 0.6, 0.5]))
+    flat = StallWatch(3)  # both flat to 1e-14 of the energy: a stall after 3 steps
+    assert [flat.stalled(1.0, k, 1.0 - 1e-14 * k) for k in range(5)] == [False] * 3 + [True] * 2
     check = service.ResidualCheck(None, 0.0, 0.0, 2e-9, 5e-10, 1.0, 3e-6)
     assert tolerance_units(check, ConvergenceCriteria("residual")) == pytest.approx(2.0)
     assert tolerance_units(check, ConvergenceCriteria("relative")) == pytest.approx(3.0)
