@@ -27,7 +27,8 @@ precision the positions are float, and in mixed and double the forces are
 minimisation there can stop short of the criterion at that floor, with
 ``"line_search"`` (rigid L-BFGS finds no descent step) or ``"stalled"``
 (for ``stall_steps`` steps neither the residual, in units of its tolerance,
-fell below 0.9 of its best nor the energy by more than 1e-12 of itself;
+fell below 0.9 of its best nor the energy, or the enthalpy at a target
+pressure, by more than 1e-12 of itself;
 watched only where a polish may follow), or meet the
 criterion only as the platform reads it. In either case :func:`minimize`, by
 default on a GPU platform, copies the box and positions into a Context of the
@@ -482,11 +483,19 @@ class _MinimizationRun:
             rounds.append(result)
             if result.stop_reason != "max_steps" or done + result.steps >= self.max_steps:
                 break
-            if watch.stalled(tolerance_units(result, self.criteria), len(rounds), result.energy):
+            if watch.stalled(tolerance_units(result, self.criteria), len(rounds), self._objective(context, result)):
                 result = replace(result, stop_reason="stalled")
                 break
         return replace(result, steps=sum(r.steps for r in rounds), evaluations=sum(r.evaluations for r in rounds),
                        wall_time=sum(r.wall_time for r in rounds))
+
+
+    def _objective(self, context, result):
+        """What the minimisation lowers: the energy, or the enthalpy ``E + P V`` at a target pressure."""
+        if self.pressure is None:
+            return result.energy
+        box = context.getState().getPeriodicBoxVectors(asNumpy=True).value_in_unit(openmm.unit.nanometer)
+        return result.energy + self.pressure * float(np.prod(np.diag(np.asarray(box))))
 
 
 def needs_polish_platform(context):

@@ -185,8 +185,10 @@ def test_fire_stalls_and_is_polished(start, reference_as_gpu):
     assert max(result.max_force, result.max_torque) < 1e-10
 
 
-def test_the_pressure_protocol_reports_the_polish(reference_as_gpu):
+def test_the_pressure_protocol_reports_the_polish(reference_as_gpu, monkeypatch):
     from openmm_sc.protocol import random_packing
+
+    monkeypatch.setitem(service.STALL_STEPS, "rigid-lbfgs", 50)  # rounds of 50 iterations, judged on the enthalpy
 
     packing = random_packing(60, 0.5, 0.7, seed=2, allow_small_box=True, pressure=1e-2,
                              criteria=ConvergenceCriteria("both"))
