@@ -17,20 +17,50 @@ Convergence criteria (docs/model.md, "Minimisation and convergence criteria"):
 A packing with no overlaps at all (``E / N < 1e-20``) meets either criterion
 since its forces vanish (its relative residual is 0). A run that stops on the step or time limit is
 reported with ``converged = False``, never as success.
+
+Double-precision check and polish (GPU platforms)
+-------------------------------------------------
+On OpenCL and CUDA the residual is only as good as the platform's arithmetic:
+in mixed precision OpenMM rounds every particle's force to float, in single
+precision the positions are float, and in mixed and double the forces are
+64-bit fixed point (2^-32 kJ/mol/nm, so a residual below ~1e-10 reads as 0). A
+minimisation there can stop short of the criterion at that floor, with
+``"line_search"`` (rigid L-BFGS finds no descent step) or ``"stalled"``
+(for ``stall_steps`` steps neither the residual, in units of its tolerance,
+fell below 0.9 of its best nor the energy, or the enthalpy at a target
+pressure, by more than 1e-12 of itself;
+watched only where a polish may follow), or meet the
+criterion only as the platform reads it. In either case :func:`minimize`, by
+default on a GPU platform, copies the box and positions into a Context of the
+same System on the CPU platform (Reference where the CPU platform is missing),
+continues there with the same method to the same criterion (no step at all
+when the configuration already meets it in double precision), copies the
+result back into the GPU Context and reads the GPU's own residual at it
+(``floor_max_force``, ``floor_max_torque``). ``converged``, ``max_force`` and
+``max_torque`` are then measured in double precision, on the configuration
+the GPU Context holds. ``polish=False`` switches this off: a stop at the
+floor is then reported with ``converged = False`` and a converged result is
+the GPU's own reading. A stop on the step or time limit is never polished.
 """
 
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 import openmm
 
+from openmm_sc._plugin import plugin_load_failures
 from openmm_sc.contacts import find_contacts
 from openmm_sc.fire import FIREIntegrator
 from openmm_sc.rods import find_spherocylinder_force, rod_topology
 
 METHODS = ("fire", "lbfgs", "rigid-lbfgs")
 CRITERIA = ("residual", "relative", "both", "paper")
+GPU_PLATFORMS = ("OpenCL", "CUDA", "HIP")
+# Stop reasons of a minimisation that ended at its platform's numerical floor (a polish may finish it).
+FLOOR_REASONS = ("line_search", "stalled")
+# Steps (FIRE, L-BFGS) or iterations (rigid L-BFGS) without progress that make a stall, by method.
+STALL_STEPS = {"fire": 20_000, "lbfgs": 20_000, "rigid-lbfgs": 2_000}
 
 
 @dataclass(frozen=True)
@@ -44,9 +74,13 @@ class MinimizationResult:
     stop_reason : str
         The criterion met (``"residual"``, ``"relative"``, ``"both"``,
         ``"paper"``), or ``"max_steps"``, ``"max_time"``, ``"not_finite"``,
-        ``"line_search"`` (rigid L-BFGS found no descent step) or ``"min_volume"``
-        (the enthalpy minimisation reached the smallest box the minimum image
-        allows: the target pressure is too high for this box rule).
+        ``"line_search"`` (rigid L-BFGS found no descent step), ``"stalled"``
+        (a minimisation on a GPU platform made no progress for ``stall_steps``),
+        ``"position_rounding"`` (the polish converged, but the GPU Context's
+        float positions, in single precision, round its result off the criterion)
+        or ``"min_volume"`` (the enthalpy minimisation reached the smallest box
+        the minimum image allows: the target pressure is too high for this box
+        rule). After a polish: the polish's.
     steps : int
         Integrator steps (FIRE), L-BFGS rounds times their iteration cap
         (``"lbfgs"``) or quasi-Newton iterations (``"rigid-lbfgs"``).
@@ -71,6 +105,33 @@ class MinimizationResult:
         without contacts (then every force vanishes).
     target_pressure : float
         Target pressure of an enthalpy minimisation (``nan`` at fixed volume).
+    polish_platform : str
+        Platform of the double-precision check and polish on a GPU Context
+        (``"CPU"`` or ``"Reference"``; ``"none"`` where none ran). Then
+        ``steps``, ``evaluations`` and ``wall_time`` are sums over both stages.
+    polished : bool
+        Whether the polish moved the rods (``polish_steps > 0``); False where
+        the GPU's result met the criterion in double precision as it was.
+    polish_steps, polish_evaluations : int
+        Steps and evaluations of the polish alone.
+    polish_wall_time : float
+        Seconds of the check and polish (Context creation included).
+    gpu_stop_reason : str
+        Why the minimisation on the GPU platform stopped (the criterion it
+        met as the platform reads it, ``"line_search"`` or ``"stalled"``;
+        ``"none"`` without a check).
+    max_force_before_polish, max_torque_before_polish : float
+        The GPU platform's own residual where it stopped (kJ/mol/nm, kJ/mol).
+    double_max_force_before_polish, double_max_torque_before_polish : float
+        The same configuration's residual in double precision.
+    max_force_after_polish, max_torque_after_polish : float
+        Residual at the end of the polish, in double precision. ``max_force``
+        and ``max_torque`` are those of the configuration copied back into
+        the GPU Context, evaluated in double precision: the same except in
+        single precision, where the copy rounds the positions to float.
+    floor_max_force, floor_max_torque : float
+        The GPU platform's own residual at the final configuration: its
+        numerical floor.
     """
 
     converged: bool
@@ -86,6 +147,20 @@ class MinimizationResult:
     mean_contact_force: float = float("nan")
     relative_residual: float = float("nan")
     target_pressure: float = float("nan")
+    polish_platform: str = "none"
+    polished: bool = False
+    polish_steps: int = 0
+    polish_evaluations: int = 0
+    polish_wall_time: float = 0.0
+    gpu_stop_reason: str = "none"
+    max_force_before_polish: float = float("nan")
+    max_torque_before_polish: float = float("nan")
+    double_max_force_before_polish: float = float("nan")
+    double_max_torque_before_polish: float = float("nan")
+    max_force_after_polish: float = float("nan")
+    max_torque_after_polish: float = float("nan")
+    floor_max_force: float = float("nan")
+    floor_max_torque: float = float("nan")
 
     def as_dict(self):
         """The result as a plain dictionary (for HDF5 attributes and JSON)."""
@@ -96,8 +171,9 @@ class MinimizationError(RuntimeError):
     """Raised by :func:`minimize` with ``raise_on_failure=True`` when it did not converge."""
 
     def __init__(self, result):
+        polish = f", after a double-precision polish on {result.polish_platform}" if result.polished else ""
         super().__init__(
-            f"minimize: did not converge ({result.stop_reason} after {result.steps} steps; "
+            f"minimize: did not converge ({result.stop_reason} after {result.steps} steps{polish}; "
             f"max force {result.max_force:.3g}, max torque {result.max_torque:.3g}, energy {result.energy:.6g})")
         self.result = result
 
@@ -293,7 +369,8 @@ def check_start(context, caller="minimize"):
 
 
 def minimize(context, method="fire", criteria=None, max_steps=1_000_000, max_time=None, check_interval=200,
-             progress=False, raise_on_failure=False, pressure=None, **qn_options):
+             progress=False, raise_on_failure=False, pressure=None, polish=True, stall_steps=None,
+             **qn_options):
     """Relax a rod packing to force balance.
 
     Parameters
@@ -324,6 +401,17 @@ def minimize(context, method="fire", criteria=None, max_steps=1_000_000, max_tim
         Minimise the enthalpy ``H = E + P V`` with the box volume as one more
         coordinate (``"rigid-lbfgs"`` only); the volume is then converged when
         ``|p - P| < volume_tolerance P``.
+    polish : bool
+        Check the result in double precision on the CPU and finish there when
+        it falls short (see the module docstring): on OpenCL, CUDA and HIP
+        Contexts only (CPU and Reference are double precision already), with
+        the residual criteria (not ``"paper"``). ``False`` switches it off.
+    stall_steps : int, optional
+        Steps (iterations) without progress (see :class:`StallWatch`) after which a minimisation that
+        may be polished stops as ``"stalled"`` (default :data:`STALL_STEPS`
+        of the method); not watched otherwise. Rigid L-BFGS is then run in
+        rounds of ``stall_steps`` iterations (its memory restarts between
+        rounds) and compared at their ends.
     **qn_options
         Passed to :func:`openmm_sc.rigid_lbfgs.minimize_rigid_lbfgs`.
 
@@ -340,20 +428,241 @@ def minimize(context, method="fire", criteria=None, max_steps=1_000_000, max_tim
         raise ValueError(f"minimize: pressure = {pressure!r} needs method='rigid-lbfgs', not {method!r}")
     if qn_options and method != "rigid-lbfgs":
         raise TypeError(f"minimize: options {sorted(qn_options)} are for method='rigid-lbfgs' only")
+    if not isinstance(polish, bool | np.bool_):
+        raise ValueError(f"minimize: polish = {polish!r}; use True or False")
+    stall_steps = STALL_STEPS[method] if stall_steps is None else stall_steps
+    if not (isinstance(stall_steps, int | np.integer) and stall_steps > 0):
+        raise ValueError(f"minimize: stall_steps = {stall_steps!r} must be a positive integer")
     check_start(context)
-    if method == "rigid-lbfgs":
-        from openmm_sc.rigid_lbfgs import minimize_rigid_lbfgs  # it imports this module
-
-        result = minimize_rigid_lbfgs(context, criteria, max_steps, max_time, pressure=pressure, progress=progress,
-                                      **qn_options)
-    else:
-        result = _minimize_chunks(context, method, criteria, max_steps, max_time, check_interval, progress)
+    polishing = bool(polish) and needs_polish_platform(context)
+    run = _MinimizationRun(method, criteria, max_steps, max_time, check_interval, progress, pressure, qn_options,
+                           stall_steps if polishing else None)
+    result = run.on(context)
+    if polishing and criteria.criterion != "paper" and (result.converged or result.stop_reason in FLOOR_REASONS):
+        result = polish_in_double(context, result, run)
     if raise_on_failure and not result.converged:
         raise MinimizationError(result)
     return result
 
 
-def _minimize_chunks(context, method, criteria, max_steps, max_time, check_interval, progress):
+@dataclass(frozen=True)
+class _MinimizationRun:
+    """One minimisation's settings, to run on a Context (the GPU's, then the polish's)."""
+
+    method: str
+    criteria: ConvergenceCriteria
+    max_steps: int
+    max_time: float | None
+    check_interval: int
+    progress: bool
+    pressure: float | None
+    qn_options: dict
+    stall_steps: int | None
+
+    def on(self, context, max_time=None, watch_stall=True):
+        """Minimise ``context`` (within ``max_time`` s if given, else this run's limit; stalls watched if asked)."""
+        max_time = self.max_time if max_time is None else max_time
+        stall_steps = self.stall_steps if watch_stall else None
+        if self.method == "rigid-lbfgs":
+            return self._rigid_lbfgs_rounds(context, max_time, stall_steps)
+        return _minimize_chunks(context, self.method, self.criteria, self.max_steps, max_time, self.check_interval,
+                                self.progress, stall_steps)
+
+    def _rigid_lbfgs_rounds(self, context, max_time, stall_steps):
+        """Rigid L-BFGS in one call, or in rounds of ``stall_steps`` iterations that stop when they stall."""
+        from openmm_sc.rigid_lbfgs import minimize_rigid_lbfgs  # it imports this module
+
+        watch, rounds = StallWatch(None if stall_steps is None else 1), []
+        while True:
+            done = sum(r.steps for r in rounds)
+            spent = sum(r.wall_time for r in rounds)
+            cap = self.max_steps - done if stall_steps is None else min(stall_steps, self.max_steps - done)
+            limit = None if max_time is None else max(max_time - spent, 0.0)
+            result = minimize_rigid_lbfgs(context, self.criteria, cap, limit, pressure=self.pressure,
+                                          progress=self.progress, **self.qn_options)
+            rounds.append(result)
+            if result.stop_reason != "max_steps" or done + result.steps >= self.max_steps:
+                break
+            if watch.stalled(tolerance_units(result, self.criteria), len(rounds), self._objective(context, result)):
+                result = replace(result, stop_reason="stalled")
+                break
+        return replace(result, steps=sum(r.steps for r in rounds), evaluations=sum(r.evaluations for r in rounds),
+                       wall_time=sum(r.wall_time for r in rounds))
+
+
+    def _objective(self, context, result):
+        """What the minimisation lowers: the energy, or the enthalpy ``E + P V`` at a target pressure."""
+        if self.pressure is None:
+            return result.energy
+        box = context.getState().getPeriodicBoxVectors(asNumpy=True).value_in_unit(openmm.unit.nanometer)
+        return result.energy + self.pressure * float(np.prod(np.diag(np.asarray(box))))
+
+
+def needs_polish_platform(context):
+    """Whether ``context`` runs on a GPU platform (OpenCL, CUDA, HIP), whose floor a polish may pass."""
+    return context.getPlatform().getName() in GPU_PLATFORMS
+
+
+def polish_platform_name():
+    """The platform of the double-precision polish: ``"CPU"`` where the plugin runs on it, else ``"Reference"``."""
+    names = {openmm.Platform.getPlatform(i).getName() for i in range(openmm.Platform.getNumPlatforms())}
+    return "CPU" if "CPU" in names and "CPU" not in plugin_load_failures() else "Reference"
+
+
+def _polish_integrator(integrator):
+    """An integrator for the polish Context: a FIREIntegrator like ``integrator``, else a plain Verlet one."""
+    if isinstance(integrator, FIREIntegrator):
+        return FIREIntegrator(variant=integrator.variant, **integrator.parameters)
+    return openmm.VerletIntegrator(0.001)
+
+
+def copy_configuration(source, target):
+    """Put ``source``'s box and positions into ``target``, place the cap sites again, zero the velocities.
+
+    Parameters
+    ----------
+    source, target : openmm.Context
+        Contexts of the same System (any platforms).
+    """
+    state = source.getState(getPositions=True)
+    target.setPeriodicBoxVectors(*state.getPeriodicBoxVectors())
+    target.setPositions(state.getPositions(asNumpy=True))
+    target.computeVirtualSites()
+    target.setVelocities(np.zeros((target.getSystem().getNumParticles(), 3)))
+
+
+def polish_in_double(context, first, run):
+    """Check a GPU minimisation's result in double precision on the CPU and finish it there if it falls short.
+
+    Parameters
+    ----------
+    context : openmm.Context
+        The GPU Context, at the configuration where ``first`` stopped; left
+        at the polished configuration (and box).
+    first : MinimizationResult
+        The minimisation on the GPU platform (converged as it reads it, or
+        stopped at its floor).
+    run : _MinimizationRun
+        Its settings; the polish uses the same method, criterion and step
+        limit, and what is left of the time limit.
+
+    Returns
+    -------
+    MinimizationResult
+        The outcome and residuals in double precision, with ``steps``,
+        ``evaluations`` and ``wall_time`` summed over both stages and the
+        ``polish_*`` fields set.
+    """
+    start = time.perf_counter()
+    platform = polish_platform_name()
+    double = openmm.Context(context.getSystem(), _polish_integrator(context.getIntegrator()),
+                            openmm.Platform.getPlatformByName(platform))
+    topology = rod_topology(context.getSystem())
+    copy_configuration(context, double)
+    handed = _check(double, topology, run.criteria, None, with_contacts=True)
+    if first.converged and handed.reason is not None:  # it holds in double precision as it is
+        del double
+        return replace(first, max_force=handed.max_force, max_torque=handed.max_torque, energy=handed.energy,
+                       mean_contact_force=handed.mean_contact_force, relative_residual=handed.relative_residual,
+                       wall_time=first.wall_time + time.perf_counter() - start,
+                       **_polish_fields(platform, first, handed, None, time.perf_counter() - start))
+    _restore_constraints(double, context.getIntegrator().getConstraintTolerance())
+    remaining = None if run.max_time is None else max(run.max_time - first.wall_time, 0.0)
+    second = run.on(double, max_time=remaining, watch_stall=False)
+    copy_configuration(double, context)
+    floor = _check(context, topology, run.criteria, None)
+    held = _held_configuration_check(context, double, topology, run.criteria)
+    del double
+    converged, reason = second.converged, second.stop_reason
+    if converged and held.reason is None:
+        converged, reason = False, "position_rounding"
+    wall = time.perf_counter() - start
+    return MinimizationResult(
+        converged, reason, first.steps + second.steps, held.energy, held.max_force, held.max_torque,
+        second.kinetic_energy, first.wall_time + wall, first.method, first.evaluations + second.evaluations,
+        held.mean_contact_force, held.relative_residual, second.target_pressure,
+        **_polish_fields(platform, first, handed, second, wall, floor))
+
+
+def _polish_fields(platform, first, handed, second, wall, floor=None):
+    """The ``polish_*`` fields of a result: the GPU stage, the double check at the handover, the polish."""
+    fields = dict(polish_platform=platform, polish_wall_time=wall, gpu_stop_reason=first.stop_reason,
+                  max_force_before_polish=first.max_force, max_torque_before_polish=first.max_torque,
+                  double_max_force_before_polish=handed.max_force, double_max_torque_before_polish=handed.max_torque,
+                  floor_max_force=first.max_force if floor is None else floor.max_force,
+                  floor_max_torque=first.max_torque if floor is None else floor.max_torque)
+    if second is not None:
+        fields.update(polished=second.steps > 0, polish_steps=second.steps, polish_evaluations=second.evaluations,
+                      max_force_after_polish=second.max_force, max_torque_after_polish=second.max_torque)
+    return fields
+
+
+def _restore_constraints(context, tolerance):
+    """Put the rods back at their constraint lengths (GPU constraints drift by ~1e-8 nm) before the polish.
+
+    A FIRE start off the constraints is projected back by the first step, which
+    raises the energy; the uphill guard then undoes the step, every step.
+    """
+    context.applyConstraints(tolerance)
+    context.computeVirtualSites()
+
+
+def _held_configuration_check(context, double, topology, criteria):
+    """The residual, in double precision, of the configuration the GPU Context holds after the copy back.
+
+    In single precision the GPU Context stores float positions, so the polished
+    configuration comes back rounded; this is what a caller then reads and stores.
+    """
+    copy_configuration(context, double)
+    return _check(double, topology, criteria, None, with_contacts=True)
+
+
+def tolerance_units(check, criteria):
+    """The residual of a check in units of its tolerance (``< 1`` meets the criterion); nan for ``"paper"``.
+
+    ``"residual"``: ``max(max_force / force_tolerance, max_torque / torque_tolerance)``;
+    ``"relative"``: ``relative_residual / relative_tolerance``; ``"both"``: the larger.
+    """
+    absolute = max(check.max_force / criteria.force_tolerance, check.max_torque / criteria.torque_tolerance)
+    relative = check.relative_residual / criteria.relative_tolerance
+    return {"residual": absolute, "relative": relative, "both": max(absolute, relative)}.get(criteria.criterion,
+                                                                                            float("nan"))
+
+
+class StallWatch:
+    """Whether a minimisation has reached its floor: neither its residual nor its energy falls any more.
+
+    Progress is a residual below ``factor`` times its best, or an energy
+    below the one at the last progress by more than ``energy_drop |E|``. A
+    stall is ``steps`` steps without progress. (Far from the floor, during a
+    rearrangement, the largest residual may stay put for a long time while the
+    energy still falls; at the floor neither moves beyond its rounding.)
+
+    Parameters
+    ----------
+    steps : int or None
+        Steps without progress that make a stall (None: never).
+    factor : float
+        A new best residual must be below ``factor`` times the old one.
+    energy_drop : float
+        Relative energy decrease that counts as progress.
+    """
+
+    def __init__(self, steps, factor=0.9, energy_drop=1e-12):
+        self.steps, self.factor, self.energy_drop = steps, factor, energy_drop
+        self.best, self.best_step, self.energy = float("inf"), 0, float("inf")
+
+    def stalled(self, value, step, energy=float("nan")):
+        """Record the residual ``value`` (nan is ignored) and ``energy`` at ``step``; True once it has stalled."""
+        if self.steps is None or not np.isfinite(value):
+            return False
+        if value < self.factor * self.best or energy < self.energy - self.energy_drop * abs(energy):
+            self.best_step, self.energy = step, min(energy, self.energy) if np.isfinite(energy) else self.energy
+            self.best = min(value, self.best)
+        return step - self.best_step >= self.steps
+
+
+def _minimize_chunks(context, method, criteria, max_steps, max_time, check_interval, progress, stall_steps=None):
     """FIRE or OpenMM's L-BFGS in chunks of ``check_interval`` steps, checking in between."""
     topology = rod_topology(context.getSystem())
     start = time.perf_counter()
@@ -366,9 +675,12 @@ def _minimize_chunks(context, method, criteria, max_steps, max_time, check_inter
     stepper = _fire_chunk if method == "fire" else _lbfgs_chunk
     bar = _progress_bar(progress, max_steps)
     steps, previous = 0, None
+    watch = StallWatch(stall_steps)
     while True:
         check = _check(context, topology, criteria, previous)
         reason = check.reason
+        if reason is None and watch.stalled(tolerance_units(check, criteria), steps, check.energy):
+            reason = "stalled"
         if bar is not None:
             bar.n = steps
             bar.set_postfix(energy=f"{check.energy:.3e}", force=f"{check.max_force:.2e}",

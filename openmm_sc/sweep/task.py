@@ -136,6 +136,10 @@ class TaskSettings:
         scale with ``p``); fixed-phi tasks keep ``strain_step``.
     moduli_steps : int
         Strain steps of each modulus.
+    polish : bool
+        Finish minimisations that stop at a GPU platform's floor in double
+        precision on the CPU (OpenCL and CUDA only), see
+        :func:`openmm_sc.minimize.minimize`.
     """
 
     diameters: tuple = (1.0, 1.4)
@@ -156,6 +160,7 @@ class TaskSettings:
     moduli: bool = False
     strain_step: float = 1e-5
     moduli_steps: int = 8
+    polish: bool = True
     strain_per_pressure: float | None = None
 
     def strain_step_at(self, point):
@@ -345,14 +350,14 @@ def _make_packing(point, settings):
                           pressure=point.pressure, pressure_tolerance=settings.pressure_tolerance,
                           max_pressure_rounds=settings.max_pressure_rounds, method=settings.method,
                           platform=settings.platform, precision=settings.precision, criteria=settings.criteria(),
-                          max_steps=settings.max_steps, max_time=settings.max_time)
+                          max_steps=settings.max_steps, max_time=settings.max_time, polish=settings.polish)
 
 
 def _moduli_options(settings, point):
     return dict(strain_step=settings.strain_step_at(point), steps=settings.moduli_steps, platform=settings.platform,
                 precision=settings.precision, criteria=settings.criteria(), method=settings.method,
                 max_steps=settings.max_steps, max_time=settings.max_time, spring_constant=settings.spring_constant,
-                parallel_threshold=settings.parallel_threshold)
+                parallel_threshold=settings.parallel_threshold, polish=settings.polish)
 
 
 def run_task(store, point, settings=None, overwrite=False, retry_failed=True):
