@@ -24,16 +24,39 @@ energy, ``sum_c k_n delta_c d^2 delta_c``: the contacts' pre-stress. A stable
 packing with such modes is hypostatic (``z < z_c``), and those modes have
 eigenvalues of the order of the contact forces, ``~ p``, not of ``k_n``.
 
-Dense eigenvalues cost ``O((5 N)^3)`` time and ``(5 N)^2`` doubles of memory:
-about a second at ``N = 300``, a minute and 200 MB at ``N = 1000``.
+Two routes (``stability_analysis(..., method=)``):
+
+- ``"dense"``: one central difference per coordinate (``2 n_dof`` force
+  evaluations) and all eigenvalues of the dense matrix, ``O((5 N)^3)`` time
+  and ``(5 N)^2`` doubles: about a second at ``N = 300``, a minute and
+  200 MB at ``N = 1000``.
+- ``"sparse"``: the same central differences, coloured. Rods at distance
+  three or more in the graph of interacting pairs (a distance-2 colouring)
+  share no neighbour, so one displacement of all rods of a colour along one
+  coordinate gives each of their columns from the force changes of the rod
+  and its neighbours: ``2 x 5 x n_colours`` force evaluations. The Hessian is
+  a ``scipy.sparse`` matrix. In the rods' local frames (translations along
+  ``u``, ``e_1``, ``e_2``) the coordinates whose columns vanish (the axial
+  slide of a rod without end contact, the coordinates of a rattler) are
+  split off as exact zero modes, with a bound on the error that makes
+  (Weyl's inequality); the low end of the rest comes from shift-invert
+  Lanczos (``eigsh``) near zero, with ``k`` grown until every eigenvalue up
+  to past the zero band is found, and a positive-definiteness check (an
+  unpivoted symmetric factorisation) that none lies below the window.
 """
 
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sparse
+import scipy.sparse.linalg as sparse_linalg
 
 from openmm_sc.minimize import rod_residuals
-from openmm_sc.packing import RodSimulation
+from openmm_sc.packing import Packing, RodSimulation
+
+METHODS = ("auto", "dense", "sparse")
+DENSE_MAX_RODS = 600
+"""``method="auto"`` takes the dense route up to this many rods, the sparse one above."""
 
 
 @dataclass(frozen=True)
@@ -44,7 +67,11 @@ class StabilityAnalysis:
     ----------
     eigenvalues : numpy.ndarray
         Eigenvalues of the symmetrised Hessian, ascending (``k_n`` for
-        translations, ``k_n d`` for mixed, ``k_n d^2`` for rotations).
+        translations, ``k_n d`` for mixed, ``k_n d^2`` for rotations). All
+        ``n_dof`` of them when ``full_spectrum``; otherwise (sparse route) the
+        lowest ones: every eigenvalue at or below ``eigenvalues[-1]`` is
+        listed, and the largest listed is above ``zero_tolerance``, so the
+        zero and negative modes are all among them.
     n_degrees_of_freedom : int
         ``5`` per rod, ``3`` per sphere.
     n_contacts : int
@@ -64,6 +91,16 @@ class StabilityAnalysis:
         Finite-difference step (d, and rad for rotations).
     asymmetry : float
         ``max |H - H^T|`` before symmetrising.
+    method : str
+        ``"dense"`` or ``"sparse"``: the route taken.
+    full_spectrum : bool
+        Whether ``eigenvalues`` holds the whole spectrum.
+    n_force_evaluations : int
+        Force evaluations of the finite differences.
+    spectrum_error_bound : float
+        Sparse route: each listed eigenvalue lies within this of the
+        symmetrised Hessian's (the norm of the couplings of the coordinates
+        split off as zero modes); 0 for the dense route.
     """
 
     eigenvalues: np.ndarray
@@ -76,6 +113,10 @@ class StabilityAnalysis:
     zero_tolerance: float
     step: float
     asymmetry: float
+    method: str = "dense"
+    full_spectrum: bool = True
+    n_force_evaluations: int = 0
+    spectrum_error_bound: float = 0.0
 
     @property
     def stable(self):
@@ -85,14 +126,16 @@ class StabilityAnalysis:
     def attributes(self):
         """The scalar results, for HDF5 attributes."""
         names = ("n_degrees_of_freedom", "n_contacts", "n_zero_modes", "n_negative_modes", "n_expected_zero_modes",
-                 "n_prestress_modes", "zero_tolerance", "step", "asymmetry")
+                 "n_prestress_modes", "zero_tolerance", "step", "asymmetry", "method", "full_spectrum",
+                 "n_force_evaluations", "spectrum_error_bound")
         return {**{name: getattr(self, name) for name in names}, "stable": bool(self.stable)}
 
 
-def _rotation(axis, angle):
-    """Rotation matrix by ``angle`` (rad) about the unit ``axis`` (Rodrigues)."""
-    k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
+def _rotate_about(vectors, axes, angle):
+    """Rotate each row of ``vectors`` by ``angle`` (rad) about the matching unit row of ``axes`` (Rodrigues)."""
+    along = np.einsum("ka,ka->k", axes, vectors)[:, None]
+    return (vectors * np.cos(angle) + np.cross(axes, vectors) * np.sin(angle)
+            + axes * along * (1 - np.cos(angle)))
 
 
 def normal_frames(axes):
@@ -123,28 +166,50 @@ class _RigidBodyCoordinates:
         self.x0 = np.asarray(simulation.positions(), dtype=float)
         self.centres = 0.5 * (self.x0[self.real1] + self.x0[self.real2])
         self.e1, self.e2 = normal_frames(axes)
-        is_rod = self.real1 != self.real2
-        self.coordinates = [(k, dof) for k in range(len(is_rod)) for dof in range(5 if is_rod[k] else 3)]
+        self.n_dof_per_rod = np.where(self.real1 != self.real2, 5, 3)
+        self.offsets = np.concatenate([[0], np.cumsum(self.n_dof_per_rod)[:-1]]).astype(int)
+        self.coordinates = [(k, dof) for k in range(len(self.n_dof_per_rod)) for dof in range(self.n_dof_per_rod[k])]
         # Where each coordinate's generalised force sits in the flattened (N, 5) array (force, torque.e1, torque.e2).
         self.flat_index = np.array([5 * k + dof for k, dof in self.coordinates], dtype=int)
+        self.n_force_evaluations = 0
 
-    def moved(self, k, dof, step):
+    def moved(self, rods, dof, step):
+        """Positions with each of ``rods`` displaced by ``step`` along its coordinate ``dof``."""
+        rods = np.atleast_1d(np.asarray(rods, dtype=int))
         x = self.x0.copy()
-        members = np.unique([self.real1[k], self.real2[k]])
         if dof < 3:
-            x[members, dof] += step
-        else:
-            rotation = _rotation((self.e1 if dof == 3 else self.e2)[k], step)
-            x[members] = self.centres[k] + (x[members] - self.centres[k]) @ rotation.T
+            x[np.unique(np.concatenate([self.real1[rods], self.real2[rods]])), dof] += step
+            return x
+        axes = (self.e1 if dof == 3 else self.e2)[rods]
+        for member in (self.real1[rods], self.real2[rods]):
+            x[member] = self.centres[rods] + _rotate_about(self.x0[member] - self.centres[rods], axes, step)
         return x
 
     def generalised_forces(self, x):
         context = self.sim.context
         context.setPositions(x)
         context.computeVirtualSites()
+        self.n_force_evaluations += 1
         net, torque = rod_residuals(context.getState(getPositions=True, getForces=True), self.topology)
         per_rod = np.column_stack([net, np.einsum("ka,ka->k", torque, self.e1), np.einsum("ka,ka->k", torque, self.e2)])
         return per_rod.ravel()[self.flat_index]
+
+    def central_difference(self, rods, dof, step):
+        """``-(G(+step) - G(-step)) / (2 step)`` with ``rods`` displaced together along ``dof``."""
+        plus = self.generalised_forces(self.moved(rods, dof, step))
+        minus = self.generalised_forces(self.moved(rods, dof, -step))
+        return -(plus - minus) / (2 * step)
+
+
+def _finite_difference_step(simulation, packing, step, caller):
+    """The step rule of :func:`rigid_body_hessian` (d and rad), or ``step`` checked."""
+    if step is None:
+        overlaps = simulation.contacts().overlap
+        smallest = float(np.min(overlaps)) if len(overlaps) else 1e-6
+        step = float(np.clip(0.1 * smallest / max(1.0, 0.5 * float(np.max(packing.lengths))), 1e-9, 1e-6))
+    if not step > 0:
+        raise ValueError(f"{caller}: step = {step!r} must be positive")
+    return float(step)
 
 
 def rigid_body_hessian(packing, step=None):
@@ -167,23 +232,343 @@ def rigid_body_hessian(packing, step=None):
     step : float
         The step used.
     """
-    sim = RodSimulation(packing, platform="Reference")
-    if step is None:
-        overlaps = sim.contacts().overlap
-        smallest = float(np.min(overlaps)) if len(overlaps) else 1e-6
-        step = float(np.clip(0.1 * smallest / max(1.0, 0.5 * float(np.max(packing.lengths))), 1e-9, 1e-6))
-    if not step > 0:
-        raise ValueError(f"rigid_body_hessian: step = {step!r} must be positive")
-    coords = _RigidBodyCoordinates(sim, packing.axes)
-    hessian = np.empty((len(coords.coordinates), len(coords.coordinates)))
-    for column, (k, dof) in enumerate(coords.coordinates):
-        plus = coords.generalised_forces(coords.moved(k, dof, step))
-        minus = coords.generalised_forces(coords.moved(k, dof, -step))
-        hessian[:, column] = -(plus - minus) / (2 * step)
+    hessian, step, _ = _dense_hessian(packing, step)
     return hessian, step
 
 
-def stability_analysis(packing, zero_tolerance=1e-7, step=None):
+def _dense_hessian(packing, step):
+    sim = RodSimulation(packing, platform="Reference")
+    step = _finite_difference_step(sim, packing, step, "rigid_body_hessian")
+    coords = _RigidBodyCoordinates(sim, packing.axes)
+    hessian = np.empty((len(coords.coordinates), len(coords.coordinates)))
+    for column, (k, dof) in enumerate(coords.coordinates):
+        hessian[:, column] = coords.central_difference([k], dof, step)
+    return hessian, step, coords.n_force_evaluations
+
+
+# --- the sparse route -------------------------------------------------------------------------------------------
+
+
+def interaction_margin(packing, step):
+    """The surface gap (d) below which a pair counts as interacting for the coloured differences.
+
+    Two rods of different colours move at most ``step`` (translation) or
+    ``step h`` (rotation, ``h`` the largest half length) each; ten times the
+    sum, and at least ``1e-3 d``, so that no pair outside the graph can touch
+    within a step.
+    """
+    return max(1e-3, 20.0 * step * max(1.0, 0.5 * float(np.max(packing.lengths))))
+
+
+def interaction_graph(packing, margin):
+    """The pairs of rods whose surfaces are closer than ``margin`` (d): those that interact within a step.
+
+    Found by the contact finder (the C++ geometry of the force) on a copy of
+    the packing with every diameter grown by ``margin``.
+
+    Parameters
+    ----------
+    packing : Packing
+        The rods and box (d).
+    margin : float
+        Surface gap (d), positive.
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix, shape (N, N)
+        Symmetric boolean adjacency, no diagonal.
+    """
+    if not margin > 0:
+        raise ValueError(f"interaction_graph: margin = {margin!r} must be positive")
+    grown = Packing(packing.centers, packing.axes, packing.lengths, np.asarray(packing.diameters) + margin,
+                    packing.box, packing.alpha)
+    table = RodSimulation(grown, platform="Reference").contacts()
+    n = packing.n
+    i, j = np.asarray(table.rod_i, dtype=int), np.asarray(table.rod_j, dtype=int)
+    pairs = sparse.coo_matrix((np.ones(2 * len(i), dtype=bool), (np.concatenate([i, j]), np.concatenate([j, i]))),
+                              shape=(n, n)).tocsr()
+    pairs.setdiag(False)
+    pairs.eliminate_zeros()
+    return pairs
+
+
+def distance2_colouring(adjacency):
+    """Colours such that rods of one colour are neither neighbours nor share a neighbour (greedy, largest first).
+
+    Parameters
+    ----------
+    adjacency : scipy.sparse matrix, shape (N, N)
+        Symmetric adjacency of the interaction graph.
+
+    Returns
+    -------
+    numpy.ndarray of int, shape (N,)
+        The colour of each rod, ``0 ... n_colours - 1``.
+    """
+    n = adjacency.shape[0]
+    closed = (sparse.csr_matrix(adjacency, dtype=np.int64) + sparse.identity(n, dtype=np.int64, format="csr"))
+    reach = (closed @ closed).tocsr()
+    colours = np.full(n, -1, dtype=int)
+    for rod in np.argsort(-np.diff(reach.indptr), kind="stable"):
+        taken = colours[reach.indices[reach.indptr[rod]:reach.indptr[rod + 1]]]
+        used = np.zeros(len(taken) + 1, dtype=bool)
+        used[taken[(taken >= 0) & (taken <= len(taken))]] = True
+        colours[rod] = int(np.argmin(used))
+    return colours
+
+
+def sparse_rigid_body_hessian(packing, step=None):
+    """The rigid-body Hessian of :func:`rigid_body_hessian` as a sparse matrix, from coloured central differences.
+
+    Same coordinates, step rule and signs as :func:`rigid_body_hessian`. The
+    rods of one colour of a distance-2 colouring of :func:`interaction_graph`
+    are displaced together along one coordinate; the column of each comes
+    from the force changes of the rod and its neighbours.
+
+    Parameters
+    ----------
+    packing : Packing
+        The rods and box (d).
+    step : float, optional
+        See :func:`rigid_body_hessian`.
+
+    Returns
+    -------
+    hessian : scipy.sparse.csr_matrix, shape (n_dof, n_dof)
+        Not symmetrised.
+    step : float
+        The step used.
+    n_force_evaluations : int
+        ``2 x`` the number of (colour, coordinate) displacements.
+    """
+    sim = RodSimulation(packing, platform="Reference")
+    step = _finite_difference_step(sim, packing, step, "sparse_rigid_body_hessian")
+    coords = _RigidBodyCoordinates(sim, packing.axes)
+    adjacency = interaction_graph(packing, interaction_margin(packing, step))
+    colours = distance2_colouring(adjacency)
+    closed = (adjacency + sparse.identity(packing.n, dtype=bool, format="csr")).tocsr()
+    rows_of_rod = [np.concatenate([np.arange(coords.offsets[j], coords.offsets[j] + coords.n_dof_per_rod[j])
+                                   for j in closed.indices[closed.indptr[k]:closed.indptr[k + 1]]])
+                   for k in range(packing.n)]
+    rows, cols, values = [], [], []
+    for colour in range(int(colours.max()) + 1 if packing.n else 0):
+        members = np.flatnonzero(colours == colour)
+        for dof in range(5):
+            rods = members[coords.n_dof_per_rod[members] > dof]
+            if not len(rods):
+                continue
+            column = coords.central_difference(rods, dof, step)
+            for k in rods:
+                rows.append(rows_of_rod[k])
+                cols.append(np.full(len(rows_of_rod[k]), coords.offsets[k] + dof))
+                values.append(column[rows_of_rod[k]])
+    n_dof = len(coords.coordinates)
+    hessian = sparse.coo_matrix((np.concatenate(values), (np.concatenate(rows), np.concatenate(cols))),
+                                shape=(n_dof, n_dof)).tocsr()
+    return hessian, step, coords.n_force_evaluations
+
+
+def local_frame_rotation(axes, n_dof_per_rod):
+    """The orthogonal map from local-frame coordinates (translations along ``u``, ``e_1``, ``e_2``) to the global ones.
+
+    Block diagonal: per rod the 3 x 3 block ``[u e_1 e_2]`` (columns) on its
+    translations (``e_1``, ``e_2`` of :func:`normal_frames`), the identity on
+    its two rotations.
+
+    Parameters
+    ----------
+    axes : array_like, shape (N, 3)
+        Unit rod axes.
+    n_dof_per_rod : array_like of int, shape (N,)
+        5 for a rod, 3 for a sphere.
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix, shape (n_dof, n_dof)
+    """
+    axes = np.asarray(axes, dtype=float)
+    n_dof_per_rod = np.asarray(n_dof_per_rod, dtype=int)
+    e1, e2 = normal_frames(axes)
+    frames = np.stack([axes, e1, e2], axis=2)  # frames[k, xyz, local]
+    offsets = np.concatenate([[0], np.cumsum(n_dof_per_rod)[:-1]]).astype(int)
+    local = np.arange(3)
+    rows = (offsets[:, None, None] + local[None, :, None]).repeat(3, axis=2).ravel()
+    cols = (offsets[:, None, None] + local[None, None, :]).repeat(3, axis=1).ravel()
+    rotations = np.concatenate([offsets[n_dof_per_rod == 5] + 3, offsets[n_dof_per_rod == 5] + 4])
+    n_dof = int(np.sum(n_dof_per_rod))
+    return sparse.coo_matrix((np.concatenate([frames.ravel(), np.ones(len(rotations))]),
+                              (np.concatenate([rows, rotations]), np.concatenate([cols, rotations]))),
+                             shape=(n_dof, n_dof)).tocsr()
+
+
+def split_zero_coordinates(matrix, zero_tolerance):
+    """The coordinates whose rows and columns of a symmetric matrix are negligible: exact zero modes to a bound.
+
+    A coordinate is split off when its column's 1-norm is below
+    ``threshold`` (first ``1e-2 zero_tolerance``, lowered tenfold until the
+    bound holds). The rest of the spectrum is that of the kept block: by
+    Weyl's inequality the eigenvalues of ``matrix`` and of
+    ``diag(kept block, 0)`` differ by at most the 2-norm of what was dropped,
+    bounded here by its largest column 1-norm (the matrix is symmetric);
+    that bound is kept below ``0.1 zero_tolerance``.
+
+    Parameters
+    ----------
+    matrix : scipy.sparse matrix, shape (n, n)
+        Symmetric (``k_n`` units).
+    zero_tolerance : float
+        The zero band of :func:`stability_analysis`.
+
+    Returns
+    -------
+    kept : numpy.ndarray of int
+        Indices of the coordinates kept.
+    bound : float
+        The bound on the eigenvalue shift (``k_n`` units).
+    """
+    coo = sparse.coo_matrix(matrix)
+    magnitude = np.abs(coo.data)
+    column_norms = np.bincount(coo.col, weights=magnitude, minlength=matrix.shape[0])
+    threshold = 1e-2 * zero_tolerance
+    while True:
+        split = column_norms <= threshold
+        dropped = split[coo.row] | split[coo.col]
+        bound = float(np.max(np.bincount(coo.col[dropped], weights=magnitude[dropped], minlength=matrix.shape[0]),
+                             initial=0.0))
+        if bound <= 0.1 * zero_tolerance:
+            return np.flatnonzero(~split), bound
+        threshold *= 0.1
+
+
+def _shift_inverse(matrix, sigma):
+    """``(matrix - sigma I)^-1`` as a LinearOperator, from one sparse LU."""
+    factor = sparse_linalg.splu((matrix - sigma * sparse.identity(matrix.shape[0], format="csc")).tocsc())
+    return sparse_linalg.LinearOperator(matrix.shape, matvec=factor.solve, dtype=float)
+
+
+def has_no_eigenvalue_below(matrix, value):
+    """Whether a symmetric sparse matrix has all eigenvalues above ``value``.
+
+    By Sylvester's law of inertia: an LU of ``matrix - value I`` with
+    symmetric ordering and no pivoting is ``L D L^T``, and ``matrix - value
+    I`` is positive definite if and only if every pivot is positive (no
+    pivoting is stable exactly then). A failed or non-symmetric
+    factorisation answers False.
+
+    Parameters
+    ----------
+    matrix : scipy.sparse matrix, shape (n, n)
+        Symmetric.
+    value : float
+        The lower bound tested (units of ``matrix``).
+
+    Returns
+    -------
+    bool
+    """
+    shifted = (matrix - value * sparse.identity(matrix.shape[0], format="csc")).tocsc()
+    try:
+        factor = sparse_linalg.splu(shifted, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                                    options={"SymmetricMode": True})
+    except RuntimeError:  # exactly singular
+        return False
+    if not np.array_equal(factor.perm_r, factor.perm_c):
+        return False
+    return bool(np.all(factor.U.diagonal() > 0))
+
+
+def _smallest_eigenvalue_estimate(matrix):
+    try:
+        return float(sparse_linalg.eigsh(matrix, k=1, which="SA", tol=1e-8, return_eigenvectors=False)[0])
+    except sparse_linalg.ArpackNoConvergence as failure:
+        values = failure.eigenvalues
+        return float(np.min(values)) if len(values) else None
+
+
+def lowest_eigenvalues(matrix, zero_tolerance, k_start=32, dense_limit=200):
+    """Every eigenvalue of a symmetric sparse matrix from its lowest up to past ``2 zero_tolerance``.
+
+    Shift-invert Lanczos (``eigsh``) at ``sigma = -zero_tolerance / 2``
+    finds the ``k`` eigenvalues nearest ``sigma``; they are all those within
+    a radius ``r`` of it. ``k`` doubles until ``sigma + r`` passes ``2
+    zero_tolerance``; then :func:`has_no_eigenvalue_below` checks that none
+    lies below ``sigma - r``. If one does, ``sigma`` moves to just below the
+    smallest eigenvalue (Lanczos on ``matrix``) and the search goes on from
+    there. Up to ``dense_limit`` coordinates, or once ``k`` would reach half
+    of them, all eigenvalues are computed densely.
+
+    Parameters
+    ----------
+    matrix : scipy.sparse matrix, shape (n, n)
+        Symmetric.
+    zero_tolerance : float
+        The zero band.
+    k_start : int
+        First ``k``.
+    dense_limit : int
+        Dense below this size.
+
+    Returns
+    -------
+    eigenvalues : numpy.ndarray
+        Ascending; every eigenvalue at or below the largest is listed.
+    full : bool
+        Whether these are all ``n`` eigenvalues.
+    """
+    n = matrix.shape[0]
+    sigma, moved, k = -0.5 * zero_tolerance, False, min(k_start, n - 1)
+    inverse = None
+    while True:
+        if n <= dense_limit or 2 * k >= n:
+            if n > 20000:
+                raise RuntimeError(f"lowest_eigenvalues: k = {k} would reach half of the n = {n} coordinates "
+                                   "(too many low eigenvalues for the sparse route)")
+            return np.linalg.eigvalsh(matrix.toarray()), True
+        if inverse is None:
+            inverse = _shift_inverse(matrix, sigma)
+        values = np.sort(sparse_linalg.eigsh(matrix, k=k, sigma=sigma, OPinv=inverse, which="LM",
+                                             return_eigenvectors=False))
+        radius = (1 - 1e-3) * float(np.max(np.abs(values - sigma)))
+        if sigma + radius < 2 * zero_tolerance:
+            k *= 2
+            continue
+        if has_no_eigenvalue_below(matrix, sigma - radius):
+            return values[values <= sigma + radius], False
+        smallest = None if moved else _smallest_eigenvalue_estimate(matrix)
+        if smallest is not None and smallest < sigma - radius:
+            sigma, moved, inverse = smallest - 0.01 * abs(smallest) - zero_tolerance, True, None
+        else:
+            k *= 2
+
+
+def _check_stability_arguments(zero_tolerance, method, step):
+    if not zero_tolerance > 0:
+        raise ValueError(f"stability_analysis: zero_tolerance = {zero_tolerance!r} must be positive")
+    if method not in METHODS:
+        raise ValueError(f"stability_analysis: method = {method!r} must be one of {METHODS}")
+    if step is not None and not step > 0:
+        raise ValueError(f"stability_analysis: step = {step!r} must be positive")
+
+
+def _dense_spectrum(packing, step):
+    hessian, step, evaluations = _dense_hessian(packing, step)
+    asymmetry = float(np.max(np.abs(hessian - hessian.T))) if hessian.size else 0.0
+    return np.linalg.eigvalsh(0.5 * (hessian + hessian.T)), True, step, asymmetry, evaluations, 0.0
+
+
+def _sparse_spectrum(packing, step, zero_tolerance):
+    hessian, step, evaluations = sparse_rigid_body_hessian(packing, step)
+    difference = abs(hessian - hessian.T)
+    asymmetry = float(difference.max()) if difference.nnz else 0.0
+    rotation = local_frame_rotation(packing.axes, np.where(np.asarray(packing.lengths) > 0, 5, 3))
+    local = (rotation.T @ (0.5 * (hessian + hessian.T)) @ rotation).tocsr()
+    kept, bound = split_zero_coordinates(local, zero_tolerance)
+    values, full = lowest_eigenvalues(local[kept][:, kept], zero_tolerance)
+    eigenvalues = np.sort(np.concatenate([np.zeros(local.shape[0] - len(kept)), values]))
+    return eigenvalues, full, step, asymmetry, evaluations, bound
+
+
+def stability_analysis(packing, zero_tolerance=1e-7, step=None, method="auto"):
     """Eigenvalues of the rigid-body Hessian, its zero modes and the modes held by pre-stress.
 
     Parameters
@@ -195,27 +580,36 @@ def stability_analysis(packing, zero_tolerance=1e-7, step=None):
         noise of the Hessian is about 1e-10; pre-stress modes sit near ``p``.
     step : float, optional
         See :func:`rigid_body_hessian`.
+    method : {"auto", "dense", "sparse"}
+        ``"dense"``: all eigenvalues of the dense Hessian. ``"sparse"``: the
+        coloured sparse Hessian and its lowest eigenvalues (module
+        docstring). ``"auto"``: dense up to :data:`DENSE_MAX_RODS` rods.
 
     Returns
     -------
     StabilityAnalysis
+        ``eigenvalues`` is the full spectrum (dense) or its low end (sparse;
+        ``full_spectrum`` says which).
     """
     from openmm_sc.analysis import analyze_packing  # analysis imports packing; keep the import local
 
-    if not zero_tolerance > 0:
-        raise ValueError(f"stability_analysis: zero_tolerance = {zero_tolerance!r} must be positive")
+    _check_stability_arguments(zero_tolerance, method, step)
+    if method == "auto":
+        method = "dense" if packing.n <= DENSE_MAX_RODS else "sparse"
     observables = analyze_packing(packing)
-    hessian, step = rigid_body_hessian(packing, step)
-    asymmetry = float(np.max(np.abs(hessian - hessian.T))) if hessian.size else 0.0
-    eigenvalues = np.linalg.eigvalsh(0.5 * (hessian + hessian.T))
+    if method == "dense":
+        eigenvalues, full, step, asymmetry, evaluations, bound = _dense_spectrum(packing, step)
+    else:
+        eigenvalues, full, step, asymmetry, evaluations, bound = _sparse_spectrum(packing, step, zero_tolerance)
     is_rod = np.asarray(packing.lengths) > 0
     rattler = observables.contacts_per_rod == 0
     no_end = ~(observables.end_minus | observables.end_plus) & ~rattler & is_rod
     expected = 3 + int(np.count_nonzero(no_end)) + int(np.sum(np.where(is_rod, 5, 3)[rattler]))
-    n_dof = len(eigenvalues)
+    n_dof = int(np.sum(np.where(is_rod, 5, 3)))
     n_zero = int(np.count_nonzero(np.abs(eigenvalues) <= zero_tolerance))
     return StabilityAnalysis(
         eigenvalues=eigenvalues, n_degrees_of_freedom=n_dof, n_contacts=observables.n_contacts,
         n_zero_modes=n_zero, n_negative_modes=int(np.count_nonzero(eigenvalues < -zero_tolerance)),
         n_expected_zero_modes=expected, n_prestress_modes=max(0, n_dof - n_zero - observables.n_contacts),
-        zero_tolerance=float(zero_tolerance), step=step, asymmetry=asymmetry)
+        zero_tolerance=float(zero_tolerance), step=step, asymmetry=asymmetry, method=method, full_spectrum=full,
+        n_force_evaluations=evaluations, spectrum_error_bound=bound)
