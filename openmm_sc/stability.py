@@ -98,9 +98,15 @@ class StabilityAnalysis:
     n_force_evaluations : int
         Force evaluations of the finite differences.
     spectrum_error_bound : float
-        Sparse route: each listed eigenvalue lies within this of the
-        symmetrised Hessian's (the norm of the couplings of the coordinates
-        split off as zero modes); 0 for the dense route.
+        Sparse route: the coordinates split off as zero modes are listed as
+        exact zeros, and each listed eigenvalue lies within this (Weyl) bound
+        of one of the symmetrised Hessian's; 0 for the dense route.
+    inertia_check : str
+        Sparse route: whether the numbers of eigenvalues below
+        ``-zero_tolerance`` and below ``zero_tolerance`` of the whole
+        symmetrised Hessian, by Sylvester's law of inertia, equal the counts
+        from the listed eigenvalues: ``"agrees"``, ``"disagrees"`` or
+        ``"failed"`` (a factorisation broke down); ``"not run"`` (dense).
     """
 
     eigenvalues: np.ndarray
@@ -117,6 +123,7 @@ class StabilityAnalysis:
     full_spectrum: bool = True
     n_force_evaluations: int = 0
     spectrum_error_bound: float = 0.0
+    inertia_check: str = "not run"
 
     @property
     def stable(self):
@@ -127,7 +134,7 @@ class StabilityAnalysis:
         """The scalar results, for HDF5 attributes."""
         names = ("n_degrees_of_freedom", "n_contacts", "n_zero_modes", "n_negative_modes", "n_expected_zero_modes",
                  "n_prestress_modes", "zero_tolerance", "step", "asymmetry", "method", "full_spectrum",
-                 "n_force_evaluations", "spectrum_error_bound")
+                 "n_force_evaluations", "spectrum_error_bound", "inertia_check")
         return {**{name: getattr(self, name) for name in names}, "stable": bool(self.stable)}
 
 
@@ -402,15 +409,16 @@ def local_frame_rotation(axes, n_dof_per_rod):
 
 
 def split_zero_coordinates(matrix, zero_tolerance):
-    """The coordinates whose rows and columns of a symmetric matrix are negligible: exact zero modes to a bound.
+    """The coordinates whose rows and columns of a symmetric matrix are zero to first order: split-off zero modes.
 
-    A coordinate is split off when its column's 1-norm is below
-    ``threshold`` (first ``1e-2 zero_tolerance``, lowered tenfold until the
-    bound holds). The rest of the spectrum is that of the kept block: by
-    Weyl's inequality the eigenvalues of ``matrix`` and of
-    ``diag(kept block, 0)`` differ by at most the 2-norm of what was dropped,
-    bounded here by its largest column 1-norm (the matrix is symmetric);
-    that bound is kept below ``0.1 zero_tolerance``.
+    A coordinate is split off when its column's 2-norm is at most
+    ``zero_tolerance``: the axial slide of a rod without end contact (its
+    couplings are of the order of the residual forces) and the coordinates
+    of a rattler (exactly zero). The eigenvalues of ``matrix`` and of
+    ``diag(kept block, 0)`` then differ by at most the 2-norm of what was
+    dropped (Weyl's inequality), bounded here by its largest column 1-norm
+    (the matrix is symmetric). That bound is first order; the actual shift
+    of an eigenvalue is of second order in the couplings.
 
     Parameters
     ----------
@@ -424,36 +432,59 @@ def split_zero_coordinates(matrix, zero_tolerance):
     kept : numpy.ndarray of int
         Indices of the coordinates kept.
     bound : float
-        The bound on the eigenvalue shift (``k_n`` units).
+        The Weyl bound on the eigenvalue shift (``k_n`` units).
     """
     coo = sparse.coo_matrix(matrix)
-    magnitude = np.abs(coo.data)
-    column_norms = np.bincount(coo.col, weights=magnitude, minlength=matrix.shape[0])
-    threshold = 1e-2 * zero_tolerance
-    while True:
-        split = column_norms <= threshold
-        dropped = split[coo.row] | split[coo.col]
-        bound = float(np.max(np.bincount(coo.col[dropped], weights=magnitude[dropped], minlength=matrix.shape[0]),
-                             initial=0.0))
-        if bound <= 0.1 * zero_tolerance:
-            return np.flatnonzero(~split), bound
-        threshold *= 0.1
+    n = matrix.shape[0]
+    split = np.sqrt(np.bincount(coo.col, weights=coo.data**2, minlength=n)) <= zero_tolerance
+    dropped = split[coo.row] | split[coo.col]
+    bound = float(np.max(np.bincount(coo.col[dropped], weights=np.abs(coo.data[dropped]), minlength=n), initial=0.0))
+    return np.flatnonzero(~split), bound
 
 
 def _shift_inverse(matrix, sigma):
     """``(matrix - sigma I)^-1`` as a LinearOperator, from one sparse LU."""
-    factor = sparse_linalg.splu((matrix - sigma * sparse.identity(matrix.shape[0], format="csc")).tocsc())
+    factor = sparse_linalg.splu((matrix - sigma * sparse.identity(matrix.shape[0], format="csc")).tocsc(),
+                                permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1, options={"SymmetricMode": True})
     return sparse_linalg.LinearOperator(matrix.shape, matvec=factor.solve, dtype=float)
 
 
-def has_no_eigenvalue_below(matrix, value):
-    """Whether a symmetric sparse matrix has all eigenvalues above ``value``.
+def count_eigenvalues_below(matrix, value):
+    """How many eigenvalues of a symmetric sparse matrix lie below ``value``, by Sylvester's law of inertia.
 
-    By Sylvester's law of inertia: an LU of ``matrix - value I`` with
-    symmetric ordering and no pivoting is ``L D L^T``, and ``matrix - value
-    I`` is positive definite if and only if every pivot is positive (no
-    pivoting is stable exactly then). A failed or non-symmetric
-    factorisation answers False.
+    An LU of ``matrix - value I`` with a symmetric fill-reducing ordering and
+    no pivoting is ``L D L^T``; the number of negative pivots is the number
+    of eigenvalues below ``value``. Without pivoting the factorisation is
+    stable for a positive definite matrix; for an indefinite one the count
+    is a check, compared with the eigenvalues found.
+
+    Parameters
+    ----------
+    matrix : scipy.sparse matrix, shape (n, n)
+        Symmetric.
+    value : float
+        The shift (units of ``matrix``).
+
+    Returns
+    -------
+    int or None
+        None when the factorisation fails (a zero pivot) or was not
+        symmetric.
+    """
+    shifted = (matrix - value * sparse.identity(matrix.shape[0], format="csc")).tocsc()
+    try:
+        factor = sparse_linalg.splu(shifted, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                                    options={"SymmetricMode": True})
+    except RuntimeError:  # exactly singular
+        return None
+    if not np.array_equal(factor.perm_r, factor.perm_c):
+        return None
+    pivots = factor.U.diagonal()
+    return int(np.count_nonzero(pivots < 0)) if np.all(np.isfinite(pivots)) else None
+
+
+def has_no_eigenvalue_below(matrix, value):
+    """Whether a symmetric sparse matrix has all its eigenvalues above ``value`` (:func:`count_eigenvalues_below`).
 
     Parameters
     ----------
@@ -465,16 +496,9 @@ def has_no_eigenvalue_below(matrix, value):
     Returns
     -------
     bool
+        False also when the factorisation fails.
     """
-    shifted = (matrix - value * sparse.identity(matrix.shape[0], format="csc")).tocsc()
-    try:
-        factor = sparse_linalg.splu(shifted, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                                    options={"SymmetricMode": True})
-    except RuntimeError:  # exactly singular
-        return False
-    if not np.array_equal(factor.perm_r, factor.perm_c):
-        return False
-    return bool(np.all(factor.U.diagonal() > 0))
+    return count_eigenvalues_below(matrix, value) == 0
 
 
 def _smallest_eigenvalue_estimate(matrix):
@@ -550,10 +574,32 @@ def _check_stability_arguments(zero_tolerance, method, step):
         raise ValueError(f"stability_analysis: step = {step!r} must be positive")
 
 
-def _dense_spectrum(packing, step):
+@dataclass(frozen=True)
+class _Spectrum:
+    eigenvalues: np.ndarray
+    full: bool
+    step: float
+    asymmetry: float
+    n_force_evaluations: int
+    error_bound: float = 0.0
+    inertia_check: str = "not run"
+
+
+def _dense_spectrum(packing, step, zero_tolerance):
     hessian, step, evaluations = _dense_hessian(packing, step)
     asymmetry = float(np.max(np.abs(hessian - hessian.T))) if hessian.size else 0.0
-    return np.linalg.eigvalsh(0.5 * (hessian + hessian.T)), True, step, asymmetry, evaluations, 0.0
+    return _Spectrum(np.linalg.eigvalsh(0.5 * (hessian + hessian.T)), True, step, asymmetry, evaluations)
+
+
+def _inertia_check(matrix, eigenvalues, zero_tolerance):
+    """Compare the counts of the listed eigenvalues with the inertia of the whole matrix."""
+    negative = count_eigenvalues_below(matrix, -zero_tolerance)
+    below = count_eigenvalues_below(matrix, zero_tolerance)
+    if negative is None or below is None:
+        return "failed"
+    listed_negative = int(np.count_nonzero(eigenvalues < -zero_tolerance))
+    listed_below = int(np.count_nonzero(eigenvalues < zero_tolerance))
+    return "agrees" if (negative, below) == (listed_negative, listed_below) else "disagrees"
 
 
 def _sparse_spectrum(packing, step, zero_tolerance):
@@ -561,11 +607,12 @@ def _sparse_spectrum(packing, step, zero_tolerance):
     difference = abs(hessian - hessian.T)
     asymmetry = float(difference.max()) if difference.nnz else 0.0
     rotation = local_frame_rotation(packing.axes, np.where(np.asarray(packing.lengths) > 0, 5, 3))
-    local = (rotation.T @ (0.5 * (hessian + hessian.T)) @ rotation).tocsr()
+    local = (rotation.T @ (0.5 * (hessian + hessian.T)) @ rotation).tocsc()
     kept, bound = split_zero_coordinates(local, zero_tolerance)
     values, full = lowest_eigenvalues(local[kept][:, kept], zero_tolerance)
     eigenvalues = np.sort(np.concatenate([np.zeros(local.shape[0] - len(kept)), values]))
-    return eigenvalues, full, step, asymmetry, evaluations, bound
+    return _Spectrum(eigenvalues, full, step, asymmetry, evaluations, bound,
+                     _inertia_check(local, eigenvalues, zero_tolerance))
 
 
 def stability_analysis(packing, zero_tolerance=1e-7, step=None, method="auto"):
@@ -597,10 +644,8 @@ def stability_analysis(packing, zero_tolerance=1e-7, step=None, method="auto"):
     if method == "auto":
         method = "dense" if packing.n <= DENSE_MAX_RODS else "sparse"
     observables = analyze_packing(packing)
-    if method == "dense":
-        eigenvalues, full, step, asymmetry, evaluations, bound = _dense_spectrum(packing, step)
-    else:
-        eigenvalues, full, step, asymmetry, evaluations, bound = _sparse_spectrum(packing, step, zero_tolerance)
+    spectrum = (_dense_spectrum if method == "dense" else _sparse_spectrum)(packing, step, zero_tolerance)
+    eigenvalues = spectrum.eigenvalues
     is_rod = np.asarray(packing.lengths) > 0
     rattler = observables.contacts_per_rod == 0
     no_end = ~(observables.end_minus | observables.end_plus) & ~rattler & is_rod
@@ -611,5 +656,6 @@ def stability_analysis(packing, zero_tolerance=1e-7, step=None, method="auto"):
         eigenvalues=eigenvalues, n_degrees_of_freedom=n_dof, n_contacts=observables.n_contacts,
         n_zero_modes=n_zero, n_negative_modes=int(np.count_nonzero(eigenvalues < -zero_tolerance)),
         n_expected_zero_modes=expected, n_prestress_modes=max(0, n_dof - n_zero - observables.n_contacts),
-        zero_tolerance=float(zero_tolerance), step=step, asymmetry=asymmetry, method=method, full_spectrum=full,
-        n_force_evaluations=evaluations, spectrum_error_bound=bound)
+        zero_tolerance=float(zero_tolerance), step=spectrum.step, asymmetry=spectrum.asymmetry, method=method,
+        full_spectrum=spectrum.full, n_force_evaluations=spectrum.n_force_evaluations,
+        spectrum_error_bound=spectrum.error_bound, inertia_check=spectrum.inertia_check)
