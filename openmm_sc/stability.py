@@ -503,23 +503,55 @@ def has_no_eigenvalue_below(matrix, value):
 
 def _smallest_eigenvalue_estimate(matrix):
     try:
-        return float(sparse_linalg.eigsh(matrix, k=1, which="SA", tol=1e-8, return_eigenvectors=False)[0])
+        start = np.random.default_rng(2026).standard_normal(matrix.shape[0])
+        return float(sparse_linalg.eigsh(matrix, k=1, which="SA", tol=1e-8, v0=start, return_eigenvectors=False)[0])
     except sparse_linalg.ArpackNoConvergence as failure:
         values = failure.eigenvalues
         return float(np.min(values)) if len(values) else None
 
 
-def lowest_eigenvalues(matrix, zero_tolerance, k_start=32, dense_limit=200):
-    """Every eigenvalue of a symmetric sparse matrix from its lowest up to past ``2 zero_tolerance``.
+def spectrum_lower_bound(matrix, zero_tolerance):
+    """A value below every eigenvalue of a symmetric sparse matrix, checked by :func:`has_no_eigenvalue_below`.
 
-    Shift-invert Lanczos (``eigsh``) at ``sigma = -zero_tolerance / 2``
-    finds the ``k`` eigenvalues nearest ``sigma``; they are all those within
-    a radius ``r`` of it. ``k`` doubles until ``sigma + r`` passes ``2
-    zero_tolerance``; then :func:`has_no_eigenvalue_below` checks that none
-    lies below ``sigma - r``. If one does, ``sigma`` moves to just below the
-    smallest eigenvalue (Lanczos on ``matrix``) and the search goes on from
-    there. Up to ``dense_limit`` coordinates, or once ``k`` would reach half
-    of them, all eigenvalues are computed densely.
+    ``-zero_tolerance`` when no eigenvalue lies below it (a stable
+    packing); otherwise just below a Lanczos estimate of the smallest
+    eigenvalue, or Gershgorin's bound if that check fails.
+
+    Parameters
+    ----------
+    matrix : scipy.sparse matrix, shape (n, n)
+        Symmetric.
+    zero_tolerance : float
+        The zero band (units of ``matrix``).
+
+    Returns
+    -------
+    float
+    """
+    if has_no_eigenvalue_below(matrix, -zero_tolerance):
+        return -zero_tolerance
+    estimate = _smallest_eigenvalue_estimate(matrix)
+    if estimate is not None:
+        candidate = estimate - 0.01 * abs(estimate) - zero_tolerance
+        if has_no_eigenvalue_below(matrix, candidate):
+            return candidate
+    matrix = sparse.csr_matrix(matrix)
+    off_diagonal = np.asarray(abs(matrix).sum(axis=1)).ravel() - np.abs(matrix.diagonal())
+    return float(np.min(matrix.diagonal() - off_diagonal)) - zero_tolerance
+
+
+def lowest_eigenvalues(matrix, zero_tolerance, k_start=32, dense_limit=200, extra=8, attempts=4):
+    """The lowest eigenvalues of a symmetric sparse matrix, all of them up to past ``2 zero_tolerance``.
+
+    The number ``m`` of eigenvalues below ``2 zero_tolerance`` comes from
+    the inertia (:func:`count_eigenvalues_below`). Shift-invert Lanczos
+    (``eigsh``) at a shift below the whole spectrum
+    (:func:`spectrum_lower_bound`) then finds the ``k`` lowest eigenvalues,
+    ``k`` at least ``m + extra``; ``k`` grows (and the start vector changes)
+    until the largest found passes ``2 zero_tolerance`` and ``m`` of them lie
+    below it (Lanczos can miss a copy of a degenerate eigenvalue). Up to
+    ``dense_limit`` coordinates, or once ``k`` would reach half of them, all
+    eigenvalues are computed densely.
 
     Parameters
     ----------
@@ -528,41 +560,42 @@ def lowest_eigenvalues(matrix, zero_tolerance, k_start=32, dense_limit=200):
     zero_tolerance : float
         The zero band.
     k_start : int
-        First ``k``.
+        Smallest ``k``.
     dense_limit : int
-        Dense below this size.
+        Dense up to this size.
+    extra : int
+        Eigenvalues asked for beyond ``m``.
+    attempts : int
+        Lanczos runs before the last result is returned as it is.
 
     Returns
     -------
     eigenvalues : numpy.ndarray
-        Ascending; every eigenvalue at or below the largest is listed.
+        Ascending, the lowest ones.
     full : bool
         Whether these are all ``n`` eigenvalues.
     """
     n = matrix.shape[0]
-    sigma, moved, k = -0.5 * zero_tolerance, False, min(k_start, n - 1)
-    inverse = None
-    while True:
-        if n <= dense_limit or 2 * k >= n:
+    if n <= dense_limit:
+        return np.linalg.eigvalsh(sparse.csr_matrix(matrix).toarray()), True
+    top = 2 * zero_tolerance
+    below_top = count_eigenvalues_below(matrix, top)
+    sigma = spectrum_lower_bound(matrix, zero_tolerance)
+    inverse, start = _shift_inverse(matrix, sigma), np.random.default_rng(2026)
+    k, values = max(k_start, (below_top or 0) + extra), np.array([])
+    for _ in range(attempts):
+        if 2 * k >= n:
             if n > 20000:
                 raise RuntimeError(f"lowest_eigenvalues: k = {k} would reach half of the n = {n} coordinates "
                                    "(too many low eigenvalues for the sparse route)")
-            return np.linalg.eigvalsh(matrix.toarray()), True
-        if inverse is None:
-            inverse = _shift_inverse(matrix, sigma)
+            return np.linalg.eigvalsh(sparse.csr_matrix(matrix).toarray()), True
         values = np.sort(sparse_linalg.eigsh(matrix, k=k, sigma=sigma, OPinv=inverse, which="LM",
-                                             return_eigenvectors=False))
-        radius = (1 - 1e-3) * float(np.max(np.abs(values - sigma)))
-        if sigma + radius < 2 * zero_tolerance:
-            k *= 2
-            continue
-        if has_no_eigenvalue_below(matrix, sigma - radius):
-            return values[values <= sigma + radius], False
-        smallest = None if moved else _smallest_eigenvalue_estimate(matrix)
-        if smallest is not None and smallest < sigma - radius:
-            sigma, moved, inverse = smallest - 0.01 * abs(smallest) - zero_tolerance, True, None
-        else:
-            k *= 2
+                                             v0=start.standard_normal(n), return_eigenvectors=False))
+        complete = below_top is None or int(np.count_nonzero(values < top)) == below_top
+        if values[-1] >= top and complete:
+            return values, False
+        k = 2 * k
+    return values, False
 
 
 def _check_stability_arguments(zero_tolerance, method, step):
@@ -583,6 +616,7 @@ class _Spectrum:
     n_force_evaluations: int
     error_bound: float = 0.0
     inertia_check: str = "not run"
+    counts: tuple = None  # (n_zero, n_negative) by inertia, where they are known
 
 
 def _dense_spectrum(packing, step, zero_tolerance):
@@ -591,15 +625,14 @@ def _dense_spectrum(packing, step, zero_tolerance):
     return _Spectrum(np.linalg.eigvalsh(0.5 * (hessian + hessian.T)), True, step, asymmetry, evaluations)
 
 
-def _inertia_check(matrix, eigenvalues, zero_tolerance):
-    """Compare the counts of the listed eigenvalues with the inertia of the whole matrix."""
+def _inertia_counts(matrix, eigenvalues, zero_tolerance):
+    """``(n_zero, n_negative)`` by inertia, and whether the listed eigenvalues give the same."""
     negative = count_eigenvalues_below(matrix, -zero_tolerance)
     below = count_eigenvalues_below(matrix, zero_tolerance)
     if negative is None or below is None:
-        return "failed"
-    listed_negative = int(np.count_nonzero(eigenvalues < -zero_tolerance))
-    listed_below = int(np.count_nonzero(eigenvalues < zero_tolerance))
-    return "agrees" if (negative, below) == (listed_negative, listed_below) else "disagrees"
+        return None, "failed"
+    listed = (int(np.count_nonzero(eigenvalues < -zero_tolerance)), int(np.count_nonzero(eigenvalues < zero_tolerance)))
+    return (below - negative, negative), "agrees" if listed == (negative, below) else "disagrees"
 
 
 def _sparse_spectrum(packing, step, zero_tolerance):
@@ -611,8 +644,8 @@ def _sparse_spectrum(packing, step, zero_tolerance):
     kept, bound = split_zero_coordinates(local, zero_tolerance)
     values, full = lowest_eigenvalues(local[kept][:, kept], zero_tolerance)
     eigenvalues = np.sort(np.concatenate([np.zeros(local.shape[0] - len(kept)), values]))
-    return _Spectrum(eigenvalues, full, step, asymmetry, evaluations, bound,
-                     _inertia_check(local, eigenvalues, zero_tolerance))
+    counts, check = _inertia_counts(local, eigenvalues, zero_tolerance)
+    return _Spectrum(eigenvalues, full, step, asymmetry, evaluations, bound, check, counts)
 
 
 def stability_analysis(packing, zero_tolerance=1e-7, step=None, method="auto"):
@@ -646,15 +679,16 @@ def stability_analysis(packing, zero_tolerance=1e-7, step=None, method="auto"):
     observables = analyze_packing(packing)
     spectrum = (_dense_spectrum if method == "dense" else _sparse_spectrum)(packing, step, zero_tolerance)
     eigenvalues = spectrum.eigenvalues
+    n_zero, n_negative = spectrum.counts or (int(np.count_nonzero(np.abs(eigenvalues) <= zero_tolerance)),
+                                             int(np.count_nonzero(eigenvalues < -zero_tolerance)))
     is_rod = np.asarray(packing.lengths) > 0
     rattler = observables.contacts_per_rod == 0
     no_end = ~(observables.end_minus | observables.end_plus) & ~rattler & is_rod
     expected = 3 + int(np.count_nonzero(no_end)) + int(np.sum(np.where(is_rod, 5, 3)[rattler]))
     n_dof = int(np.sum(np.where(is_rod, 5, 3)))
-    n_zero = int(np.count_nonzero(np.abs(eigenvalues) <= zero_tolerance))
     return StabilityAnalysis(
         eigenvalues=eigenvalues, n_degrees_of_freedom=n_dof, n_contacts=observables.n_contacts,
-        n_zero_modes=n_zero, n_negative_modes=int(np.count_nonzero(eigenvalues < -zero_tolerance)),
+        n_zero_modes=n_zero, n_negative_modes=n_negative,
         n_expected_zero_modes=expected, n_prestress_modes=max(0, n_dof - n_zero - observables.n_contacts),
         zero_tolerance=float(zero_tolerance), step=spectrum.step, asymmetry=spectrum.asymmetry, method=method,
         full_spectrum=spectrum.full, n_force_evaluations=spectrum.n_force_evaluations,

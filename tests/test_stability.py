@@ -1,4 +1,5 @@
-"""The rigid-body Hessian (openmm_sc.stability): analytic pairs, and stable packings above and below z_c."""
+"""The rigid-body Hessian (openmm_sc.stability): analytic pairs, stable packings above and below z_c, and the
+sparse route (coloured differences, lowest eigenvalues) against the dense one."""
 
 import shutil
 from pathlib import Path
@@ -6,13 +7,24 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+import scipy.sparse as sparse
 
 import openmm_sc  # noqa: F401  (loads the plugin)
 from openmm_sc.analysis import analyze_packing
 from openmm_sc.cli import main
-from openmm_sc.packing import Packing
-from openmm_sc.stability import normal_frames, rigid_body_hessian, stability_analysis
-from openmm_sc.store import read_packing
+from openmm_sc.packing import Packing, random_rods
+from openmm_sc.stability import (
+    count_eigenvalues_below,
+    distance2_colouring,
+    interaction_graph,
+    local_frame_rotation,
+    lowest_eigenvalues,
+    normal_frames,
+    rigid_body_hessian,
+    sparse_rigid_body_hessian,
+    stability_analysis,
+)
+from openmm_sc.store import read_group, read_packing, write_stability
 
 DATA = Path(__file__).parent / "data"
 HYPOSTATIC = DATA / "alpha3_p5e-4_n300_decompressed.h5"  # made by tests/data/make_hypostatic_packing.py
@@ -105,3 +117,145 @@ def test_cli_analyze_with_stability(tmp_path, capsys):
         assert group["eigenvalues"].shape == (1500,)
         assert bool(group.attrs["stable"]) and group.attrs["n_prestress_modes"] >= 10
         assert h5[f"packings/{name}/analysis"].attrs["dz"] < 0
+
+
+# --- the sparse route ----------------------------------------------------------------------------------------
+
+
+def _random_alpha10(n=150, phi=0.1, seed=5):
+    """Monodisperse alpha = 10 rods at random, overlapping and not force-balanced (negative modes)."""
+    return random_rods(n, 10.0, phi, seed, diameters=(1.0,), allow_small_box=True)
+
+
+SPARSE_CASES = {"compressed": lambda: read_packing(COMPRESSED), "hypostatic": lambda: read_packing(HYPOSTATIC),
+                "random_alpha10": _random_alpha10}
+
+
+@pytest.mark.parametrize("case", SPARSE_CASES)
+def test_sparse_hessian_equals_the_dense_one_entry_by_entry(case):
+    packing = SPARSE_CASES[case]()
+    dense, step = rigid_body_hessian(packing)
+    coloured, sparse_step, evaluations = sparse_rigid_body_hessian(packing)
+    assert sparse_step == step
+    # Each column comes from the same displacement of the same rod, the far rods moving too: equal to rounding.
+    assert np.abs(coloured.toarray() - dense).max() <= 1e-9 * np.abs(dense).max()
+    assert coloured.nnz < 0.2 * dense.size
+    n_colours = evaluations / 10
+    assert evaluations < 2 * packing.n, f"{evaluations} force evaluations ({n_colours} colours) for N = {packing.n}"
+
+
+@pytest.mark.parametrize("case", SPARSE_CASES)
+def test_sparse_and_dense_routes_count_the_same_modes(case):
+    packing = SPARSE_CASES[case]()
+    dense = stability_analysis(packing, method="dense")
+    coloured = stability_analysis(packing, method="sparse")
+    assert (dense.method, coloured.method) == ("dense", "sparse")
+    assert dense.full_spectrum
+    if case == "random_alpha10":  # overlapping, not force-balanced: strongly unstable, found by both
+        assert dense.n_negative_modes > 10
+    else:  # force-balanced: only the low end is computed
+        assert not coloured.full_spectrum and coloured.n_negative_modes == 0
+    for name in ("n_zero_modes", "n_negative_modes", "n_prestress_modes", "n_expected_zero_modes", "n_contacts",
+                 "n_degrees_of_freedom"):
+        assert getattr(coloured, name) == getattr(dense, name), name
+    assert coloured.inertia_check == "agrees"
+    assert coloured.n_force_evaluations < dense.n_force_evaluations / 5
+    # The low end listed is complete: it equals the dense spectrum up to its top, within the reported bound.
+    listed = coloured.eigenvalues
+    assert listed[-1] > 2 * coloured.zero_tolerance
+    assert np.allclose(listed, dense.eigenvalues[:len(listed)], rtol=1e-6,
+                       atol=coloured.spectrum_error_bound + 1e-9)
+    if len(listed) < len(dense.eigenvalues):
+        assert dense.eigenvalues[len(listed)] >= listed[-1] - coloured.spectrum_error_bound - 1e-9
+
+
+def test_interaction_graph_holds_touching_and_nearly_touching_pairs_only():
+    # Rod 1 touches rod 0 (overlap 0.2); rod 2 is 1e-4 d from rod 0's surface; rod 3 is 0.5 d away.
+    packing = _pair([[10, 10, 10], [10, 10, 10.8], [10, 10, 8.9999], [10, 14.5, 10]],
+                    [[1, 0, 0], [0, 1, 0], [0, 1, 0], [1, 0, 0]], [5.0, 5.0, 5.0, 5.0])
+    graph = interaction_graph(packing, margin=1e-3).toarray()
+    assert graph[0, 1] and graph[1, 0] and graph[0, 2] and graph[2, 0]
+    assert not graph[0, 3] and not graph[1, 2] and not graph.diagonal().any()
+    with pytest.raises(ValueError, match="interaction_graph: margin"):
+        interaction_graph(packing, margin=0.0)
+
+
+def test_distance2_colouring_separates_neighbours_and_neighbours_of_neighbours():
+    rng = np.random.default_rng(4)
+    n = 300
+    i, j = rng.integers(0, n, 900), rng.integers(0, n, 900)
+    keep = i != j
+    graph = sparse.coo_matrix((np.ones(2 * keep.sum(), dtype=bool),
+                               (np.concatenate([i[keep], j[keep]]), np.concatenate([j[keep], i[keep]]))),
+                              shape=(n, n)).tocsr()
+    colours = distance2_colouring(graph)
+    closed = graph.astype(int) + sparse.identity(n, dtype=int)
+    reach = (closed @ closed).tocoo()
+    clash = (reach.row != reach.col) & (colours[reach.row] == colours[reach.col])
+    assert not clash.any()
+    assert colours.max() + 1 < n / 4
+
+
+def _block_matrix(eigenvalues, seed=0):
+    """A sparse symmetric matrix with the given spectrum: 2 x 2 rotations of consecutive pairs."""
+    rng = np.random.default_rng(seed)
+    diagonal = sparse.diags(eigenvalues).tocsr()
+    angles = rng.uniform(0, np.pi, len(eigenvalues) // 2)
+    blocks = [np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]) for a in angles]
+    rotation = sparse.block_diag(blocks + ([np.eye(1)] if len(eigenvalues) % 2 else []), format="csr")
+    return (rotation @ diagonal @ rotation.T).tocsc()
+
+
+def test_lowest_eigenvalues_lists_every_eigenvalue_up_to_past_the_zero_band():
+    rng = np.random.default_rng(1)
+    tolerance = 1e-7
+    # 12 zeros, a far negative outlier pair, a few soft modes at 1e-5, the bulk in [0.01, 10].
+    spectrum = np.concatenate([np.full(12, 1e-11), [-0.3, -0.3], rng.uniform(5e-6, 2e-5, 6),
+                               rng.uniform(0.01, 10, 980)])
+    rng.shuffle(spectrum)
+    values, full = lowest_eigenvalues(_block_matrix(spectrum), tolerance, k_start=8)
+    assert not full
+    truth = np.sort(spectrum)
+    assert values[-1] > 2 * tolerance
+    assert np.allclose(values, truth[:len(values)], atol=1e-9)
+    assert truth[len(values)] >= values[-1]
+
+
+def test_count_eigenvalues_below_is_the_inertia():
+    spectrum = np.concatenate([[-2.0, -1e-3], np.full(5, 1e-12), np.linspace(1e-4, 3, 93)])
+    matrix = _block_matrix(spectrum, seed=3)
+    for value in (-1.0, -1e-7, 1e-7, 0.5, 10.0):
+        assert count_eigenvalues_below(matrix, value) == np.count_nonzero(spectrum < value)
+
+
+def test_local_frame_rotation_is_orthogonal_and_takes_the_first_axis_onto_u():
+    axes = np.random.default_rng(2).normal(size=(7, 3))
+    axes /= np.linalg.norm(axes, axis=1)[:, None]
+    n_dof = np.array([5, 3, 5, 5, 3, 5, 5])
+    rotation = local_frame_rotation(axes, n_dof).toarray()
+    assert np.allclose(rotation.T @ rotation, np.eye(n_dof.sum()), atol=1e-14)
+    offsets = np.concatenate([[0], np.cumsum(n_dof)[:-1]])
+    for k, offset in enumerate(offsets):
+        assert np.allclose(rotation[offset:offset + 3, offset], axes[k])
+
+
+def test_stability_method_is_checked_and_auto_picks_by_size():
+    pair = _pair([[10, 10, 10], [10, 10, 10.8]], [[1, 0, 0], [0, 1, 0]], [5.0, 5.0])
+    with pytest.raises(ValueError, match="stability_analysis: method = 'eigen'"):
+        stability_analysis(pair, method="eigen")
+    with pytest.raises(ValueError, match="stability_analysis: step = -1e-07"):
+        stability_analysis(pair, step=-1e-7)
+    assert stability_analysis(pair).method == "dense"
+
+
+def test_sparse_result_is_stored_with_its_route(tmp_path):
+    path = tmp_path / "hypostatic.h5"
+    shutil.copy(HYPOSTATIC, path)
+    packing = read_packing(path)
+    (name,) = list(h5py.File(path, "r")["packings"])
+    result = stability_analysis(packing, method="sparse")
+    write_stability(path, name, result)
+    stored = read_group(path, f"packings/{name}/analysis/stability")
+    assert stored["method"] == "sparse" and not stored["full_spectrum"] and stored["inertia_check"] == "agrees"
+    assert stored["n_force_evaluations"] == result.n_force_evaluations
+    assert np.array_equal(stored["eigenvalues"], result.eigenvalues)
