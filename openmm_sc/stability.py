@@ -31,18 +31,22 @@ Two routes (``stability_analysis(..., method=)``):
   and ``(5 N)^2`` doubles: about a second at ``N = 300``, a minute and
   200 MB at ``N = 1000``.
 - ``"sparse"``: the same central differences, coloured. Rods at distance
-  three or more in the graph of interacting pairs (a distance-2 colouring)
-  share no neighbour, so one displacement of all rods of a colour along one
-  coordinate gives each of their columns from the force changes of the rod
-  and its neighbours: ``2 x 5 x n_colours`` force evaluations. The Hessian is
-  a ``scipy.sparse`` matrix. In the rods' local frames (translations along
-  ``u``, ``e_1``, ``e_2``) the coordinates whose columns vanish (the axial
-  slide of a rod without end contact, the coordinates of a rattler) are
-  split off as exact zero modes, with a bound on the error that makes
-  (Weyl's inequality); the low end of the rest comes from shift-invert
-  Lanczos (``eigsh``) near zero, with ``k`` grown until every eigenvalue up
-  to past the zero band is found, and a positive-definiteness check (an
-  unpivoted symmetric factorisation) that none lies below the window.
+  three or more in the graph of interacting pairs (surfaces closer than
+  :func:`interaction_margin`; a distance-2 colouring) share no neighbour, so
+  one displacement of all rods of a colour along one coordinate gives each
+  of their columns from the force changes of the rod and its neighbours:
+  ``2 x 5 x n_colours`` force evaluations, and the same numbers as the
+  dense differences. The Hessian is a ``scipy.sparse`` matrix. In the rods'
+  local frames (translations along ``u``, ``e_1``, ``e_2``) the coordinates
+  whose columns vanish to first order (the axial slide of a rod without
+  end contact, the coordinates of a rattler) are split off as zero modes
+  (with a Weyl bound on what that shifts). The numbers of negative and zero
+  modes come from Sylvester's law of inertia (the signs of the pivots of an
+  ``L D L^T`` factorisation of ``H -/+ zero_tolerance``); the lowest
+  eigenvalues, all of them up to past the zero band, from shift-invert
+  Lanczos (``eigsh``) at a checked lower bound of the spectrum, and the
+  two are compared (``inertia_check``). ``eigenvalues`` then holds only
+  that low end (``full_spectrum`` False).
 """
 
 from dataclasses import dataclass
@@ -77,9 +81,12 @@ class StabilityAnalysis:
     n_contacts : int
         ``N_c``.
     n_zero_modes : int
-        Eigenvalues with ``|lambda| <= zero_tolerance``.
+        Eigenvalues with ``|lambda| <= zero_tolerance`` (sparse route: by
+        inertia, ``-zero_tolerance <= lambda < zero_tolerance``, where the
+        factorisations succeed; else from ``eigenvalues``).
     n_negative_modes : int
-        Eigenvalues below ``-zero_tolerance``.
+        Eigenvalues below ``-zero_tolerance`` (sparse route: by inertia, as
+        above).
     n_expected_zero_modes : int
         ``3`` + rods without any end contact + all coordinates of rattlers.
     n_prestress_modes : int
@@ -104,9 +111,10 @@ class StabilityAnalysis:
     inertia_check : str
         Sparse route: whether the numbers of eigenvalues below
         ``-zero_tolerance`` and below ``zero_tolerance`` of the whole
-        symmetrised Hessian, by Sylvester's law of inertia, equal the counts
-        from the listed eigenvalues: ``"agrees"``, ``"disagrees"`` or
-        ``"failed"`` (a factorisation broke down); ``"not run"`` (dense).
+        symmetrised Hessian, by Sylvester's law of inertia, equal those of
+        the listed eigenvalues: ``"agrees"``, ``"disagrees"`` (the counts are
+        the inertia's) or ``"failed"`` (a factorisation broke down; the
+        counts are the listing's); ``"not run"`` (dense).
     """
 
     eigenvalues: np.ndarray
@@ -449,6 +457,19 @@ def _shift_inverse(matrix, sigma):
     return sparse_linalg.LinearOperator(matrix.shape, matvec=factor.solve, dtype=float)
 
 
+def _symmetric_factor(matrix, value):
+    """``L D L^T`` of ``matrix - value I`` as a SuperLU object (symmetric ordering, no pivoting), or None."""
+    shifted = (matrix - value * sparse.identity(matrix.shape[0], format="csc")).tocsc()
+    try:
+        factor = sparse_linalg.splu(shifted, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                                    options={"SymmetricMode": True})
+    except RuntimeError:  # exactly singular
+        return None
+    if not np.array_equal(factor.perm_r, factor.perm_c) or not np.all(np.isfinite(factor.U.diagonal())):
+        return None
+    return factor
+
+
 def count_eigenvalues_below(matrix, value):
     """How many eigenvalues of a symmetric sparse matrix lie below ``value``, by Sylvester's law of inertia.
 
@@ -471,16 +492,14 @@ def count_eigenvalues_below(matrix, value):
         None when the factorisation fails (a zero pivot) or was not
         symmetric.
     """
-    shifted = (matrix - value * sparse.identity(matrix.shape[0], format="csc")).tocsc()
-    try:
-        factor = sparse_linalg.splu(shifted, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                                    options={"SymmetricMode": True})
-    except RuntimeError:  # exactly singular
-        return None
-    if not np.array_equal(factor.perm_r, factor.perm_c):
-        return None
-    pivots = factor.U.diagonal()
-    return int(np.count_nonzero(pivots < 0)) if np.all(np.isfinite(pivots)) else None
+    factor = _symmetric_factor(matrix, value)
+    return None if factor is None else int(np.count_nonzero(factor.U.diagonal() < 0))
+
+
+def _positive_definite_factor(matrix, value):
+    """The factor of :func:`_symmetric_factor` when ``matrix - value I`` is positive definite, else None."""
+    factor = _symmetric_factor(matrix, value)
+    return factor if factor is not None and np.all(factor.U.diagonal() > 0) else None
 
 
 def has_no_eigenvalue_below(matrix, value):
@@ -580,8 +599,14 @@ def lowest_eigenvalues(matrix, zero_tolerance, k_start=32, dense_limit=200, extr
         return np.linalg.eigvalsh(sparse.csr_matrix(matrix).toarray()), True
     top = 2 * zero_tolerance
     below_top = count_eigenvalues_below(matrix, top)
-    sigma = spectrum_lower_bound(matrix, zero_tolerance)
-    inverse, start = _shift_inverse(matrix, sigma), np.random.default_rng(2026)
+    sigma = -zero_tolerance
+    factor = _positive_definite_factor(matrix, sigma)  # stable without pivoting: also the shift-invert solver
+    if factor is None:
+        sigma = spectrum_lower_bound(matrix, zero_tolerance)
+        factor = _positive_definite_factor(matrix, sigma)
+    inverse = (sparse_linalg.LinearOperator(matrix.shape, matvec=factor.solve, dtype=float) if factor is not None
+               else _shift_inverse(matrix, sigma))
+    start = np.random.default_rng(2026)
     k, values = max(k_start, (below_top or 0) + extra), np.array([])
     for _ in range(attempts):
         if 2 * k >= n:
