@@ -450,8 +450,13 @@ def read_analysis(path, name):
 def write_stability(path, name, result):
     """Write a :class:`~openmm_sc.stability.StabilityAnalysis` to ``/packings/<name>/analysis/stability``.
 
-    Dataset ``eigenvalues``; attributes from
-    :meth:`~openmm_sc.stability.StabilityAnalysis.attributes` (crash-safe).
+    Dataset ``eigenvalues`` (all of them, or on the sparse route only the
+    lowest: attribute ``full_spectrum``); attributes from
+    :meth:`~openmm_sc.stability.StabilityAnalysis.attributes`: the mode
+    counts, ``stable``, ``zero_tolerance``, ``step``, ``asymmetry``,
+    ``method`` (``"dense"`` or ``"sparse"``), ``full_spectrum``,
+    ``n_force_evaluations``, ``spectrum_error_bound`` and ``inertia_check``
+    (crash-safe).
 
     Parameters
     ----------

@@ -105,6 +105,18 @@ def test_bad_arguments_are_refused():
         rigid_body_hessian(pair, step=-1e-7)
 
 
+def test_cli_analyze_with_sparse_stability(tmp_path, capsys):
+    path = tmp_path / "compressed.h5"
+    shutil.copy(COMPRESSED, path)
+    assert main(["analyze", str(path), "--stability", "--stability-method", "sparse"]) == 0
+    assert "stability: stable" in capsys.readouterr().out
+    with h5py.File(path, "r") as h5:
+        (name,) = list(h5["packings"])
+        attributes = h5[f"packings/{name}/analysis/stability"].attrs
+        assert attributes["method"] == "sparse" and not attributes["full_spectrum"]
+        assert h5[f"packings/{name}/analysis/stability/eigenvalues"].shape[0] < 1000
+
+
 def test_cli_analyze_with_stability(tmp_path, capsys):
     path = tmp_path / "hypostatic.h5"
     shutil.copy(HYPOSTATIC, path)

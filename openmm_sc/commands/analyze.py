@@ -1,7 +1,7 @@
 """``openmm-sc analyze``: contact observables of stored packings, written back to the file."""
 
 from openmm_sc.analysis import analyze_packing
-from openmm_sc.stability import stability_analysis
+from openmm_sc.stability import DENSE_MAX_RODS, METHODS, stability_analysis
 from openmm_sc.store import packing_names, read_packing, write_analysis, write_stability
 
 NAME = "analyze"
@@ -16,7 +16,10 @@ def add_arguments(parser):
     parser.add_argument("--spring-constant", type=float, default=1.0, help="k_n (default 1)")
     parser.add_argument("--stability", action="store_true",
                         help="also the rigid-body Hessian's zero, negative and pre-stress modes "
-                             "(/packings/<name>/analysis/stability; dense, N up to about 1000)")
+                             "(/packings/<name>/analysis/stability)")
+    parser.add_argument("--stability-method", choices=METHODS, default="auto",
+                        help="dense Hessian and all eigenvalues, or the sparse Hessian and its lowest eigenvalues "
+                             f"(default auto: dense up to {DENSE_MAX_RODS} rods)")
 
 
 def run(args):
@@ -39,9 +42,9 @@ def run(args):
               f"{result.z_end_fraction:>6.3f} {result.n_rattlers:>4d} {result.f:>6.3f} {result.p:>10.4e} "
               f"{result.p_side:>10.4e} {result.mean_square_overlap:>10.4e} {result.nematic_order:>6.3f}")
         if args.stability:
-            modes = stability_analysis(packing)
+            modes = stability_analysis(packing, method=args.stability_method)
             write_stability(args.file, name, modes)
             print(f"{'':<32} stability: {'stable' if modes.stable else 'NOT STABLE'}, {modes.n_zero_modes} zero modes "
                   f"({modes.n_expected_zero_modes} expected), {modes.n_negative_modes} negative, "
-                  f"{modes.n_prestress_modes} held by pre-stress")
+                  f"{modes.n_prestress_modes} held by pre-stress ({modes.method})")
     return 0
