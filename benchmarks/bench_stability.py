@@ -1,7 +1,9 @@
 """Wall time and peak memory of the stability analysis, dense against sparse, on stored packings.
 
 Each (packing, method) runs in a fresh process, so that the peak resident memory
-(``ru_maxrss`` of that child) is the method's own. Phases of the sparse route are
+(``ru_maxrss`` of that child) is the method's own; its CPU time (user + system, whole child,
+the sparse route's separate Hessian build included) is recorded beside the wall time, since
+the 2-core machine is shared. Phases of the sparse route are
 timed separately: the coloured finite differences (``sparse_rigid_body_hessian``)
 and the whole analysis.
 
@@ -34,7 +36,8 @@ if method == "sparse":
 start = time.perf_counter()
 result = stability_analysis(packing, method=method)
 row["seconds"] = time.perf_counter() - start
-row["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+usage = resource.getrusage(resource.RUSAGE_SELF)
+row["peak_rss_mb"], row["cpu_seconds_total"] = usage.ru_maxrss / 1024, usage.ru_utime + usage.ru_stime
 row.update({key: (value.item() if hasattr(value, "item") else value) for key, value in result.attributes().items()})
 row["n_eigenvalues"] = len(result.eigenvalues)
 row["largest_listed_eigenvalue"] = float(result.eigenvalues[-1])
