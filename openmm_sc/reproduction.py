@@ -148,10 +148,11 @@ class ReproductionConfig:
         :func:`openmm_sc.minimize.minimize` accepts, e.g. ``"fire"``),
         platform, criterion, tolerances, moduli.
     stability_max_n : int
-        The dense Hessian of :mod:`openmm_sc.stability` is run only up to
-        this N: 2400 takes alpha = 10 (N = 2272: 11,360 coordinates, a 1 GB
-        matrix, about 23,000 force evaluations); alpha = 40 (N = 11,712, a
-        27 GB matrix) needs an iterative lowest-eigenvalue method instead.
+        The stability analysis runs up to this N (:func:`openmm_sc.stability.stability_analysis`
+        with ``method="auto"``: dense Hessian up to 600 rods, coloured sparse Hessian
+        and shift-invert above). 5000 takes alpha = 40 under the ``2(l+d)`` rule
+        (N = 4672); the sparse route was measured at N = 4480 (alpha = 10 tiled:
+        410 force evaluations, 2.6 GB, about 8 CPU-minutes).
     nematic_limit : float
         ``S`` at or above which a packing counts as ordered.
     """
@@ -164,7 +165,7 @@ class ReproductionConfig:
     n: dict = field(default_factory=dict)
     settings: TaskSettings = field(default_factory=lambda: TaskSettings(moduli=True,
                                                                         strain_per_pressure=STRAIN_PER_PRESSURE))
-    stability_max_n: int = 2400
+    stability_max_n: int = 5000
     nematic_limit: float = NEMATIC_LIMIT
 
     def rods(self, alpha):
@@ -285,7 +286,7 @@ def restore_store(archive, store):
 
 STABILITY_COLUMNS = ("alpha", "target_pressure", "n", "seed", "name", "status", "dz", "n_degrees_of_freedom",
                      "n_contacts", "n_zero_modes", "n_expected_zero_modes", "n_negative_modes", "n_prestress_modes",
-                     "stable")
+                     "stable", "method", "inertia_check")
 
 
 def _lowest_pressures(config):
@@ -309,8 +310,8 @@ def stability_hook(config, store, compute=True):
     Results go to ``/packings/<name>/analysis/stability`` of the task's file
     (:func:`openmm_sc.store.write_stability`); a packing that already has one
     is not analysed again, so a rerun resumes. Packings with more than
-    ``config.stability_max_n`` rods are skipped (dense Hessian of ``5 N``
-    coordinates), and so are unfinished tasks.
+    ``config.stability_max_n`` rods are skipped (the sparse route's
+    factorisation grows much faster than N), and so are unfinished tasks.
 
     Parameters
     ----------
@@ -344,9 +345,9 @@ def stability_hook(config, store, compute=True):
             if f"{group}/stability" in groups:
                 rows.append(_stability_row(point, "done", groups[f"{group}/stability"], dz))
             elif point.n > config.stability_max_n:
-                rows.append(_stability_row(point, f"skipped: N > {config.stability_max_n} (dense Hessian)", dz=dz))
+                rows.append(_stability_row(point, f"skipped: N > {config.stability_max_n}", dz=dz))
             elif compute:
-                result = stability_analysis(read_packing(path, point.name))
+                result = stability_analysis(read_packing(path, point.name), method="auto")
                 write_stability(path, point.name, result)
                 rows.append(_stability_row(point, "done", result.attributes(), dz))
             else:

@@ -390,7 +390,8 @@ def page_markdown(report, config, base, out, store, estimate=None):
                                                 "nematic_order"]) if report.excluded else "None."
     stability = markdown_table(report.stability, ["alpha", "target_pressure", "n", "seed", "status", "dz",
                                                   "n_zero_modes", "n_expected_zero_modes", "n_negative_modes",
-                                                  "n_prestress_modes", "stable"]) if report.stability else "None yet."
+                                                  "n_prestress_modes", "stable", "method", "inertia_check"]) \
+        if report.stability else "None yet."
     smallest = markdown_table(report.smallest, ["alpha", "dz", "p", "target_pressure", "name"]) \
         if report.smallest else "No packing yet."
     boxes = markdown_table(report.boxes, ["alpha", "n", "phi_max", "edge", "edge_over_l_max", "edge_over_rule"]) \
@@ -461,9 +462,9 @@ pressure ([`stability.csv`]({rel(report.files['stability'])})):
 
 {stability}
 
-The dense Hessian runs up to N = {config.stability_max_n} (alpha = 10 at N = 2272: 11,360 coordinates, a 1 GB
-matrix); alpha = 40 (N = 11,712) would need a 27 GB matrix and is skipped until an iterative lowest-eigenvalue
-solver exists.
+The analysis runs up to N = {config.stability_max_n}: the dense Hessian up to 600 rods, above that the coloured
+sparse Hessian (about 400 force evaluations instead of 10 N) with the counts from the inertia of its symmetric
+factorisation (`openmm_sc.stability`, `method` and `inertia_check` above).
 
 Smallest dz reached per alpha (included packings; the paper's smallest dz is to be read off its Figs. 3-6,
 its text does not state it as a number):
