@@ -90,6 +90,7 @@ public:
     %clear int& numBuilds;
     %clear int& numGrowths;
     %clear int& numPairs;
+    std::vector<double> getVirial(OpenMM::Context& context);
     void updateParametersInContext(OpenMM::Context& context);
     std::vector<double> findContacts(const std::vector<Vec3>& positions, const std::vector<Vec3>& boxVectors) const;
     static int getContactColumns();

@@ -164,6 +164,21 @@ public:
      */
     void getNeighborListStatistics(OpenMM::Context& context, int& numBuilds, int& numGrowths, int& numPairs);
     /**
+     * The virial tensor of the contacts in the most recent evaluation of this
+     * force's forces in a Context: W_ab = sum over contacts of f_a l_b, with f
+     * the conservative force on rod i from rod j (damping excluded) and
+     * l = R_i - R_j their minimum-image centre-to-centre separation. The kernel
+     * sums it while it computes the forces, at no extra evaluation. W/V is the
+     * contact pressure tensor of rigid rods under an affine deformation of the
+     * centres, so p = trace(W)/(3V) = -dE/dV with the rods translated, not
+     * stretched (openmm_sc.contacts.pressure_tensor computes the same from
+     * findContacts()). Reference, CPU, OpenCL and CUDA.
+     *
+     * @param context  the Context; its last evaluation must have computed forces
+     * @return the nine components W_xx, W_xy, W_xz, W_yx, ..., W_zz, row by row (kJ/mol)
+     */
+    std::vector<double> getVirial(OpenMM::Context& context);
+    /**
      * Copy the rod diameters, the spring constant, the damping coefficient and
      * the parallel threshold to a Context. The rods' end particles must not change.
      *

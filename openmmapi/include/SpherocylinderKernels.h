@@ -54,6 +54,18 @@ public:
         throw OpenMM::OpenMMException("SpherocylinderForce: getNeighborListStatistics is available on the OpenCL and CUDA "
                                       "platforms only, not on "+getPlatform().getName());
     }
+    /**
+     * The virial tensor of the contacts in the last evaluation that computed
+     * forces: W_ab = sum over contacts of f_a l_b, with f the conservative
+     * force on rod i from rod j and l = R_i - R_j the minimum-image
+     * centre-to-centre separation (see SpherocylinderForce::getVirial).
+     * Platforms without it throw.
+     *
+     * @param[out] virial  the rows of W (kJ/mol): virial[a][b] = W_ab
+     */
+    virtual void getVirial(OpenMM::Vec3* virial) {
+        throw OpenMM::OpenMMException("SpherocylinderForce: getVirial is not available on the "+getPlatform().getName()+" platform");
+    }
 };
 
 } // namespace OpenMMSC

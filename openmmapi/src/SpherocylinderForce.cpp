@@ -81,6 +81,10 @@ void SpherocylinderForce::getNeighborListStatistics(Context& context, int& numBu
     dynamic_cast<SpherocylinderForceImpl&>(getImplInContext(context)).getNeighborListStatistics(numBuilds, numGrowths, numPairs);
 }
 
+vector<double> SpherocylinderForce::getVirial(Context& context) {
+    return dynamic_cast<SpherocylinderForceImpl&>(getImplInContext(context)).getVirial();
+}
+
 vector<double> SpherocylinderForce::findContacts(const vector<Vec3>& positions, const vector<Vec3>& boxVectors) const {
     int numParticles = positions.size();
     SpherocylinderForceImpl::validate(*this, numParticles);

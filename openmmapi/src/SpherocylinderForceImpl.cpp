@@ -133,6 +133,16 @@ void SpherocylinderForceImpl::getNeighborListStatistics(int& numBuilds, int& num
     kernel.getAs<CalcSpherocylinderForceKernel>().getNeighborListStatistics(numBuilds, numGrowths, numPairs);
 }
 
+vector<double> SpherocylinderForceImpl::getVirial() {
+    Vec3 rows[3];
+    kernel.getAs<CalcSpherocylinderForceKernel>().getVirial(rows);
+    vector<double> virial(9);
+    for (int a = 0; a < 3; a++)
+        for (int b = 0; b < 3; b++)
+            virial[3*a+b] = rows[a][b];
+    return virial;
+}
+
 void SpherocylinderForceImpl::initialize(ContextImpl& context) {
     const System& system = context.getSystem();
     validate(owner, system.getNumParticles());

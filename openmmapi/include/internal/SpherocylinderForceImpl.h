@@ -79,6 +79,8 @@ public:
     static void checkDampingVelocitySources(const OpenMM::System& system, const SpherocylinderForce& force);
     /** The kernel's neighbour-list counters (see SpherocylinderForce::getNeighborListStatistics). */
     void getNeighborListStatistics(int& numBuilds, int& numGrowths, int& numPairs);
+    /** The kernel's virial tensor of the last force evaluation (see SpherocylinderForce::getVirial), row by row (kJ/mol). */
+    std::vector<double> getVirial();
 private:
     /** Check that the owner still has the rods this Context was created with. */
     void checkRodsUnchanged() const;

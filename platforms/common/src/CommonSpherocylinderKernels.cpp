@@ -96,7 +96,7 @@ private:
 
 CommonCalcSpherocylinderForceKernel::CommonCalcSpherocylinderForceKernel(string name, const Platform& platform, ComputeContext& cc) :
         CalcSpherocylinderForceKernel(name, platform), cc(cc), info(NULL), hasPlanned(false), needsCompile(true),
-        flagsPending(false), forceRebuild(true), numRods(0), samplesPerRod(1), tableSize(0), maxPairs(0), numBuilds(0), numGrowths(0), numPairs(0) {
+        flagsPending(false), forceRebuild(true), hasVirial(false), numRods(0), samplesPerRod(1), tableSize(0), maxPairs(0), numBuilds(0), numGrowths(0), numPairs(0) {
 }
 
 CommonCalcSpherocylinderForceKernel::~CommonCalcSpherocylinderForceKernel() {
@@ -222,6 +222,16 @@ void CommonCalcSpherocylinderForceKernel::initialize(const System& system, const
         lowForces.upload(zeros);
         planForceGroups(system);
         forceGroupArray.initialize<mm_int4>(cc, max(1, (int) forceGroups.size()), "rodForceGroups");
+    }
+    // One slot of 9 per thread of the pair kernel; slots of threads that never run stay zero.
+    int virialSlots = 9*cc.getNumThreadBlocks()*ComputeContext::ThreadBlockSize;
+    if (mixedIsDouble) {
+        virialBuffer.initialize<double>(cc, virialSlots, "rodVirial");
+        virialBuffer.upload(vector<double>(virialSlots, 0.0));
+    }
+    else {
+        virialBuffer.initialize<float>(cc, virialSlots, "rodVirial");
+        virialBuffer.upload(vector<float>(virialSlots, 0.0f));
     }
     flags.initialize<int>(cc, NUM_FLAGS, "rodFlags");
     hostFlags.assign(NUM_FLAGS, 0);
@@ -501,6 +511,7 @@ void CommonCalcSpherocylinderForceKernel::compile() {
         else
             array(*kernel, cc.getLongForceBuffer());
         array(*kernel, cc.getEnergyBuffer());
+        array(*kernel, virialBuffer);
         args.forceBox = later(*kernel, 5);
     }
     if (extendedForces)
@@ -569,7 +580,11 @@ void CommonCalcSpherocylinderForceKernel::updateCells() {
 }
 
 double CommonCalcSpherocylinderForceKernel::execute(ContextImpl& context, bool includeForces, bool includeEnergy) {
-    if (numRods == 0 || !(includeForces || includeEnergy))
+    if (!(includeForces || includeEnergy))
+        return 0.0;
+    // The kernel computes the virial with the forces (with fewer than two rods it stays zero).
+    hasVirial = includeForces;
+    if (numRods == 0)
         return 0.0;
     ContextSelector selector(cc);
     // A rectangular box gets the rectangular program; a box that becomes triclinic (a shear) recompiles once.
@@ -656,6 +671,27 @@ void CommonCalcSpherocylinderForceKernel::checkFlags() {
         forceRebuild = true;
         cc.setForcesValid(false);
     }
+}
+
+void CommonCalcSpherocylinderForceKernel::getVirial(Vec3* virial) {
+    if (!hasVirial)
+        throw OpenMMException("SpherocylinderForce: getVirial needs a force evaluation in this Context first "
+                              "(getState with forces)");
+    ContextSelector selector(cc);
+    int size = virialBuffer.getSize();
+    vector<double> slots(size);
+    if (virialBuffer.getElementSize() == sizeof(double))
+        virialBuffer.download(slots);
+    else {
+        vector<float> single(size);
+        virialBuffer.download(single);
+        slots.assign(single.begin(), single.end());
+    }
+    for (int a = 0; a < 3; a++)
+        virial[a] = Vec3();
+    for (int slot = 0; slot < size; slot += 9)
+        for (int a = 0; a < 3; a++)
+            virial[a] += Vec3(slots[slot+3*a], slots[slot+3*a+1], slots[slot+3*a+2]);
 }
 
 void CommonCalcSpherocylinderForceKernel::getNeighborListStatistics(int& builds, int& growths, int& pairCount) {

@@ -43,6 +43,8 @@ public:
     double execute(OpenMM::ContextImpl& context, bool includeForces, bool includeEnergy);
     void copyParametersToContext(OpenMM::ContextImpl& context, const SpherocylinderForce& force);
     void getNeighborListStatistics(int& numBuilds, int& numGrowths, int& numPairs);
+    /** The virial of the last evaluation with forces: the pair kernel's per-thread sums, added up here (kJ/mol). */
+    void getVirial(OpenMM::Vec3* virial);
 private:
     class ForceInfo;
     class ReorderListener;
@@ -70,7 +72,7 @@ private:
     OpenMM::ComputeContext& cc;
     ForceInfo* info;
     bool hasPlanned, needsCompile, periodic, triclinic, damping, singleDiameter, useBand, singleGeometry, extendedForces, removeAxial;
-    bool genericTriclinic, genericDamping, genericDiameter, genericEnergy, flagsPending, forceRebuild;
+    bool genericTriclinic, genericDamping, genericDiameter, genericEnergy, flagsPending, forceRebuild, hasVirial;
     int numRods, samplesPerRod, tableSize, maxPairs, numBuilds, numGrowths, numPairs;
     double springConstant, dampingCoefficient, sin2Threshold, skinFraction, skin, maxLength, maxDiameter, halfLengthLimit;
     double cellWidth, prefilter2;
@@ -84,6 +86,7 @@ private:
     std::vector<OpenMM::mm_int4> forceGroups;  // (a, b or -1, constrained, 0): see planForceGroups()
     OpenMM::ComputeArray rodSources, rodWeights, rodWeightExcess, rodOrigin, rodOffset, rodCentre, rodAxis, rodDiameter, buildPositions, flags;
     OpenMM::ComputeArray cellHead, sampleNext, sampleCell, pairs, highForces, lowForces, forceGroupArray;
+    OpenMM::ComputeArray virialBuffer;  // 9 mixed per thread of the pair kernel: its sum of f_a D_b
     OpenMM::ComputeKernel prepareKernel, clearKernel, assignKernel, findKernel, finishKernel, forceKernel, forceEnergyKernel;
     OpenMM::ComputeKernel energyKernel, finishForcesKernel;
     OpenMM::ComputeEvent flagsEvent;

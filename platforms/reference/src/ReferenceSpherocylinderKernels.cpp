@@ -1,4 +1,5 @@
 #include "ReferenceSpherocylinderKernels.h"
+#include "openmm/OpenMMException.h"
 #include "openmm/VirtualSite.h"
 #include "openmm/internal/ContextImpl.h"
 #include "openmm/reference/ReferencePlatform.h"
@@ -60,11 +61,13 @@ double ReferenceCalcSpherocylinderForceKernel::execute(ContextImpl& context, boo
     const vector<int>& end2 = finder->getEnd2();
     // Summed in contact order, whatever the number of threads that found them.
     double energy = 0.0;
+    Vec3 sum[3];
     for (const vector<RodPairContact>& chunk : chunks)
         for (const RodPairContact& c : chunk) {
             energy += c.energy;
             if (!includeForces)
                 continue;
+            addContactVirial(c, sum);
             Vec3 f[4] = {c.endForces[0], c.endForces[1], c.endForces[2], c.endForces[3]};
             if (dampingCoefficient != 0.0)
                 applyDamping(c, velocities, f);
@@ -73,7 +76,27 @@ double ReferenceCalcSpherocylinderForceKernel::execute(ContextImpl& context, boo
             forces[end1[c.rodJ]] += f[2];
             forces[end2[c.rodJ]] += f[3];
         }
+    if (includeForces) {
+        for (int a = 0; a < 3; a++)
+            virial[a] = sum[a];
+        hasVirial = true;
+    }
     return energy;
+}
+
+void ReferenceCalcSpherocylinderForceKernel::addContactVirial(const RodPairContact& c, Vec3* sum) {
+    // W_ab += f_a l_b: the conservative force on i from j and the minimum-image separation R_i - R_j.
+    Vec3 f = c.forceOnI();
+    for (int a = 0; a < 3; a++)
+        sum[a] += c.separation*f[a];
+}
+
+void ReferenceCalcSpherocylinderForceKernel::getVirial(Vec3* result) {
+    if (!hasVirial)
+        throw OpenMMException("SpherocylinderForce: getVirial needs a force evaluation in this Context first "
+                              "(getState with forces)");
+    for (int a = 0; a < 3; a++)
+        result[a] = virial[a];
 }
 
 void ReferenceCalcSpherocylinderForceKernel::copyParametersToContext(ContextImpl& context, const SpherocylinderForce& force) {

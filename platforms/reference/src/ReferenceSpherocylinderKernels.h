@@ -25,6 +25,8 @@ public:
     void initialize(const OpenMM::System& system, const SpherocylinderForce& force);
     double execute(OpenMM::ContextImpl& context, bool includeForces, bool includeEnergy);
     void copyParametersToContext(OpenMM::ContextImpl& context, const SpherocylinderForce& force);
+    /** The virial tensor summed over the contacts of the last evaluation with forces (kJ/mol). */
+    void getVirial(OpenMM::Vec3* virial);
 protected:
     /** Build the neighbour list and evaluate the pairs on this pool (not owned; NULL: the calling thread). */
     OpenMM::ThreadPool* threadPool = NULL;
@@ -35,10 +37,15 @@ private:
         double weight1, weight2;
     };
     OpenMM::Vec3 capVelocity(int particle, const std::vector<OpenMM::Vec3>& velocities) const;
+    /** Add one contact's f_a l_b to the rows of a virial sum. */
+    static void addContactVirial(const RodPairContact& c, OpenMM::Vec3* sum);
     void applyDamping(const RodPairContact& c, const std::vector<OpenMM::Vec3>& velocities, OpenMM::Vec3* endForces) const;
     std::unique_ptr<SpherocylinderContactFinder> finder;
     std::vector<CapVelocity> capVelocities;
     double dampingCoefficient;
+    /** Rows of sum_contacts f_i (R_i - R_j)^T from the last evaluation with forces, and whether there was one. */
+    OpenMM::Vec3 virial[3];
+    bool hasVirial = false;
 };
 
 } // namespace OpenMMSC

@@ -542,6 +542,21 @@ DEVICE void addRodForces(GLOBAL mm_ulong* RESTRICT forceBuffer LOW_ARG, int4 src
     }
 }
 
+/** Add f_a D_b to virial[3a+b]: one contact's share of the virial tensor W = sum f l^T. */
+DEVICE void addPairVirial(mixed* virial, geom3 f, geom3 D) {
+    mixed fa[3] = {(mixed) f.x, (mixed) f.y, (mixed) f.z};
+    mixed Db[3] = {(mixed) D.x, (mixed) D.y, (mixed) D.z};
+    for (int a = 0; a < 3; a++)
+        for (int b = 0; b < 3; b++)
+            virial[3*a+b] += fa[a]*Db[b];
+}
+
+/** Store a thread's virial sum in its slot of the virial buffer (the host adds the slots up). */
+DEVICE void storeVirial(GLOBAL mixed* RESTRICT virialBuffer, const mixed* virial) {
+    for (int k = 0; k < 9; k++)
+        virialBuffer[9*GLOBAL_ID+k] = virial[k];
+}
+
 /** The component of v normal to the unit vector u. */
 DEVICE geom3 project(geom3 u, geom3 v) {
     return v-u*dot(u, v);
@@ -559,8 +574,10 @@ DEVICE geom3 capVelocity(GLOBAL const mixed4* RESTRICT velm, int particle1, int 
  * One pair of rods: returns the energy, adds the forces on the four cap
  * centres. Outside the band the force is k delta r_hat at the contact, shared
  * by the lever rule; inside, it is the full gradient of the band's energy.
+ * With forces it also adds the pair's virial f_a D_b to virial[3a+b] (f the
+ * conservative force on rod i, D = R_i - R_j the minimum image).
  */
-DEVICE geom pairForce(int i, int j, bool addForces, GLOBAL const mixed4* RESTRICT rodOrigin, GLOBAL const mixed4* RESTRICT rodOffset,
+DEVICE geom pairForce(int i, int j, bool addForces, mixed* virial, GLOBAL const mixed4* RESTRICT rodOrigin, GLOBAL const mixed4* RESTRICT rodOffset,
         GLOBAL const geom4* RESTRICT rodAxis,
 #ifndef SINGLE_DIAMETER
         GLOBAL const geom* RESTRICT rodDiameter,
@@ -634,6 +651,7 @@ DEVICE geom pairForce(int i, int j, bool addForces, GLOBAL const mixed4* RESTRIC
         fp[3] = -(-gHalf+vj-shift+uj*(0.5f*A[4]));
     }
 #endif
+    addPairVirial(virial, fp[0]+fp[1], D);
 #ifdef USE_DAMPING
     {
         // rodSources[rod] = (end1 particle 1, end1 particle 2, end2 particle 1, end2 particle 2).
@@ -671,37 +689,43 @@ DEVICE geom pairForce(int i, int j, bool addForces, GLOBAL const mixed4* RESTRIC
 #define PAIR_ARGS GLOBAL const int2* RESTRICT pairs, GLOBAL const int* RESTRICT flags, int maxPairs, \
         GLOBAL const mixed4* RESTRICT rodOrigin, GLOBAL const mixed4* RESTRICT rodOffset, GLOBAL const geom4* RESTRICT rodAxis, \
         DIAMETER_ARG DAMPING_ARG GLOBAL const int4* RESTRICT rodSources, GLOBAL const geom4* RESTRICT rodWeights, \
-        GLOBAL mm_ulong* RESTRICT forceBuffer LOW_ARG, GLOBAL mixed* RESTRICT energyBuffer, BOX_ARGS
+        GLOBAL mm_ulong* RESTRICT forceBuffer LOW_ARG, GLOBAL mixed* RESTRICT energyBuffer, \
+        GLOBAL mixed* RESTRICT virialBuffer, BOX_ARGS
 #define PAIR_PASS rodOrigin, rodOffset, rodAxis, DIAMETER_PASS DAMPING_PASS rodSources, rodWeights, forceBuffer LOW_PASS, \
         boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ
 
-/** Forces of every listed pair; the energy is not accumulated. */
+/** Forces and the virial of every listed pair; the energy is not accumulated. */
 KERNEL void computeForces(PAIR_ARGS) {
     int numPairs = min(flags[FLAG_PAIR_COUNT], maxPairs);
+    mixed virial[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
     for (int index = GLOBAL_ID; index < numPairs; index += GLOBAL_SIZE) {
         int2 pair = pairs[index];
-        pairForce(pair.x, pair.y, true, PAIR_PASS);
+        pairForce(pair.x, pair.y, true, virial, PAIR_PASS);
     }
+    storeVirial(virialBuffer, virial);
 }
 
-/** Forces and energy of every listed pair. */
+/** Forces, virial and energy of every listed pair. */
 KERNEL void computeForcesAndEnergy(PAIR_ARGS) {
     int numPairs = min(flags[FLAG_PAIR_COUNT], maxPairs);
     mixed energy = 0;
+    mixed virial[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
     for (int index = GLOBAL_ID; index < numPairs; index += GLOBAL_SIZE) {
         int2 pair = pairs[index];
-        energy += pairForce(pair.x, pair.y, true, PAIR_PASS);
+        energy += pairForce(pair.x, pair.y, true, virial, PAIR_PASS);
     }
     energyBuffer[GLOBAL_ID] += energy;
+    storeVirial(virialBuffer, virial);
 }
 
-/** The energy of every listed pair, no forces (includeForces = false). */
+/** The energy of every listed pair, no forces and no virial (includeForces = false). */
 KERNEL void computeEnergy(PAIR_ARGS) {
     int numPairs = min(flags[FLAG_PAIR_COUNT], maxPairs);
     mixed energy = 0;
+    mixed unused[9];
     for (int index = GLOBAL_ID; index < numPairs; index += GLOBAL_SIZE) {
         int2 pair = pairs[index];
-        energy += pairForce(pair.x, pair.y, false, PAIR_PASS);
+        energy += pairForce(pair.x, pair.y, false, unused, PAIR_PASS);
     }
     energyBuffer[GLOBAL_ID] += energy;
 }
