@@ -230,6 +230,120 @@ void testPeriodicFaces() {
     }
 }
 
+/** The virial tensor of a Context's last force evaluation as a 3x3 array, W[a][b] (kJ/mol). */
+void readVirial(SpherocylinderForce& force, Context& context, double W[3][3]) {
+    vector<double> virial = force.getVirial(context);
+    ASSERT_EQUAL(9, (int) virial.size());
+    for (int a = 0; a < 3; a++)
+        for (int b = 0; b < 3; b++)
+            W[a][b] = virial[3*a+b];
+}
+
+/** The crossed pair: W = f l^T with f the force on rod 0 (along -z) and l = R_0 - R_1. */
+void testPairVirial() {
+    RodScene scene;
+    scene.force->setSpringConstant(3.0);
+    scene.add(Vec3(0, 0, 0), Vec3(1, 0, 0), 4.0, 1.0);
+    scene.add(Vec3(0.3, -0.5, 0.8), Vec3(0, 1, 0), 4.0, 1.4);
+    VerletIntegrator integrator(0.001);
+    Context context(scene.system, integrator, *platform, platformProperties);
+    context.setPositions(scene.positions);
+    bool thrown = false;
+    try {
+        scene.force->getVirial(context);
+    }
+    catch (const OpenMMException& e) {
+        thrown = (string(e.what()).find("needs a force evaluation") != string::npos);
+    }
+    ASSERT(thrown);
+    context.getState(State::Forces);
+    double W[3][3];
+    readVirial(*scene.force, context, W);
+    Vec3 f(0, 0, -3.0*(1.2-0.8)), l(-0.3, 0.5, -0.8);
+    for (int a = 0; a < 3; a++)
+        for (int b = 0; b < 3; b++)
+            assertClose(f[a]*l[b], W[a][b], 1.0, "pair virial: f_a l_b");
+}
+
+/** Open boundaries: the virial equals sum over rods of F_a R_b, the net forces and the centres. */
+void testVirialFromNetForces() {
+    mt19937 random(5);
+    uniform_real_distribution<double> uniform(0.0, 1.0);
+    normal_distribution<double> gauss(0.0, 1.0);
+    RodScene scene;
+    for (int i = 0; i < 60; i++)
+        scene.add(Vec3(12*uniform(random), 12*uniform(random), 12*uniform(random)), Vec3(gauss(random), gauss(random), gauss(random)),
+                  0.5+4.5*uniform(random), (i%2 == 0 ? 1.0 : 1.4));
+    VerletIntegrator integrator(0.001);
+    Context context(scene.system, integrator, *platform, platformProperties);
+    context.setPositions(scene.positions);
+    vector<Vec3> f = context.getState(State::Forces).getForces();
+    double W[3][3], expected[3][3] = {{0}}, scale = 0.0;
+    readVirial(*scene.force, context, W);
+    for (int rod = 0; rod < 60; rod++) {
+        Vec3 net = f[2*rod]+f[2*rod+1], centre = (scene.positions[2*rod]+scene.positions[2*rod+1])*0.5;
+        scale += sqrt(net.dot(net)*centre.dot(centre));
+        for (int a = 0; a < 3; a++)
+            for (int b = 0; b < 3; b++)
+                expected[a][b] += net[a]*centre[b];
+    }
+    ASSERT(scale > 1.0);
+    for (int a = 0; a < 3; a++)
+        for (int b = 0; b < 3; b++)
+            assertClose(expected[a][b], W[a][b], scale, "open virial: sum of F_a R_b");
+}
+
+/**
+ * Periodic rods: trace(W) = -dE/d epsilon under the dilation R -> (1 + epsilon) R of the centres and the box,
+ * and W_xy = -dE/d gamma under the shear x += gamma y, rods translated rigidly (central differences).
+ */
+void testVirialIsTheAffineDerivative() {
+    mt19937 random(6);
+    uniform_real_distribution<double> uniform(0.0, 1.0);
+    normal_distribution<double> gauss(0.0, 1.0);
+    RodScene scene;
+    double box = 11.0;
+    Vec3 boxVectors[3] = {Vec3(box, 0, 0), Vec3(1.0, box, 0), Vec3(-2.0, 1.5, box)};
+    scene.setBox(boxVectors[0], boxVectors[1], boxVectors[2]);
+    for (int i = 0; i < 80; i++)
+        scene.add(Vec3(box*uniform(random), box*uniform(random), box*uniform(random)), Vec3(gauss(random), gauss(random), gauss(random)),
+                  0.5+3.5*uniform(random), (i%2 == 0 ? 1.0 : 1.4));
+    VerletIntegrator integrator(0.001);
+    Context context(scene.system, integrator, *platform, platformProperties);
+    // The energy after the affine map x -> x + epsilon (M x) of the centres and the box vectors.
+    auto deformedEnergy = [&](double epsilon, bool shear) {
+        auto map = [&](const Vec3& x) {
+            return (shear ? x+Vec3(epsilon*x[1], 0, 0) : x*(1+epsilon));
+        };
+        vector<Vec3> positions(scene.positions.size());
+        for (size_t rod = 0; rod < positions.size()/2; rod++) {
+            Vec3 centre = (scene.positions[2*rod]+scene.positions[2*rod+1])*0.5, shift = map(centre)-centre;
+            positions[2*rod] = scene.positions[2*rod]+shift;
+            positions[2*rod+1] = scene.positions[2*rod+1]+shift;
+        }
+        context.setPeriodicBoxVectors(map(boxVectors[0]), map(boxVectors[1]), map(boxVectors[2]));
+        context.setPositions(positions);
+        return context.getState(State::Energy).getPotentialEnergy();
+    };
+    // Rounding of the energy limits the step in single precision; the map is smooth, so the truncation is small.
+    double step = (tolerance < 1e-7 ? 1e-6 : 1e-3), allowed = max(1e-6, 10*tolerance);
+    double trace = -(deformedEnergy(step, false)-deformedEnergy(-step, false))/(2*step);
+    double xy = -(deformedEnergy(step, true)-deformedEnergy(-step, true))/(2*step);
+    context.setPeriodicBoxVectors(boxVectors[0], boxVectors[1], boxVectors[2]);
+    context.setPositions(scene.positions);
+    context.getState(State::Forces);
+    double W[3][3];
+    readVirial(*scene.force, context, W);
+    double scale = fabs(trace)+fabs(xy);
+    ASSERT(fabs(trace) > 1.0);
+    if (!(fabs(W[0][0]+W[1][1]+W[2][2]-trace) <= allowed*scale && fabs(W[0][1]-xy) <= allowed*scale)) {
+        stringstream msg;
+        msg << "periodic virial: trace " << W[0][0]+W[1][1]+W[2][2] << " against -dE/d epsilon " << trace << ", W_xy " << W[0][1]
+            << " against -dE/d gamma " << xy << " (allowed " << allowed*scale << ")";
+        throw OpenMMException(msg.str());
+    }
+}
+
 void expectError(RodScene& scene, const string& fragment, const string& alternative = "") {
     try {
         evaluate(scene, scene.positions);
@@ -283,5 +397,8 @@ void runSpherocylinderForceTests() {
     testRandomRods(true, false);
     testRandomRods(true, true);
     testPeriodicFaces();
+    testPairVirial();
+    testVirialFromNetForces();
+    testVirialIsTheAffineDerivative();
     testValidation();
 }
