@@ -58,6 +58,18 @@ NM = openmm.unit.nanometer
 KJ = openmm.unit.kilojoule_per_mole
 
 
+def cross_rows(a, b):
+    """Row-wise cross products ``a_i x b_i`` of two (N, 3) arrays (``np.cross`` without its axis handling)."""
+    ax, ay, az = a[:, 0], a[:, 1], a[:, 2]
+    bx, by, bz = b[:, 0], b[:, 1], b[:, 2]
+    return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=1)
+
+
+def row_norms(a):
+    """Euclidean norm of every row of an (N, 3) array."""
+    return np.sqrt(np.einsum("ij,ij->i", a, a))
+
+
 def rotate_axes(axes, rotation_vectors):
     """Rotate unit vectors by rotation vectors (Rodrigues), one per row.
 
@@ -76,16 +88,24 @@ def rotate_axes(axes, rotation_vectors):
     numpy.ndarray, shape (N, 3)
         Rotated unit vectors, renormalised.
     """
-    angle = np.linalg.norm(rotation_vectors, axis=1)
-    safe = np.where(angle > 0, angle, 1.0)
-    k = rotation_vectors / safe[:, None]
+    angle = row_norms(rotation_vectors)
+    k = rotation_vectors / np.where(angle > 0, angle, 1.0)[:, None]
     cos, sin = np.cos(angle)[:, None], np.sin(angle)[:, None]
-    rotated = axes * cos + np.cross(k, axes) * sin + k * np.einsum("ij,ij->i", k, axes)[:, None] * (1 - cos)
-    return rotated / np.linalg.norm(rotated, axis=1)[:, None]
+    rotated = axes * cos + cross_rows(k, axes) * sin + k * (np.einsum("ij,ij->i", k, axes)[:, None] * (1 - cos))
+    return rotated / row_norms(rotated)[:, None]
 
 
 class CurvatureMemory:
-    """The last ``m`` curvature pairs ``(s, y)`` of L-BFGS and its two-loop recursion.
+    """The last ``m`` curvature pairs ``(s, y)`` of L-BFGS and the product ``-H g`` in compact form.
+
+    ``H = gamma I + [S, gamma Y] W [S, gamma Y]^T`` (Byrd, Nocedal and
+    Schnabel 1994) with ``S``, ``Y`` the pairs as columns, oldest first,
+    ``gamma = s.y / y.y`` of the newest pair, ``R`` the upper triangle of
+    ``S^T Y``, ``D`` its diagonal and ``W = [[R^-T (D + gamma Y^T Y) R^-1,
+    -R^-T], [-R^-1, 0]]``: the two-loop recursion's ``H``. The pairs sit in a
+    ring of ``m`` rows and the inner products ``S^T Y``, ``Y^T Y`` are kept up
+    to date pair by pair, so a direction costs two products of the ``m x n``
+    ring with a vector and two ``m x m`` solves.
 
     Parameters
     ----------
@@ -97,36 +117,57 @@ class CurvatureMemory:
         if not (isinstance(memory, int | np.integer) and memory > 0):
             raise ValueError(f"CurvatureMemory: memory = {memory!r} must be a positive integer")
         self.memory = int(memory)
-        self.pairs = []
+        self.s = self.y = None
+        self.clear()
 
     def clear(self):
         """Forget every pair (a restart)."""
-        self.pairs = []
+        self.order = []  # ring slots, oldest pair first
+
+    @property
+    def size(self):
+        """Number of pairs kept."""
+        return len(self.order)
 
     def add(self, s, y):
         """Keep ``(s, y)`` if its curvature ``s.y`` is positive; returns whether it was kept."""
         sy = float(s @ y)
         if not sy > 1e-12 * np.linalg.norm(s) * np.linalg.norm(y):
             return False
-        self.pairs.append((s, y, 1.0 / sy))
-        if len(self.pairs) > self.memory:
-            self.pairs.pop(0)
+        m = self.memory
+        if self.s is None or self.s.shape[1] != len(s):
+            self.s, self.y = np.zeros((m, len(s))), np.zeros((m, len(s)))
+            self.sy, self.yy = np.zeros((m, m)), np.zeros((m, m))
+            self.order = []
+        if len(self.order) == m:
+            slot = self.order.pop(0)
+        else:
+            slot = next(k for k in range(m) if k not in self.order)
+        self.s[slot], self.y[slot] = s, y
+        self.order.append(slot)
+        # Rows of slots not in use hold stale numbers; only the slots in self.order are ever read.
+        self.sy[slot, :] = self.y @ s
+        self.sy[:, slot] = self.s @ y
+        self.yy[slot, :] = self.yy[:, slot] = self.y @ y
         return True
 
     def direction(self, gradient):
-        """``-H g`` by the two-loop recursion, ``H_0 = (s.y / y.y) I`` from the newest pair (``I`` without pairs)."""
-        q = gradient.copy()
-        alphas = []
-        for s, y, rho in reversed(self.pairs):
-            alpha = rho * float(s @ q)
-            q -= alpha * y
-            alphas.append(alpha)
-        if self.pairs:
-            s, y, rho = self.pairs[-1]
-            q *= 1.0 / (rho * float(y @ y))
-        for (s, y, rho), alpha in zip(self.pairs, reversed(alphas), strict=True):
-            q += (alpha - rho * float(y @ q)) * s
-        return -q
+        """``-H g`` (``-g`` without pairs)."""
+        if not self.order:
+            return -gradient
+        order = self.order
+        sy = self.sy[np.ix_(order, order)]
+        newest = order[-1]
+        gamma = self.sy[newest, newest] / self.yy[newest, newest]
+        r = np.triu(sy)
+        s_g, y_g = (self.s @ gradient)[order], (self.y @ gradient)[order]
+        a = np.linalg.solve(r, s_g)
+        top = np.linalg.solve(r.T, np.diag(sy) * a + gamma * (self.yy[np.ix_(order, order)] @ a) - gamma * y_g)
+        coefficients = np.zeros(self.memory)
+        coefficients[order] = top
+        coefficients_y = np.zeros(self.memory)
+        coefficients_y[order] = a
+        return -(gamma * gradient + coefficients @ self.s - gamma * (coefficients_y @ self.y))
 
 
 @dataclass
@@ -257,6 +298,7 @@ class RigidRodObjective:
         separation = x[top.real2] - x[top.real1]
         self.half = 0.5 * np.linalg.norm(separation, axis=1)
         is_rod = self.half > 0
+        self.single = top.real1 == top.real2
         self.axes = np.where(is_rod[:, None], separation / np.where(is_rod, 2 * self.half, 1.0)[:, None], [0, 0, 1.0])
         self.cap_offsets = [np.einsum("ij,ij->i", x[caps] - self.centres, self.axes) for caps in (top.cap1, top.cap2)]
         self.reach = rod_reach(top, x)
@@ -267,6 +309,9 @@ class RigidRodObjective:
         self.volume_scale = float(np.cbrt(self.volume0) * np.sqrt(self.n) / 6)
         edge = 2 * float(np.max(2 * self.reach)) if min_edge is None else float(min_edge)
         self.min_log_volume = 3 * np.log(edge / np.min(np.linalg.norm(self.box0, axis=1))) if pressure else -np.inf
+        # The kernel sums the virial with the forces when the rods' force is the System's only force;
+        # otherwise (or on a platform without it) p comes from sum F.R and a difference of E in the box.
+        self.kernel_virial = system.getNumForces() == 1
         self.latest = None
 
     @property
@@ -287,7 +332,12 @@ class RigidRodObjective:
         return np.exp(v / 3) * q, w, v
 
     def place(self, coordinates):
-        """Positions of every particle (real and cap centres) and the box for ``coordinates``."""
+        """Positions of every particle (real and cap centres) and the box for ``coordinates``.
+
+        The cap centres are placed here at ``R + c u`` (``c`` their offsets along
+        the axis at the start), where a ``TwoParticleAverageSite`` puts them to
+        rounding, so no ``computeVirtualSites`` is needed per evaluation.
+        """
         top, (centres, w, v) = self.topology, self.split(coordinates)
         axes = rotate_axes(self.axes, w)
         x = self.positions.copy()
@@ -304,38 +354,77 @@ class RigidRodObjective:
         if self.pressure:
             context.setPeriodicBoxVectors(*[openmm.Vec3(*row) for row in box])
         context.setPositions(x)
-        context.computeVirtualSites()
         state = context.getState(getEnergy=True, getForces=True)
         energy = state.getPotentialEnergy().value_in_unit(KJ)
         f = state.getForces(asNumpy=True).value_in_unit(KJ / NM)
-        forces, torques = net_force_and_torque(x, f, self.topology)
+        forces, torques = self.net_force_and_torque(f, axes)
         # The virial sums over every rod, fixed ones included; only mobile rods move.
-        p = self.virial_pressure(forces, x, box, box_volume(box)) if self.pressure else None
+        volume = box_volume(box) if self.pressure else None
+        p = self.virial_pressure(forces, x, box, volume) if self.pressure else None
         forces[~self.mobile] = 0.0
         torques[~self.mobile] = 0.0
-        scale = np.exp(self.split(coordinates)[2] / 3)
+        scale = np.exp(self.split(coordinates)[2] / 3) if self.pressure else 1.0
         gradient = [-scale * forces.ravel(), -(torques / self.rotation_scale[:, None]).ravel()]
         evaluation = {"energy": energy, "forces": forces, "torques": torques, "x": x, "box": box, "axes": axes}
         value = energy
         if self.pressure:
-            volume = box_volume(box)
             gradient.append([(self.pressure - p) * volume / self.volume_scale])
             value = energy + self.pressure * volume
             evaluation.update(pressure=p, volume=volume)
         return value, np.concatenate(gradient), evaluation
 
-    def virial_pressure(self, forces, x, box, volume, step=1e-9):
+    def net_force_and_torque(self, f, axes):
+        """Net force and torque on every rod from the real particles' forces.
+
+        With the real particles at ``R -+ a u`` exactly, ``tau = a u x (f_2 - f_1)``.
+
+        Parameters
+        ----------
+        f : numpy.ndarray, shape (n_particles, 3)
+            Particle forces (kJ/mol/nm), the cap centres' handed to the real particles.
+        axes : numpy.ndarray, shape (N, 3)
+            The rods' unit axes.
+
+        Returns
+        -------
+        forces, torques : numpy.ndarray, shape (N, 3)
+            kJ/mol/nm and kJ/mol.
+        """
+        top = self.topology
+        f1 = f[top.real1]
+        f2 = np.where(self.single[:, None], 0.0, f[top.real2])
+        return f1 + f2, cross_rows(self.half[:, None] * axes, f2 - f1)
+
+    def virial_pressure(self, forces, x, box, volume):
         """``p = -dE/dV`` under affine scaling of the centres, the virial pressure of Eq. (6).
+
+        ``p = trace(W) / (3 V)`` with ``W = sum_contacts f l^T`` summed by the
+        force kernel during the force evaluation just made
+        (``SpherocylinderForce.getVirial``); without it,
+        :meth:`virial_pressure_by_difference`.
+        """
+        if self.kernel_virial:
+            try:
+                virial = self.force.getVirial(self.context)
+                return float((virial[0] + virial[4] + virial[8]) / (3 * volume))
+            except openmm.OpenMMException:
+                self.kernel_virial = False
+        return self.virial_pressure_by_difference(forces, x, box, volume)
+
+    def virial_pressure_by_difference(self, forces, x, box, volume, step=1e-9):
+        """The virial pressure from the rods' net forces and two extra energy evaluations.
 
         ``p = (sum_i F_i . R_i - dE/d epsilon|_x) / (3 V)``: the first term moves
         the centres with the box, the second is the derivative of ``E`` under
         ``box -> (1 + epsilon) box`` at fixed particle positions, which only
         pairs interacting across the boundary feel (central difference with
-        ``epsilon = step``; the neighbour list survives such a rescaling).
+        ``epsilon = step``; the neighbour list survives such a rescaling). It
+        counts every force of the System.
         """
         top = self.topology
         centres = 0.5 * (x[top.real1] + x[top.real2])
         boundary = (self._energy_at_box(box * (1 + step)) - self._energy_at_box(box * (1 - step))) / (2 * step)
+        self.context.setPeriodicBoxVectors(*[openmm.Vec3(*row) for row in box])
         return float((np.einsum("ij,ij->", forces, centres) - boundary) / (3 * volume))
 
     def _energy_at_box(self, box):
@@ -365,9 +454,8 @@ class RigidRodObjective:
     def largest_step(self, coordinates, direction, max_move, max_log_volume_step=0.05):
         """The longest ``t`` with no rod moving more than ``max_move`` (nm) and ``ln V`` within its bounds."""
         n = self.n
-        moves = np.concatenate([np.linalg.norm(direction[:3 * n].reshape(n, 3), axis=1),
-                                np.linalg.norm(direction[3 * n:6 * n].reshape(n, 3), axis=1)])
-        t = max_move / max(float(np.max(moves, initial=0.0)), 1e-300)
+        moves = np.einsum("ij,ij->i", *(2 * [direction[:6 * n].reshape(2 * n, 3)]))
+        t = max_move / max(float(np.sqrt(np.max(moves, initial=0.0))), 1e-300)
         if self.pressure:
             dv = direction[6 * n] / self.volume_scale
             if dv != 0:
@@ -387,26 +475,38 @@ class Progress:
     contact_force_iteration: int = -(10**9)
 
 
-def residual_state(objective, evaluation, criteria, progress, refresh=50):
+def residual_state(objective, evaluation, criteria, progress, refresh=50, long_refresh=1000):
     """Absolute and relative residuals of an evaluation and the criterion met (or None).
 
-    The mean contact force ``f_c`` is recomputed every ``refresh`` iterations
-    and whenever the residuals look converged, so a stop is always judged on
-    a current ``f_c``. At a target pressure the volume must also be converged,
-    ``|p - P| < volume_tolerance P``.
+    The mean contact force ``f_c`` (a contact search of its own) is
+    recomputed every ``refresh`` iterations while the relative residual is
+    within a factor 10 of its tolerance, every ``long_refresh`` iterations
+    otherwise, and whenever the residuals look converged, so a stop is always
+    judged on a current ``f_c``. At a target pressure the volume must also be
+    converged, ``|p - P| < volume_tolerance P``.
     """
     forces, torques = evaluation["forces"], evaluation["torques"]
-    max_force = float(np.max(np.linalg.norm(forces, axis=1), initial=0.0))
-    max_torque = float(np.max(np.linalg.norm(torques, axis=1), initial=0.0))
-    stale = progress.iterations - progress.contact_force_iteration >= refresh
-    if criteria.needs_contacts and stale:
+    force_norms, torque_norms = row_norms(forces), row_norms(torques)
+    max_force = float(np.max(force_norms, initial=0.0))
+    max_torque = float(np.max(torque_norms, initial=0.0))
+    worst = float(np.max(np.maximum(force_norms, torque_norms / objective.reach), initial=0.0))
+
+    def relative_to(contact_force):
+        if worst == 0:
+            return 0.0
+        return worst / contact_force if contact_force > 0 else float("inf")
+
+    age = progress.iterations - progress.contact_force_iteration
+    relative = relative_to(progress.contact_force)
+    near = not relative > 10 * criteria.relative_tolerance
+    if criteria.needs_contacts and (age >= long_refresh or (near and age >= refresh)):
         _refresh_contact_force(objective, evaluation, progress)
-    relative = relative_residual(forces, torques, objective.reach, progress.contact_force)
+        relative = relative_to(progress.contact_force)
     energy_per_rod = evaluation["energy"] / max(objective.n, 1)
     reason = criteria.residual_met(max_force, max_torque, relative, energy_per_rod)
     if reason and criteria.needs_contacts and progress.contact_force_iteration != progress.iterations:
         _refresh_contact_force(objective, evaluation, progress)
-        relative = relative_residual(forces, torques, objective.reach, progress.contact_force)
+        relative = relative_to(progress.contact_force)
         reason = criteria.residual_met(max_force, max_torque, relative, energy_per_rod)
     if reason and objective.pressure and not abs(evaluation["pressure"] - objective.pressure) < (
             criteria.volume_tolerance * objective.pressure):

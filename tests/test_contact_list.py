@@ -56,3 +56,36 @@ def test_long_rods_in_a_small_periodic_box_match_all_pairs(rng):
                 expected.add((i, j))
     assert len(expected) >= 30
     assert expected <= found
+
+
+def two_rod_context(separation):
+    """Two parallel rods (length 4, d = 1) side by side, ``separation`` apart, in a Reference Context."""
+    import openmm
+
+    system = openmm.System()
+    force = openmm_sc.SpherocylinderForce()
+    for k in range(2):
+        system.addParticle(1.0)
+        system.addParticle(1.0)
+        force.addRod(2 * k, 2 * k + 1, 1.0)
+    system.addForce(force)
+    context = openmm.Context(system, openmm.VerletIntegrator(0.001), openmm.Platform.getPlatformByName("Reference"))
+    caps = np.array([[0, 0, -2.0], [0, 0, 2.0], [separation, 0, -2.0], [separation, 0, 2.0]])
+    context.setPositions(vec3_list(caps))
+    return context, caps
+
+
+@pytest.mark.parametrize("moves", [(0.55, 0.55), (0.0, 1.1), (0.9, 0.2)])
+def test_verlet_list_is_rebuilt_when_two_rods_together_use_up_the_skin(moves):
+    # Just outside d + skin (skin = 0.6 d_max) the pair is not listed; the rods then approach each other by
+    # `moves` (in units of the skin), together 1.1 skins: the list must be rebuilt and the contact found.
+    skin = 0.6
+    context, caps = two_rod_context(1.0 + 1.05 * skin)
+    assert context.getState(getEnergy=True).getPotentialEnergy()._value == 0.0
+    moved = caps.copy()
+    moved[:2, 0] += moves[0] * skin
+    moved[2:, 0] -= moves[1] * skin
+    context.setPositions(vec3_list(moved))
+    overlap = 1.0 - (1.0 + 1.05 * skin - 1.1 * skin)
+    energy = context.getState(getEnergy=True).getPotentialEnergy()._value
+    assert energy == pytest.approx(0.5 * overlap**2, rel=1e-9)

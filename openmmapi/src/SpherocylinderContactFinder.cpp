@@ -316,8 +316,8 @@ bool SpherocylinderContactFinder::listIsStale(const Vec3* box, double maxDiamete
     if (!listValid || skin == 0.0 || (int) listStart.size() != numRods)
         return true;
     // An isotropic rescaling of the box by lambda (affine compression, as in an enthalpy minimisation) keeps the
-    // list: compared with the rescaled configuration, no cap moved more than half of what is left of the skin after
-    // the pair distances shrank by at most |1 - lambda| (d_max + skin).
+    // list, measured against the rescaled configuration, with what is left of the skin after the pair distances
+    // shrank by at most |1 - lambda| (d_max + skin).
     double scale = 1.0, margin = skin;
     if (box != NULL) {
         scale = box[0][0]/listBox[0][0];
@@ -332,13 +332,19 @@ bool SpherocylinderContactFinder::listIsStale(const Vec3* box, double maxDiamete
         if (margin <= 0.0)
             return true;
     }
-    double limit = 0.25*margin*margin;
+    // A rod is rigid between its caps, so no point of its backbone moved more than its farther cap, m_i. A pair left
+    // out of the list was at least d_ij + margin apart and is now at least d_ij + margin - m_i - m_j apart: the list
+    // holds while the two largest m_i (of different rods) add up to less than the margin.
+    double largest2 = 0.0, second2 = 0.0;
     for (int i = 0; i < numRods; i++) {
         Vec3 d1 = capStart[i]-listStart[i]*scale, d2 = capEnd[i]-listEnd[i]*scale;
-        if (d1.dot(d1) > limit || d2.dot(d2) > limit)
-            return true;
+        double moved2 = max(d1.dot(d1), d2.dot(d2));
+        if (moved2 > second2) {
+            second2 = min(moved2, largest2);
+            largest2 = max(moved2, largest2);
+        }
     }
-    return false;
+    return !(sqrt(largest2)+sqrt(second2) < margin);
 }
 
 void SpherocylinderContactFinder::buildNeighbourList(const Vec3* box, double reach) const {

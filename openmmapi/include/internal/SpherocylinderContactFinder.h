@@ -48,9 +48,10 @@ struct RodPairContact {
  * and a stencil of two cells each way; a bounding-sphere test, then the
  * distance of each centre from the other rod's axis line, then the exact
  * backbone distance) and rebuilt only when the box changes other than by an
- * isotropic rescaling lambda, or some cap centre has moved more than half the
- * remaining skin, (skin - |1 - lambda| (d_max + skin))/2, from the rescaled
- * configuration of the last build. It is shared by the Reference and CPU
+ * isotropic rescaling lambda, or when the two rods that moved most (each by its
+ * farther cap centre, from the rescaled configuration of the last build) have
+ * moved more than the remaining skin, skin - |1 - lambda| (d_max + skin), together.
+ * It is shared by the Reference and CPU
  * kernels and by SpherocylinderForce::findContacts(), so the project has one
  * contact routine. Given a thread pool (the CPU platform's), it builds the list
  * and evaluates the pairs in chunks on all its threads; the chunks are joined in
