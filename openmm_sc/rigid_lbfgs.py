@@ -47,7 +47,6 @@ import openmm
 from openmm_sc.minimize import (
     MinimizationResult,
     mean_contact_force,
-    net_force_and_torque,
     relative_residual,
     rod_reach,
 )
@@ -301,6 +300,10 @@ class RigidRodObjective:
         self.single = top.real1 == top.real2
         self.axes = np.where(is_rod[:, None], separation / np.where(is_rod, 2 * self.half, 1.0)[:, None], [0, 0, 1.0])
         self.cap_offsets = [np.einsum("ij,ij->i", x[caps] - self.centres, self.axes) for caps in (top.cap1, top.cap2)]
+        # Every particle of a rod sits at R + c u: the real ones at c = -+ a, the cap centres at their offsets.
+        self.placed = np.concatenate([top.real1, top.real2, top.cap1, top.cap2])
+        self.offsets = np.stack([-self.half, self.half, *self.cap_offsets])[:, :, None]
+        self.places_all = np.unique(self.placed).size == len(x)
         self.reach = rod_reach(top, x)
         masses = np.array([system.getParticleMass(int(i)).value_in_unit(openmm.unit.dalton) for i in top.real1])
         self.mobile = masses > 0
@@ -338,13 +341,10 @@ class RigidRodObjective:
         the axis at the start), where a ``TwoParticleAverageSite`` puts them to
         rounding, so no ``computeVirtualSites`` is needed per evaluation.
         """
-        top, (centres, w, v) = self.topology, self.split(coordinates)
+        centres, w, v = self.split(coordinates)
         axes = rotate_axes(self.axes, w)
-        x = self.positions.copy()
-        x[top.real1] = centres - self.half[:, None] * axes
-        x[top.real2] = centres + self.half[:, None] * axes
-        x[top.cap1] = centres + self.cap_offsets[0][:, None] * axes
-        x[top.cap2] = centres + self.cap_offsets[1][:, None] * axes
+        x = np.empty_like(self.positions) if self.places_all else self.positions.copy()
+        x[self.placed] = (centres + self.offsets * axes).reshape(-1, 3)
         return x, self.box0 * np.exp(v / 3), axes
 
     def __call__(self, coordinates):

@@ -2,14 +2,17 @@
 
 import h5py
 import numpy as np
+import openmm
 import pytest
 from test_fire import caged_rod
 
 import openmm_sc as sc
+from openmm_sc.contacts import pressure_tensor
 from openmm_sc.minimize import ConvergenceCriteria, minimize
-from openmm_sc.packing import RodSimulation, random_rods
+from openmm_sc.packing import RodSimulation, box_volume, random_rods
 from openmm_sc.protocol import random_packing
-from openmm_sc.rigid_lbfgs import RigidRodObjective, minimize_function
+from openmm_sc.rigid_lbfgs import CurvatureMemory, RigidRodObjective, minimize_function
+from openmm_sc.rods import find_spherocylinder_force
 from openmm_sc.store import read_packing, write_packing
 
 
@@ -178,3 +181,78 @@ def test_a_packing_without_overlaps_meets_the_relative_criterion():
     packing = random_packing(60, 1.0, 0.64, 0, allow_small_box=True, criteria=ConvergenceCriteria("both"))
     meta = packing.metadata
     assert meta["converged"] and meta["energy"] / 60 < 1e-20
+
+
+def two_loop_direction(pairs, gradient):
+    """``-H g`` by the textbook two-loop recursion, the oracle of the compact form."""
+    q, alphas = gradient.copy(), []
+    for s, y in reversed(pairs):
+        alpha = (s @ q) / (s @ y)
+        q -= alpha * y
+        alphas.append(alpha)
+    s, y = pairs[-1]
+    q *= (s @ y) / (y @ y)
+    for (s, y), alpha in zip(pairs, reversed(alphas), strict=True):
+        q += (alpha - (y @ q) / (s @ y)) * s
+    return -q
+
+
+def test_compact_memory_is_the_two_loop_recursion(rng):
+    n, memory = 40, 5
+    hessian = rng.normal(size=(n, n))
+    hessian = hessian @ hessian.T + n * np.eye(n)
+    curvature, pairs = CurvatureMemory(memory), []
+    for _ in range(3 * memory):
+        s = rng.normal(size=n)
+        assert curvature.add(s, hessian @ s)
+        pairs = (pairs + [(s, hessian @ s)])[-memory:]
+        gradient = rng.normal(size=n)
+        expected = two_loop_direction(pairs, gradient)
+        assert np.max(np.abs(curvature.direction(gradient) - expected)) < 1e-12 * np.max(np.abs(expected))
+    assert curvature.size == memory
+    assert not curvature.add(np.ones(n), -np.ones(n))  # negative curvature is refused
+    curvature.clear()
+    gradient = rng.normal(size=n)
+    assert np.array_equal(curvature.direction(gradient), -gradient)
+
+
+def _platform_params():
+    params = [pytest.param("Reference", None, 1e-12, id="Reference"), pytest.param("CPU", None, 1e-12, id="CPU")]
+    available = {openmm.Platform.getPlatform(k).getName() for k in range(openmm.Platform.getNumPlatforms())}
+    skip = [] if "OpenCL" in available and "OpenCL" not in sc.plugin_load_failures() else [
+        pytest.mark.skip(reason="no OpenCL platform")]
+    # Mixed precision: positions in float with a correction, the geometry in double, forces rounded to 2^-32.
+    for precision, tolerance in (("double", 1e-10), ("mixed", 1e-5)):
+        params.append(pytest.param("OpenCL", precision, tolerance, marks=skip, id=f"OpenCL-{precision}"))
+    return params
+
+
+@pytest.mark.parametrize(("platform", "precision", "tolerance"), _platform_params())
+def test_kernel_virial_is_the_contact_pressure_tensor(platform, precision, tolerance):
+    # The force kernel sums W = sum f l^T while it computes the forces: W / V is Eq. (6) from the contact table.
+    sim = RodSimulation(random_rods(200, 3.0, 0.55, seed=4, allow_small_box=True), platform=platform,
+                        precision=precision)
+    force = find_spherocylinder_force(sim.context.getSystem())
+    sim.context.getState(getForces=True)
+    virial = np.array(force.getVirial(sim.context)).reshape(3, 3)
+    box = sim.context.getState().getPeriodicBoxVectors(asNumpy=True)._value
+    expected = pressure_tensor(sim.contacts(), box_volume(box))
+    assert np.trace(expected) > 0
+    assert np.max(np.abs(virial / box_volume(box) - expected)) <= tolerance * np.max(np.abs(expected))
+    # Only an evaluation with forces leaves a virial.
+    sim.context.getState(getEnergy=True)
+    with pytest.raises(openmm.OpenMMException, match="getVirial needs a force evaluation"):
+        force.getVirial(sim.context)
+
+
+def test_kernel_virial_pressure_equals_the_central_difference():
+    # The objective's pressure (kernel virial) against sum F.R and a difference of E under a box rescaling.
+    sim = RodSimulation(random_rods(200, 3.0, 0.55, seed=6, allow_small_box=True))
+    objective = RigidRodObjective(sim.context, pressure=0.01)
+    assert objective.kernel_virial
+    x = objective.start()
+    _, _, evaluation = objective(x)
+    by_difference = objective.virial_pressure_by_difference(evaluation["forces"], evaluation["x"],
+                                                            evaluation["box"], evaluation["volume"])
+    assert evaluation["pressure"] > 0
+    assert evaluation["pressure"] == pytest.approx(by_difference, rel=1e-6)

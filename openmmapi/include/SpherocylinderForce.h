@@ -174,7 +174,8 @@ public:
      * stretched (openmm_sc.contacts.pressure_tensor computes the same from
      * findContacts()). Reference, CPU, OpenCL and CUDA.
      *
-     * @param context  the Context; its last evaluation must have computed forces
+     * @param context  the Context; its last evaluation of this force must have computed forces (one of the
+     *                 energy alone leaves no virial, and this throws)
      * @return the nine components W_xx, W_xy, W_xz, W_yx, ..., W_zz, row by row (kJ/mol)
      */
     std::vector<double> getVirial(OpenMM::Context& context);

@@ -76,11 +76,10 @@ double ReferenceCalcSpherocylinderForceKernel::execute(ContextImpl& context, boo
             forces[end1[c.rodJ]] += f[2];
             forces[end2[c.rodJ]] += f[3];
         }
-    if (includeForces) {
-        for (int a = 0; a < 3; a++)
-            virial[a] = sum[a];
-        hasVirial = true;
-    }
+    // As on the GPU platforms, only an evaluation with forces has a virial.
+    hasVirial = includeForces;
+    for (int a = 0; a < 3; a++)
+        virial[a] = sum[a];
     return energy;
 }
 
