@@ -8,8 +8,8 @@ for 3 rod lengths. alpha = 40 does not fit: at N = 1000 the minimum-image box (e
 capped run is reported with converged = false and its residuals. ``steps`` are FIRE steps, rigid-lbfgs
 iterations, or (``lbfgs``) the sum of OpenMM's iteration caps; ``evaluations`` are energy-and-force evaluations.
 
-    .venv/bin/python benchmarks/bench_minimize.py [--cases default|alpha10|pressure|platforms|large|fire-lbfgs]
-        [--max-time 600] [--out FILE]
+    .venv/bin/python benchmarks/bench_minimize.py [--cases NAME (see CASES)]
+        [--max-time 600] [--seeds 1 2 3] [--out FILE]
 """
 
 import argparse
@@ -34,11 +34,16 @@ CASES = {
                 (1000, 3.0, 0.66, None, "fire", "Reference", None)],
     "alpha10": [(1000, 10.0, 0.45, None, "rigid-lbfgs", "Reference", None),
                 (1000, 10.0, 0.45, None, "fire", "Reference", None)],
+    "alpha3": [(1000, 3.0, 0.66, None, "rigid-lbfgs", "Reference", None),
+               (1000, 3.0, 0.66, None, "fire", "Reference", None)],
     "pressure": [(1000, 10.0, 0.4, pressure, "rigid-lbfgs", "Reference", None) for pressure in (1e-3, 1e-4, 1e-5)],
+    "pressure-main": [(1000, 10.0, 0.4, 1e-3, "rigid-lbfgs", "Reference", None)],
+    "pressure-low": [(1000, 10.0, 0.4, pressure, "rigid-lbfgs", "Reference", None) for pressure in (1e-4, 1e-5)],
     "platforms": [(1000, 10.0, 0.45, None, "rigid-lbfgs", "CPU", None),
                   (1000, 10.0, 0.45, None, "rigid-lbfgs", "OpenCL", "double")],
     "large": [(4000, 10.0, 0.45, None, "rigid-lbfgs", "Reference", None),
               (4000, 10.0, 0.4, 1e-3, "rigid-lbfgs", "Reference", None)],
+    "large-fixed": [(4000, 10.0, 0.45, None, "rigid-lbfgs", "Reference", None)],
     "fire-lbfgs": [(300, 3.0, 0.66, None, "fire", "Reference", None),
                    (300, 3.0, 0.66, None, "lbfgs", "Reference", None)],
 }
@@ -98,23 +103,26 @@ def main():
     parser.add_argument("--tolerance", type=float, default=1e-9, help="residual force and torque per rod")
     parser.add_argument("--criterion", choices=("both", "residual", "relative"), default="both",
                         help="'both' (the CLI's): absolute tolerance and 1e-6 of the mean contact force")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[1], help="random starts (each case runs on each)")
     parser.add_argument("--out", help="JSON file (default results/minimize_qn_<cases>.json)")
     args = parser.parse_args()
     out = args.out or str(Path(__file__).parent / "results" / f"minimize_qn_{args.cases}.json")
     rows = []
-    for case in CASES[args.cases]:
-        row = run_case(*case, args.max_time, args.tolerance, args.criterion)
-        rows.append(row)
-        print(table_row(row), flush=True)
+    for seed in args.seeds:
+        for case in CASES[args.cases]:
+            row = run_case(*case, args.max_time, args.tolerance, args.criterion, seed=seed)
+            row["load_average"] = os.getloadavg()
+            rows.append(row)
+            print(table_row(row), flush=True)
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     with open(out, "w") as handle:
         json.dump({"benchmark": "rigid-body quasi-Newton vs FIRE to the same residual", "machine": machine(),
                    "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                    "max_time": args.max_time, "tolerance": args.tolerance, "criterion": args.criterion,
                    "load_average": os.getloadavg(), "results": rows}, handle, indent=2)
-    print("| N | alpha | phi | P | method | platform | converged | steps | evaluations | wall time (s) | "
-          "max force | max torque |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| N | alpha | phi | P | seed | method | platform | converged | steps | evaluations | wall time (s) | "
+          "CPU (s) | max force | max torque |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for row in rows:
         print(table_row(row))
 
@@ -123,9 +131,10 @@ def table_row(row):
     """One Markdown row of the results table."""
     target = "-" if row["target_pressure"] is None else f"{row['target_pressure']:g}"
     where = row["platform"] + (f" ({row['precision']})" if row["precision"] else "")
-    return (f"| {row['n']} | {row['alpha']:g} | {row['phi']:.4f} | {target} | {row['method']} | {where} | "
-            f"{row['converged']} | {row['steps']} | {row['evaluations']} | {row['wall_time']:.1f} | "
-            f"{row['max_force']:.1e} | {row['max_torque']:.1e} |")
+    cpu = f"{row['cpu_time']:.1f}" if "cpu_time" in row else ""
+    return (f"| {row['n']} | {row['alpha']:g} | {row['phi']:.4f} | {target} | {row['seed']} | {row['method']} | "
+            f"{where} | {row['converged']} | {row['steps']} | {row['evaluations']} | {row['wall_time']:.1f} | "
+            f"{cpu} | {row['max_force']:.1e} | {row['max_torque']:.1e} |")
 
 
 if __name__ == "__main__":
