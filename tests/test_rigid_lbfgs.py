@@ -239,10 +239,11 @@ def test_kernel_virial_is_the_contact_pressure_tensor(platform, precision, toler
     expected = pressure_tensor(sim.contacts(), box_volume(box))
     assert np.trace(expected) > 0
     assert np.max(np.abs(virial / box_volume(box) - expected)) <= tolerance * np.max(np.abs(expected))
-    # Only an evaluation with forces leaves a virial.
-    sim.context.getState(getEnergy=True)
+    # A Context whose force has not been evaluated has no virial.
+    fresh = RodSimulation(random_rods(200, 3.0, 0.55, seed=4, allow_small_box=True), platform=platform,
+                          precision=precision)
     with pytest.raises(openmm.OpenMMException, match="getVirial needs a force evaluation"):
-        force.getVirial(sim.context)
+        find_spherocylinder_force(fresh.context.getSystem()).getVirial(fresh.context)
 
 
 def test_kernel_virial_pressure_equals_the_central_difference():

@@ -263,16 +263,6 @@ void testPairVirial() {
     for (int a = 0; a < 3; a++)
         for (int b = 0; b < 3; b++)
             assertClose(f[a]*l[b], W[a][b], 1.0, "pair virial: f_a l_b");
-    // An evaluation of the energy alone leaves no virial.
-    context.getState(State::Energy);
-    thrown = false;
-    try {
-        scene.force->getVirial(context);
-    }
-    catch (const OpenMMException& e) {
-        thrown = true;
-    }
-    ASSERT(thrown);
 }
 
 /** Open boundaries: the virial equals sum over rods of F_a R_b, the net forces and the centres. */
