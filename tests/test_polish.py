@@ -159,7 +159,10 @@ def test_a_result_that_meets_the_criterion_in_double_precision_is_not_moved(star
     result = minimize(sim.context, method="rigid-lbfgs", criteria=ConvergenceCriteria("residual", 1e-9, 1e-9))
     assert result.converged and result.polish_platform != "none"
     assert not result.polished and result.polish_steps == 0
-    assert result.double_max_force_before_polish == result.max_force_before_polish == result.max_force
+    # The minimiser's residual (torque from a u x (f2 - f1)) and the service's double check (net force and
+    # torque from the State) are two roundings of one number: equal to a relative 1e-6 at 1e-9 absolute.
+    for before in (result.max_force_before_polish, result.double_max_force_before_polish):
+        assert before == pytest.approx(result.max_force, rel=1e-6)
 
 
 def test_polish_off_and_non_gpu_platforms_are_left_alone(start, reference_as_gpu):
