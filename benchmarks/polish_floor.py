@@ -7,8 +7,10 @@ by itself, and runs :func:`openmm_sc.minimize.minimize` with the default
 criterion of the command line (``"both"``: net force and torque per rod below
 1e-9 and the residual relative to the mean contact force below 1e-6) on
 every variant, with the polish on and off. The residuals are those of the
-configuration the Context holds at the end, evaluated in double precision
-(``max_force``, ``max_torque``) and by the platform itself
+configuration the Context holds at the end, as the result reports them
+(``max_force``, ``max_torque``: double precision where the check ran, the
+platform's reading with the polish off), evaluated again on Reference
+(``double_max_force``, ``double_max_torque``) and by the platform itself
 (``platform_max_force``, ``platform_max_torque``). JSON in
 benchmarks/results/polish_floor.json.
 
@@ -56,6 +58,11 @@ def platform_residual(sim):
     return float(np.max(np.linalg.norm(forces, axis=1))), float(np.max(np.linalg.norm(torques, axis=1)))
 
 
+def double_residual(sim):
+    """Largest net force and torque on a rod of the Context's configuration, evaluated on Reference (double)."""
+    return platform_residual(RodSimulation(sim.packing(), platform="Reference"))
+
+
 def measure(packing, platform, precision, method, polish, max_steps):
     """One minimisation; its result as a dictionary plus the platform's own residual at the end."""
     sim = RodSimulation(packing, platform=platform, precision=precision)
@@ -65,6 +72,7 @@ def measure(packing, platform, precision, method, polish, max_steps):
     row = {"platform": platform, "precision": precision or "double", "method": method, "polish": polish,
            "seconds": time.perf_counter() - start, **result.as_dict()}
     row["platform_max_force"], row["platform_max_torque"] = platform_residual(sim)
+    row["double_max_force"], row["double_max_torque"] = double_residual(sim)
     return row
 
 
@@ -91,7 +99,8 @@ def main():
                 print(f"{method:>11} {platform:>9} {row['precision']:>6} polish={polish!s:<5} "
                       f"{'converged' if row['converged'] else 'NOT converged'} ({row['stop_reason']}) "
                       f"{row['steps']} steps ({row['polish_steps']} polish) {row['seconds']:.1f} s: "
-                      f"{row['max_force']:.2e} / {row['max_torque']:.2e}; platform's own "
+                      f"{row['max_force']:.2e} / {row['max_torque']:.2e}; on Reference "
+                      f"{row['double_max_force']:.2e} / {row['double_max_torque']:.2e}; platform's own "
                       f"{row['platform_max_force']:.2e} / {row['platform_max_torque']:.2e}", flush=True)
     record = {"start": origin, "perturbation": args.perturbation, "max_steps": args.max_steps,
               "load_average": os.getloadavg(), "openmm": openmm.__version__, "rows": rows}

@@ -109,6 +109,9 @@ class MinimizationResult:
         Platform of the double-precision check and polish on a GPU Context
         (``"CPU"`` or ``"Reference"``; ``"none"`` where none ran). Then
         ``steps``, ``evaluations`` and ``wall_time`` are sums over both stages.
+    polish_method : str
+        Minimiser of the polish: always :data:`POLISH_METHOD` (``"none"``
+        where no polish ran), whichever ``method`` ran on the GPU.
     polished : bool
         Whether the polish moved the rods (``polish_steps > 0``); False where
         the GPU's result met the criterion in double precision as it was.
@@ -148,6 +151,7 @@ class MinimizationResult:
     relative_residual: float = float("nan")
     target_pressure: float = float("nan")
     polish_platform: str = "none"
+    polish_method: str = "none"
     polished: bool = False
     polish_steps: int = 0
     polish_evaluations: int = 0
@@ -531,6 +535,12 @@ def copy_configuration(source, target):
     target.setVelocities(np.zeros((target.getSystem().getNumParticles(), 3)))
 
 
+# The polish's minimiser. FIRE restarted on the CPU from a GPU FIRE configuration reset every ~14 steps and stopped
+# at 6.9e-9 after 60,000 steps (OpenCL mixed, N = 300, alpha = 3; benchmarks/polish_floor.py), while the rigid-body
+# quasi-Newton method finishes from the same configurations in tens of iterations.
+POLISH_METHOD = "rigid-lbfgs"
+
+
 def polish_in_double(context, first, run):
     """Check a GPU minimisation's result in double precision on the CPU and finish it there if it falls short.
 
@@ -543,8 +553,9 @@ def polish_in_double(context, first, run):
         The minimisation on the GPU platform (converged as it reads it, or
         stopped at its floor).
     run : _MinimizationRun
-        Its settings; the polish uses the same method, criterion and step
-        limit, and what is left of the time limit.
+        Its settings; the polish uses the same criterion, pressure and step
+        limit, and what is left of the time limit, with the method
+        :data:`POLISH_METHOD`.
 
     Returns
     -------
@@ -568,7 +579,7 @@ def polish_in_double(context, first, run):
                        **_polish_fields(platform, first, handed, None, time.perf_counter() - start))
     _restore_constraints(double, context.getIntegrator().getConstraintTolerance())
     remaining = None if run.max_time is None else max(run.max_time - first.wall_time, 0.0)
-    second = run.on(double, max_time=remaining, watch_stall=False)
+    second = replace(run, method=POLISH_METHOD).on(double, max_time=remaining, watch_stall=False)
     copy_configuration(double, context)
     floor = _check(context, topology, run.criteria, None)
     held = _held_configuration_check(context, double, topology, run.criteria)
@@ -592,7 +603,8 @@ def _polish_fields(platform, first, handed, second, wall, floor=None):
                   floor_max_force=first.max_force if floor is None else floor.max_force,
                   floor_max_torque=first.max_torque if floor is None else floor.max_torque)
     if second is not None:
-        fields.update(polished=second.steps > 0, polish_steps=second.steps, polish_evaluations=second.evaluations,
+        fields.update(polished=second.steps > 0, polish_method=POLISH_METHOD, polish_steps=second.steps,
+                      polish_evaluations=second.evaluations,
                       max_force_after_polish=second.max_force, max_torque_after_polish=second.max_torque)
     return fields
 

@@ -183,6 +183,7 @@ def test_fire_stalls_and_is_polished(start, reference_as_gpu):
     result = minimize(sim.context, method="fire", criteria=criteria, max_steps=200_000, check_interval=100,
                       stall_steps=100)
     assert result.gpu_stop_reason == "stalled" and result.converged and result.method == "fire"
+    assert result.polish_method == "rigid-lbfgs"
     assert result.polished and result.steps > result.polish_steps > 0
     assert max(result.max_force_before_polish, result.max_torque_before_polish) > 1e-10
     assert max(result.max_force, result.max_torque) < 1e-10
