@@ -254,14 +254,10 @@ def archive_store(store, archive):
     """
     from openmm_sc.store import compact_copy
 
-    archive, written = Path(archive), []
-    archive.mkdir(parents=True, exist_ok=True)
-    for source in sorted(Path(store).glob("*.h5")):
-        target = archive / source.name
-        if not target.exists() or target.stat().st_mtime < source.stat().st_mtime:
-            compact_copy(source, target)
-            written.append(target)
-    return written
+    def changed(source, target):
+        return not target.exists() or target.stat().st_mtime < source.stat().st_mtime
+
+    return _copy_task_files(store, archive, compact_copy, changed)
 
 
 def restore_store(archive, store):
@@ -272,14 +268,19 @@ def restore_store(archive, store):
     list of Path
         The store files restored.
     """
-    store, restored = Path(store), []
-    store.mkdir(parents=True, exist_ok=True)
-    for source in sorted(Path(archive).glob("*.h5")):
-        target = store / source.name
-        if not target.exists():
-            shutil.copy2(source, target)
-            restored.append(target)
-    return restored
+    return _copy_task_files(archive, store, shutil.copy2, lambda source, target: not target.exists())
+
+
+def _copy_task_files(source_dir, target_dir, copy, wanted):
+    """``copy(source, target)`` every ``*.h5`` of ``source_dir`` into ``target_dir`` where ``wanted``; the targets."""
+    target_dir, copied = Path(target_dir), []
+    target_dir.mkdir(parents=True, exist_ok=True)
+    for source in sorted(Path(source_dir).glob("*.h5")):
+        target = target_dir / source.name
+        if wanted(source, target):
+            copy(source, target)
+            copied.append(target)
+    return copied
 
 
 # --- beyond the paper: stability at the lowest pressures, the smallest dz ------------------------------------
