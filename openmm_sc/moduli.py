@@ -264,8 +264,8 @@ _PROTOCOL_PARAMETERS = """
     criteria : ConvergenceCriteria, optional
         Convergence criteria of every minimisation (residual force and torque
         below 1e-9 by default).
-    method : {{"fire", "lbfgs", "rigid-lbfgs"}}
-        Minimiser.
+    method : {{"rigid-lbfgs", "fire", "lbfgs"}}
+        Minimiser (default the project's, as on the command line).
     max_steps : int
         Step limit of each minimisation.
     max_time : float, optional
@@ -293,7 +293,7 @@ _PROTOCOL_PARAMETERS = """
 
 
 def bulk_modulus(packing, strain_step=1e-5, steps=8, platform="Reference", criteria=None, max_steps=500_000,
-                 method="fire", precision=None, max_time=None, spring_constant=1.0, parallel_threshold=0.01,
+                 method="rigid-lbfgs", precision=None, max_time=None, spring_constant=1.0, parallel_threshold=0.01,
                  fire_parameters=None, linearity_tolerance=LINEARITY_TOLERANCE, on_step=None, polish=True):
     """Bulk modulus ``K`` from compression steps ``d gamma = -dV/V``: fit ``p = p_0 + K gamma``.
 
@@ -306,7 +306,7 @@ def bulk_modulus(packing, strain_step=1e-5, steps=8, platform="Reference", crite
 
 
 def shear_modulus(packing, strain_step=1e-5, steps=8, platform="Reference", criteria=None, max_steps=500_000,
-                  method="fire", precision=None, max_time=None, spring_constant=1.0, parallel_threshold=0.01,
+                  method="rigid-lbfgs", precision=None, max_time=None, spring_constant=1.0, parallel_threshold=0.01,
                   fire_parameters=None, linearity_tolerance=LINEARITY_TOLERANCE, on_step=None, polish=True):
     """Shear modulus ``mu`` from steps of the affine shear ``x += gamma y``: fit ``sigma = sigma_0 + mu gamma``.
 
