@@ -43,6 +43,11 @@ PAPER_ALPHAS = (10.0, 15.0, 20.0, 40.0)
 PAPER_PRESSURES = (1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 1e-5)
 BEYOND = {10.0: (1e-6,), 40.0: (1e-6,)}
 PHI_MARGIN = 2.0
+# Longer rods than this were not measured when the margin was set: at p = 1e-2, phi alpha was 5.1 at alpha = 10 and
+# 6.5 at alpha = 15 (1.70 and 1.98 times phi_rc), and alpha = 20 compressed into the minimum-image limit of the
+# margin rule (N = 2304). Above it the estimate is at least LONG_ROD_PHI_ALPHA / alpha.
+MEASURED_ALPHA_MAX = 15.0
+LONG_ROD_PHI_ALPHA = 10.0
 N_MULTIPLE = 16
 DIAMETERS = (1.0, 1.4)
 NEMATIC_LIMIT = 0.1
@@ -66,8 +71,13 @@ def jammed_phi_estimate(alpha, margin=PHI_MARGIN):
     float
         ``min(0.85, margin phi_rc(z = 8, alpha))``, ``phi_rc`` of Eq. (9); the cap
         only matters for short rods (alpha < 3), which reach phi of about 0.8 at p = 1e-2.
+        Above :data:`MEASURED_ALPHA_MAX` at least ``LONG_ROD_PHI_ALPHA / alpha``
+        (``phi alpha`` grew with alpha faster than the margin rule allows).
     """
-    return float(min(0.85, margin * random_contact_phi(8.0, alpha)))
+    phi = margin * random_contact_phi(8.0, alpha)
+    if alpha > MEASURED_ALPHA_MAX:
+        phi = max(phi, LONG_ROD_PHI_ALPHA / alpha)
+    return float(min(0.85, phi))
 
 
 def _mean_rod_volume(alpha, diameters=DIAMETERS):
@@ -150,8 +160,8 @@ class ReproductionConfig:
     stability_max_n : int
         The stability analysis runs up to this N (:func:`openmm_sc.stability.stability_analysis`
         with ``method="auto"``: dense Hessian up to 600 rods, coloured sparse Hessian
-        and shift-invert above). 5000 takes alpha = 40 under the ``2(l+d)`` rule
-        (N = 4672); the sparse route was measured at N = 4480 (alpha = 10 tiled:
+        and shift-invert above). 6400 takes alpha = 40 under the ``2(l+d)`` rule
+        (N = 6336); the sparse route was measured at N = 4480 (alpha = 10 tiled:
         410 force evaluations, 2.6 GB, about 8 CPU-minutes).
     nematic_limit : float
         ``S`` at or above which a packing counts as ordered.
@@ -165,7 +175,7 @@ class ReproductionConfig:
     n: dict = field(default_factory=dict)
     settings: TaskSettings = field(default_factory=lambda: TaskSettings(moduli=True,
                                                                         strain_per_pressure=STRAIN_PER_PRESSURE))
-    stability_max_n: int = 5000
+    stability_max_n: int = 6400
     nematic_limit: float = NEMATIC_LIMIT
 
     def rods(self, alpha):
