@@ -48,6 +48,11 @@ PHI_MARGIN = 2.0
 # margin rule (N = 2304). Above it the estimate is at least LONG_ROD_PHI_ALPHA / alpha.
 MEASURED_ALPHA_MAX = 15.0
 LONG_ROD_PHI_ALPHA = 10.0
+# phi alpha of the p = 1e-2 packings as measured (seed means, session 5): alpha = 40 at 10 / alpha compressed into the
+# minimum-image limit (N = 6336), so above MEASURED_ALPHA_MAX the estimate is also at least EXTRAPOLATION_MARGIN times
+# the line through these in ln(alpha), extrapolated (10.4 at alpha = 40; alpha = 20 keeps 10 / alpha).
+DENSEST_PHI_ALPHA = {10.0: 5.08, 15.0: 6.50, 20.0: 7.71}
+EXTRAPOLATION_MARGIN = 1.25
 N_MULTIPLE = 16
 DIAMETERS = (1.0, 1.4)
 NEMATIC_LIMIT = 0.1
@@ -72,12 +77,25 @@ def jammed_phi_estimate(alpha, margin=PHI_MARGIN):
         ``min(0.85, margin phi_rc(z = 8, alpha))``, ``phi_rc`` of Eq. (9); the cap
         only matters for short rods (alpha < 3), which reach phi of about 0.8 at p = 1e-2.
         Above :data:`MEASURED_ALPHA_MAX` at least ``LONG_ROD_PHI_ALPHA / alpha``
-        (``phi alpha`` grew with alpha faster than the margin rule allows).
+        (``phi alpha`` grew with alpha faster than the margin rule allows) and at least
+        :func:`extrapolated_densest_phi` times :data:`EXTRAPOLATION_MARGIN`.
     """
     phi = margin * random_contact_phi(8.0, alpha)
     if alpha > MEASURED_ALPHA_MAX:
-        phi = max(phi, LONG_ROD_PHI_ALPHA / alpha)
+        phi = max(phi, LONG_ROD_PHI_ALPHA / alpha, EXTRAPOLATION_MARGIN * extrapolated_densest_phi(alpha))
     return float(min(0.85, phi))
+
+
+def extrapolated_densest_phi(alpha, measured=None):
+    """The p = 1e-2 volume fraction extrapolated from the measured ``phi alpha`` (dimensionless).
+
+    ``phi alpha = a + b ln(alpha)``, fitted by least squares to :data:`DENSEST_PHI_ALPHA`
+    (the seed means of the reproduction's p = 1e-2 packings), divided by ``alpha``.
+    """
+    measured = DENSEST_PHI_ALPHA if measured is None else measured
+    alphas = np.array(sorted(measured), dtype=float)
+    slope, intercept = np.polyfit(np.log(alphas), [measured[a] for a in alphas], 1)
+    return float((intercept + slope * math.log(alpha)) / alpha)
 
 
 def _mean_rod_volume(alpha, diameters=DIAMETERS):
@@ -160,8 +178,8 @@ class ReproductionConfig:
     stability_max_n : int
         The stability analysis runs up to this N (:func:`openmm_sc.stability.stability_analysis`
         with ``method="auto"``: dense Hessian up to 600 rods, coloured sparse Hessian
-        and shift-invert above). 6400 takes alpha = 40 under the ``2(l+d)`` rule
-        (N = 6336); the sparse route was measured at N = 4480 (alpha = 10 tiled:
+        and shift-invert above). 8200 takes alpha = 40 under the ``2(l+d)`` rule
+        (N = 8144); the sparse route was measured at N = 4480 (alpha = 10 tiled:
         410 force evaluations, 2.6 GB, about 8 CPU-minutes).
     nematic_limit : float
         ``S`` at or above which a packing counts as ordered.
@@ -175,7 +193,7 @@ class ReproductionConfig:
     n: dict = field(default_factory=dict)
     settings: TaskSettings = field(default_factory=lambda: TaskSettings(moduli=True,
                                                                         strain_per_pressure=STRAIN_PER_PRESSURE))
-    stability_max_n: int = 6400
+    stability_max_n: int = 8200
     nematic_limit: float = NEMATIC_LIMIT
 
     def rods(self, alpha):

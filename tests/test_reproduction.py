@@ -10,10 +10,13 @@ import pytest
 from openmm_sc.analysis import random_contact_phi
 from openmm_sc.packing import random_rods
 from openmm_sc.reproduction import (
+    DENSEST_PHI_ALPHA,
+    EXTRAPOLATION_MARGIN,
     PAPER_ALPHAS,
     PAPER_PRESSURES,
     ReproductionConfig,
     box_edge,
+    extrapolated_densest_phi,
     jammed_phi_estimate,
     minimum_box_edge,
     packing_cost,
@@ -153,3 +156,14 @@ def test_a_fresh_packing_is_checked_against_the_spread_over_seeds():
     assert within_spread(row, "z", 10.19) is True
     assert within_spread(row, "z", 10.21) is False
     assert within_spread({"z": 10.0, "z_err": math.nan, "seeds": 1}, "z", 10.0) is None
+
+
+def test_densest_phi_extrapolation_goes_through_the_measured_points_and_keeps_alpha20_n():
+    measured = {10.0: 5.0, 20.0: 6.0, 40.0: 7.0}  # exactly linear in ln(alpha)
+    assert extrapolated_densest_phi(80.0, measured) * 80.0 == pytest.approx(8.0, rel=1e-12)
+    for alpha, phi_alpha in DENSEST_PHI_ALPHA.items():
+        assert abs(extrapolated_densest_phi(alpha) * alpha - phi_alpha) < 0.15
+    # the rule's alpha = 40 estimate lies above the extrapolated p = 1e-2 packing, which compressed past 10 / alpha
+    assert jammed_phi_estimate(40) >= EXTRAPOLATION_MARGIN * extrapolated_densest_phi(40) > 10.0 / 40
+    # alpha = 20 keeps the N its finished tasks were made with
+    assert ReproductionConfig().rods(20) == 3360
