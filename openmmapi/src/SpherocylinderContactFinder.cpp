@@ -263,6 +263,28 @@ void SpherocylinderContactFinder::findContacts(const vector<Vec3>& positions, co
 }
 
 const vector<vector<RodPairContact> >& SpherocylinderContactFinder::findContactChunks(const vector<Vec3>& positions, const Vec3* boxVectors) const {
+    updateNeighbourList(positions, boxVectors);
+    const Vec3* box = (periodic ? boxVectors : NULL);
+    // Chunks of the list in order, so that the contacts come out in the same order on any number of threads.
+    int numPairs = neighbourPairs.size();
+    int numChunks = max(1, min(numPairs/64, 8*numThreads()));
+    chunkContacts.resize(numChunks);
+    forEachChunk(numChunks, [&](int chunk) {
+        vector<RodPairContact>& found = chunkContacts[chunk];
+        found.clear();
+        int first = (int) ((long long) numPairs*chunk/numChunks), last = (int) ((long long) numPairs*(chunk+1)/numChunks);
+        for (int k = first; k < last; k++) {
+            const pair<int, int>& p = neighbourPairs[k];
+            Vec3 separation = centre[p.first]-centre[p.second];
+            if (box != NULL)
+                separation = minimumImage(separation, box);
+            evaluatePair(p.first, p.second, (centre[p.first]-separation)-centre[p.second], found);
+        }
+    });
+    return chunkContacts;
+}
+
+const vector<pair<int, int> >& SpherocylinderContactFinder::updateNeighbourList(const vector<Vec3>& positions, const Vec3* boxVectors) const {
     int numRods = end1.size();
     const Vec3* box = (periodic ? boxVectors : NULL);
     capStart.resize(numRods);
@@ -292,23 +314,7 @@ const vector<vector<RodPairContact> >& SpherocylinderContactFinder::findContactC
         SpherocylinderForceImpl::checkPeriodicBox(box, maxLength+maxDiameter);
     if (listIsStale(box, maxDiameter))
         buildNeighbourList(box, maxLength+maxDiameter);
-    // Chunks of the list in order, so that the contacts come out in the same order on any number of threads.
-    int numPairs = neighbourPairs.size();
-    int numChunks = max(1, min(numPairs/64, 8*numThreads()));
-    chunkContacts.resize(numChunks);
-    forEachChunk(numChunks, [&](int chunk) {
-        vector<RodPairContact>& found = chunkContacts[chunk];
-        found.clear();
-        int first = (int) ((long long) numPairs*chunk/numChunks), last = (int) ((long long) numPairs*(chunk+1)/numChunks);
-        for (int k = first; k < last; k++) {
-            const pair<int, int>& p = neighbourPairs[k];
-            Vec3 separation = centre[p.first]-centre[p.second];
-            if (box != NULL)
-                separation = minimumImage(separation, box);
-            evaluatePair(p.first, p.second, (centre[p.first]-separation)-centre[p.second], found);
-        }
-    });
-    return chunkContacts;
+    return neighbourPairs;
 }
 
 bool SpherocylinderContactFinder::listIsStale(const Vec3* box, double maxDiameter) const {

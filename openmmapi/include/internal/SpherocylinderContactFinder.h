@@ -101,6 +101,53 @@ public:
      * @return  the chunks, valid until the next call
      */
     const std::vector<std::vector<RodPairContact> >& findContactChunks(const std::vector<OpenMM::Vec3>& positions, const OpenMM::Vec3* boxVectors) const;
+    /**
+     * Bring the per-call rod data and the Verlet list up to date for these positions, without
+     * evaluating any pair (the first half of findContactChunks(); the CPU kernel evaluates the pairs
+     * itself). Afterwards getCapStarts(), getCapEnds(), getCentres() and getHalfLengths() describe
+     * these positions.
+     *
+     * @param positions    positions of all particles (nm)
+     * @param boxVectors   periodic box vectors in reduced form (nm); ignored unless the force is periodic
+     * @return  the candidate pairs (i < j), valid until the next call
+     */
+    const std::vector<std::pair<int, int> >& updateNeighbourList(const std::vector<OpenMM::Vec3>& positions, const OpenMM::Vec3* boxVectors) const;
+    /**
+     * Evaluate one candidate pair exactly as findContacts() does and append it to contacts if the rods
+     * overlap (call updateNeighbourList() first).
+     *
+     * @param i, j       the rods
+     * @param shift      the lattice vector that takes rod j to the image nearest rod i (nm)
+     * @param[out] contacts  the contact, if any, is appended here
+     */
+    void evaluatePair(int i, int j, const OpenMM::Vec3& shift, std::vector<RodPairContact>& contacts) const;
+    /** Cap centres p_i of the last call (nm). */
+    const std::vector<OpenMM::Vec3>& getCapStarts() const {
+        return capStart;
+    }
+    /** Cap centres q_i of the last call, in the image nearest p_i (nm). */
+    const std::vector<OpenMM::Vec3>& getCapEnds() const {
+        return capEnd;
+    }
+    /** Rod centres (p_i + q_i)/2 of the last call (nm). */
+    const std::vector<OpenMM::Vec3>& getCentres() const {
+        return centre;
+    }
+    const std::vector<double>& getDiameters() const {
+        return diameter;
+    }
+    /** k_n (kJ/mol/nm^2). */
+    double getSpringConstant() const {
+        return springConstant;
+    }
+    /** sin^2 of the parallel threshold angle (0: no band). */
+    double getSin2Threshold() const {
+        return sin2Threshold;
+    }
+    /** Whether the force uses periodic boundary conditions. */
+    bool usesPeriodicBoundaryConditions() const {
+        return periodic;
+    }
     /** Copy the changeable parameters (diameters, k_n, threshold) from a force with the same rods. */
     void updateParameters(const SpherocylinderForce& force);
     const std::vector<int>& getEnd1() const {
@@ -117,7 +164,6 @@ private:
     void filterCandidates(int a, const SweepArrays& near, int from, int to, const OpenMM::Vec3* box, double* candidate) const;
     void gatherRods(const CentreCells& cells, const std::vector<int>& cellList, SweepArrays& near) const;
     void testCandidate(int i, int j, const OpenMM::Vec3* box, std::vector<std::pair<int, int> >& found) const;
-    void evaluatePair(int i, int j, const OpenMM::Vec3& shift, std::vector<RodPairContact>& contacts) const;
     void forEachChunk(int numChunks, const std::function<void (int)>& work) const;
     int numThreads() const;
     /** The rods as the list build sweeps them: in cell order, centre, unit axis, half length, radius. */

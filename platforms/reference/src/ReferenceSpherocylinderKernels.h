@@ -15,8 +15,9 @@ namespace OpenMMSC {
 /**
  * The Reference implementation of SpherocylinderForce: plain double precision,
  * a cell list over rod centres, and the shared pair geometry. It is the oracle
- * that the GPU kernels are tested against. The CPU platform's kernel is this
- * one with a thread pool (see platforms/cpu).
+ * that the GPU and CPU kernels are tested against. The CPU platform's kernel
+ * (platforms/cpu) derives from it: it shares the neighbour list, the damping and
+ * the virial, and evaluates the pairs itself on the CPU platform's thread pool.
  */
 class ReferenceCalcSpherocylinderForceKernel : public CalcSpherocylinderForceKernel {
 public:
@@ -30,7 +31,6 @@ public:
 protected:
     /** Build the neighbour list and evaluate the pairs on this pool (not owned; NULL: the calling thread). */
     OpenMM::ThreadPool* threadPool = NULL;
-private:
     /** The velocity of a cap centre: a real particle, or a TwoParticleAverageSite of two. */
     struct CapVelocity {
         int particle1, particle2;
