@@ -199,8 +199,16 @@ struct PairBlock {
  * zero-length rod are flagged for the Reference evaluation, and so are pairs whose centres are beyond reach
  * (flag 2: no contact, no evaluation).
  */
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__)
+// AVX2 where the processor has it (4 doubles a vector; chosen at load time), SSE2 otherwise. AVX2 does not
+// include FMA, so the operations and their rounding are the same in both clones.
+#define OPENMM_SC_VECTOR_CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define OPENMM_SC_VECTOR_CLONES
+#endif
+
 template <bool PERIODIC>
-void closestApproach(PairBlock& p, int count, const MinimumImage& image, double sin2Exact) {
+OPENMM_SC_VECTOR_CLONES void closestApproach(PairBlock& p, int count, const MinimumImage& image, double sin2Exact) {
     for (int n = 0; n < count; n++) {
         // The minimum image of the finder's centres and the shift that takes j next to i.
         double dx = p.cxi[n]-p.cxj[n], dy = p.cyi[n]-p.cyj[n], dz = p.czi[n]-p.czj[n];
