@@ -6,7 +6,7 @@ target_compile_definitions(TestReferenceSpherocylinderForce PRIVATE "OPENMM_PLUG
 add_test(NAME TestReferenceSpherocylinderForce COMMAND TestReferenceSpherocylinderForce)
 
 add_executable(TestCpuSpherocylinderForce TestCpuSpherocylinderForce.cpp)
-target_link_libraries(TestCpuSpherocylinderForce OpenMMSpherocylinderCPU OpenMMSpherocylinder OpenMM)
+target_link_libraries(TestCpuSpherocylinderForce OpenMMSpherocylinderCPU OpenMMSpherocylinderReference OpenMMSpherocylinder OpenMM)
 target_compile_definitions(TestCpuSpherocylinderForce PRIVATE "OPENMM_PLUGIN_DIR=\"${OPENMM_DIR}/lib/plugins\"")
 add_test(NAME TestCpuSpherocylinderForce COMMAND TestCpuSpherocylinderForce)
 set_tests_properties(TestCpuSpherocylinderForce PROPERTIES SKIP_RETURN_CODE 77)

@@ -9,7 +9,8 @@ using namespace OpenMM;
 extern "C" OPENMM_EXPORT void registerPlatforms() {
 }
 
-extern "C" OPENMM_EXPORT void registerKernelFactories() {
+/** Registers on the CPU platform; static for the same reason as the Reference library's. */
+static void registerCpuFactories() {
     for (int i = 0; i < Platform::getNumPlatforms(); i++) {
         Platform& platform = Platform::getPlatform(i);
         if (dynamic_cast<CpuPlatform*>(&platform) != NULL)
@@ -17,8 +18,12 @@ extern "C" OPENMM_EXPORT void registerKernelFactories() {
     }
 }
 
+extern "C" OPENMM_EXPORT void registerKernelFactories() {
+    registerCpuFactories();
+}
+
 extern "C" OPENMM_EXPORT void registerSpherocylinderCpuKernelFactories() {
-    registerKernelFactories();
+    registerCpuFactories();
 }
 
 KernelImpl* CpuSpherocylinderKernelFactory::createKernelImpl(std::string name, const Platform& platform, ContextImpl& context) const {

@@ -10,9 +10,13 @@ using namespace OpenMM;
 extern "C" OPENMM_EXPORT void registerPlatforms() {
 }
 
-extern "C" OPENMM_EXPORT void registerKernelFactories() {
-    // Only the Reference platform itself: the CPU platform (a ReferencePlatform too) has its own library,
-    // platforms/cpu, whichever order the two are loaded in.
+/**
+ * Only the Reference platform itself: the CPU platform (a ReferencePlatform too) has its own library,
+ * platforms/cpu, whichever order the two are loaded in. A static function, so that
+ * registerSpherocylinderReferenceKernelFactories() reaches it even where another plugin's
+ * registerKernelFactories() comes first in the global symbol scope (a program linked with both libraries).
+ */
+static void registerReferenceFactories() {
     for (int i = 0; i < Platform::getNumPlatforms(); i++) {
         Platform& platform = Platform::getPlatform(i);
         if (dynamic_cast<ReferencePlatform*>(&platform) != NULL && platform.getName() == "Reference")
@@ -20,8 +24,12 @@ extern "C" OPENMM_EXPORT void registerKernelFactories() {
     }
 }
 
+extern "C" OPENMM_EXPORT void registerKernelFactories() {
+    registerReferenceFactories();
+}
+
 extern "C" OPENMM_EXPORT void registerSpherocylinderReferenceKernelFactories() {
-    registerKernelFactories();
+    registerReferenceFactories();
 }
 
 KernelImpl* ReferenceSpherocylinderKernelFactory::createKernelImpl(std::string name, const Platform& platform, ContextImpl& context) const {
