@@ -1,10 +1,12 @@
 """The CPU platform's SpherocylinderForce kernel (issue 10) against Reference.
 
-The CPU kernel runs the Reference arithmetic on the CPU platform's thread pool:
-list build and pair evaluation in chunks joined in order, forces summed in
-contact order. Both must agree to 1e-12 relative on any number of threads
-(the measured agreement is exact), in rectangular and triclinic boxes, with
-rods across the periodic faces and pairs inside the near-parallel band.
+The CPU kernel shares Reference's neighbour list (built in chunks on the CPU
+platform's thread pool) and evaluates the pairs itself, in per-thread ranges with
+per-thread force buffers, each contact's forces the same doubles as Reference's.
+Both must agree to 1e-12 relative on any number of threads (measured: equal on
+1 thread, about 2e-16 on 2), in rectangular and triclinic boxes, with rods across
+the periodic faces, pairs inside the near-parallel band and, with the band off,
+nearly parallel pairs.
 """
 
 import numpy as np
@@ -44,14 +46,14 @@ def random_scene(rng, box):
     return np.array(centres), np.array(axes), lengths, diameters
 
 
-def contexts(box, rods, damping, threads):
+def contexts(box, rods, damping, threads, threshold=THRESHOLD):
     """A Reference and a CPU context of the same rods (cap centres as real particles)."""
     centres, axes, lengths, diameters = rods
     out = []
     for name, properties in (("Reference", {}), ("CPU", {"Threads": str(threads)})):
         system = openmm.System()
         force = openmm_sc.SpherocylinderForce()
-        force.setParallelThreshold(THRESHOLD)
+        force.setParallelThreshold(threshold)
         force.setDampingCoefficient(damping)
         force.setUsesPeriodicBoundaryConditions(True)
         system.setDefaultPeriodicBoxVectors(*vec3_list(box))
@@ -109,3 +111,41 @@ def test_scene_has_band_pairs_and_face_crossings(rng):
     assert np.sum(cosines > np.cos(THRESHOLD)) >= 20
     raw = centres[i] - centres[j]
     assert np.sum(np.abs(raw - rows[:, 11:14]).max(axis=1) > 1.0) >= 20
+
+
+@pytest.mark.parametrize("threshold", [0.0, 0.01])
+def test_cpu_matches_reference_for_nearly_parallel_rods(threshold, rng):
+    """Side-by-side pairs at angles from 1e-9 rad up: with the band off (threshold 0) the closest point of such a
+    pair is ill-conditioned, so only arithmetic that is Reference's operation for operation agrees to 1e-12."""
+    box = BOXES["rectangular"]
+    centres, axes = [], []
+    for _ in range(120):
+        centre, axis = rng.random(3) @ box, random_unit_vectors(rng, 1)[0]
+        side = unit(np.cross(axis, random_unit_vectors(rng, 1)[0]))
+        angle = 10.0 ** rng.uniform(-9, -1)
+        tilted = unit(axis * np.cos(angle) + np.cross(side, axis) * np.sin(angle))
+        centres += [centre, centre + 0.95 * side + rng.uniform(-1, 1) * axis]
+        axes += [axis, tilted]
+    centres, axes = np.array(centres), np.array(axes)
+    lengths, diameters = np.full(len(centres), 4.0), np.full(len(centres), 1.0)
+    (reference, cpu), caps = contexts(box, (centres, axes, lengths, diameters), 0.0, 2, threshold)
+    velocities = np.zeros_like(caps)
+    e_ref, f_ref = energy_and_forces(reference, caps, velocities)
+    e_cpu, f_cpu = energy_and_forces(cpu, caps, velocities)
+    assert e_ref > 0
+    assert abs(e_cpu - e_ref) <= 1e-12 * e_ref
+    assert np.abs(f_cpu - f_ref).max() <= 1e-12 * np.abs(f_ref).max()
+
+
+def test_threads_property_is_honoured(rng):
+    """The Context reports the Threads it was given, and 1 and 2 threads give the same forces to 1e-12."""
+    box = BOXES["triclinic"]
+    rods = random_scene(rng, box)
+    results = []
+    for threads in (1, 2):
+        (_, cpu), caps = contexts(box, rods, 0.0, threads)
+        assert cpu.getPlatform().getPropertyValue(cpu, "Threads") == str(threads)
+        results.append(energy_and_forces(cpu, caps, np.zeros_like(caps)))
+    (e1, f1), (e2, f2) = results
+    assert abs(e2 - e1) <= 1e-12 * e1
+    assert np.abs(f2 - f1).max() <= 1e-12 * np.abs(f1).max()
