@@ -143,7 +143,7 @@ def scaling(args):
                             context.getState(getEnergy=True, getForces=True)
                             count += 1
                             elapsed = time.perf_counter() - start
-                            if elapsed >= per_round / 2 and count >= 4:
+                            if elapsed >= per_round / 2 and count >= (4 if kind == "steady" else 2):
                                 break
                         samples[label][kind].append(elapsed / count)
                         samples[label][kind + "_cpu"].append((time.process_time() - cpu) / count)
