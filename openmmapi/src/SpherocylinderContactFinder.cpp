@@ -423,34 +423,52 @@ void SpherocylinderContactFinder::buildNeighbourList(const Vec3* box, double rea
 
 static const double FILTER_SLACK = 1.0+1e-10;
 
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__)
+// The filter loop also in an AVX2 clone (4 doubles a vector), chosen at load time where the processor has it. The
+// filter only preselects pairs for the exact test and AVX2 brings no FMA, so the list is the same either way.
+#define OPENMM_SC_FILTER_CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define OPENMM_SC_FILTER_CLONES
+#endif
+
+namespace {
+
+/** The rods a sweep filters against, as plain arrays (see SpherocylinderContactFinder::filterCandidates). */
+struct SweepPointers {
+    const double* __restrict x;
+    const double* __restrict y;
+    const double* __restrict z;
+    const double* __restrict ux;
+    const double* __restrict uy;
+    const double* __restrict uz;
+    const double* __restrict h;
+    const double* __restrict radius;
+};
+
+/** The filter loop of SpherocylinderContactFinder::filterCandidates, a free function so that it can be cloned. */
 template <bool PERIODIC>
-void SpherocylinderContactFinder::filterCandidates(int a, const SweepArrays& near, int from, int to, const Vec3* box, double* candidate) const {
-    // Bounding spheres, then the distance of each centre from the other rod's axis line
-    // (|d x u|^2 = d^2 - (d.u)^2 must be below (h + range)^2): both necessary for backbones within range.
-    const SweepArrays& r = sweep;
-    const double xi = r.x[a], yi = r.y[a], zi = r.z[a], uxi = r.ux[a], uyi = r.uy[a], uzi = r.uz[a];
-    const double hi = r.halfLength[a], reachI = r.radius[a]+skin;
+OPENMM_SC_FILTER_CLONES void sweepFilter(const SweepPointers& p, int from, int to, double xi, double yi, double zi, double uxi,
+                                         double uyi, double uzi, double hi, double reachI, const double* boxData, double* __restrict flag) {
+    const double* __restrict x = p.x;
+    const double* __restrict y = p.y;
+    const double* __restrict z = p.z;
+    const double* __restrict ux = p.ux;
+    const double* __restrict uy = p.uy;
+    const double* __restrict uz = p.uz;
+    const double* __restrict h = p.h;
+    const double* __restrict radius = p.radius;
     double b0x = 0, b1x = 0, b1y = 0, b2x = 0, b2y = 0, b2z = 0, inv0 = 0, inv1 = 0, inv2 = 0;
     if (PERIODIC) {
-        b0x = box[0][0];
-        b1x = box[1][0];
-        b1y = box[1][1];
-        b2x = box[2][0];
-        b2y = box[2][1];
-        b2z = box[2][2];
+        b0x = boxData[0];
+        b1x = boxData[3];
+        b1y = boxData[4];
+        b2x = boxData[6];
+        b2y = boxData[7];
+        b2z = boxData[8];
         inv0 = 1.0/b0x;
         inv1 = 1.0/b1y;
         inv2 = 1.0/b2z;
     }
-    const double* __restrict x = &near.x[0];
-    const double* __restrict y = &near.y[0];
-    const double* __restrict z = &near.z[0];
-    const double* __restrict ux = &near.ux[0];
-    const double* __restrict uy = &near.uy[0];
-    const double* __restrict uz = &near.uz[0];
-    const double* __restrict h = &near.halfLength[0];
-    const double* __restrict radius = &near.radius[0];
-    double* __restrict flag = candidate;
     for (int b = from; b < to; b++) {
         double dx = xi-x[b], dy = yi-y[b], dz = zi-z[b];
         if (PERIODIC) {
@@ -477,6 +495,22 @@ void SpherocylinderContactFinder::filterCandidates(int a, const SweepArrays& nea
                 & (d2-alongJ*alongJ < lineJ*lineJ*FILTER_SLACK) & ((n2 < 1e-12) | (across*across <= rangeSlack*rangeSlack*n2*FILTER_SLACK));
         flag[b] = (near ? 1.0 : 0.0);
     }
+}
+
+} // namespace
+
+template <bool PERIODIC>
+void SpherocylinderContactFinder::filterCandidates(int a, const SweepArrays& near, int from, int to, const Vec3* box, double* candidate) const {
+    // Bounding spheres, then the distance of each centre from the other rod's axis line
+    // (|d x u|^2 = d^2 - (d.u)^2 must be below (h + range)^2): both necessary for backbones within range.
+    const SweepArrays& r = sweep;
+    SweepPointers p = {&near.x[0], &near.y[0], &near.z[0], &near.ux[0], &near.uy[0], &near.uz[0], &near.halfLength[0], &near.radius[0]};
+    double boxData[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+    if (PERIODIC)
+        for (int k = 0; k < 3; k++)
+            for (int m = 0; m < 3; m++)
+                boxData[3*k+m] = box[k][m];
+    sweepFilter<PERIODIC>(p, from, to, r.x[a], r.y[a], r.z[a], r.ux[a], r.uy[a], r.uz[a], r.halfLength[a], r.radius[a]+skin, boxData, candidate);
 }
 
 void SpherocylinderContactFinder::gatherRods(const CentreCells& cells, const vector<int>& cellList, SweepArrays& near) const {
