@@ -1,11 +1,26 @@
 """Making packings: a random start relaxed to force balance, at a volume fraction or a pressure.
 
 With ``method="rigid-lbfgs"`` (the default) ``random_packing(..., pressure=P)``
-is one minimisation of the enthalpy ``H = E + P V`` with the box volume as a
-coordinate (:mod:`openmm_sc.rigid_lbfgs`), started at ``phi``; the pressure
-is then ``P`` to within ``volume_tolerance`` (1e-6, relative). Should that
-minimisation fail or miss ``pressure_tolerance``, the bisection protocol
-below continues from where it stopped.
+minimises the enthalpy ``H = E + P V`` with the box volume as a coordinate
+(:mod:`openmm_sc.rigid_lbfgs`), started at ``phi``; the pressure is then ``P``
+to within ``volume_tolerance`` of the criteria (1e-6, relative, far inside
+``pressure_tolerance``). Two routes do that:
+
+- ``pressure_method="ladder"`` (the default): first the enthalpy at
+  :data:`LADDER_START_PRESSURE` (1e-2) where ``P`` is below it, then the
+  enthalpy at ``P`` from there, each to the criterion. From a dilute random
+  start the enthalpy at a low ``P`` spends most of its work compacting
+  slowly at ``p = P`` with a residual of the order of the contact forces (at
+  alpha = 10, N = 1000, p = 1e-3: phi from 0.420 to 0.439 over 28,000
+  iterations); at 1e-2 it jams within a few thousand iterations, and the
+  decompression to ``P`` starts from a jammed, force-balanced packing. A
+  stage before the last that stops short (step or time limit, or
+  ``"min_volume"``: the smallest box the minimum image allows) hands its
+  configuration to the next as it is.
+- ``pressure_method="enthalpy"``: the enthalpy at ``P`` alone.
+
+Should the last stage fail or miss ``pressure_tolerance``, the bisection
+protocol below continues from where it stopped.
 
 The bisection protocol (``pressure_method="bisection"``, and FIRE's) first relaxes at ``phi``, then rescales
 the box affinely (centres only; rods keep length and orientation) and relaxes
@@ -22,6 +37,11 @@ import numpy as np
 from openmm_sc.minimize import minimize
 from openmm_sc.packing import RodSimulation, random_rods
 
+PRESSURE_METHODS = ("ladder", "enthalpy", "bisection")
+# The ladder's first rung (k_n/d): from a random start at phi = 0.4 (alpha = 10, N = 1000, seed 1) the enthalpy at
+# 1e-2 balanced in 3,922 evaluations, at 3e-3 in 12,091 and at 1e-3 in 35,087; 3e-2 reached the minimum-image box.
+LADDER_START_PRESSURE = 1e-2
+
 
 class PressureNotReachedError(RuntimeError):
     """The pressure protocol ran out of rounds before reaching the target."""
@@ -30,7 +50,8 @@ class PressureNotReachedError(RuntimeError):
 def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, allow_small_box=False,
                    pressure=None, pressure_tolerance=0.05, max_pressure_rounds=40, method="rigid-lbfgs",
                    platform="Reference", precision=None, criteria=None, max_steps=2_000_000, max_time=None,
-                   progress=False, fire_parameters=None, pressure_method=None, polish=True):
+                   progress=False, fire_parameters=None, pressure_method=None, polish=True,
+                   ladder_pressures=None):
     """Make a force-balanced random packing.
 
     Parameters
@@ -58,10 +79,16 @@ def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, a
         Show progress bars.
     fire_parameters : dict, optional
         Passed to :class:`openmm_sc.fire.FIREIntegrator`.
-    pressure_method : {"enthalpy", "bisection"}, optional
-        How to reach ``pressure``: one enthalpy minimisation (rigid-lbfgs
-        only; its default) or relaxations at tuned volume fractions (the
-        default of the other methods, and the fallback of the enthalpy).
+    pressure_method : {"ladder", "enthalpy", "bisection"}, optional
+        How to reach ``pressure``: enthalpy minimisations at a ladder of
+        pressures ending at ``pressure`` (rigid-lbfgs only; its default), one
+        enthalpy minimisation at ``pressure`` (rigid-lbfgs only), or
+        relaxations at tuned volume fractions (the default of the other
+        methods, and the fallback of the other two); see the module docstring.
+    ladder_pressures : sequence of float, optional
+        The ladder's rungs above ``pressure``, in the order run (k_n/d); by
+        default ``[LADDER_START_PRESSURE]`` where ``pressure`` is below it,
+        else none (the ladder is then the enthalpy route).
     polish : bool
         Finish every minimisation that stops at a GPU platform's floor in
         double precision on the CPU (OpenCL and CUDA only; ``False``
@@ -78,8 +105,12 @@ def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, a
         after the polish and ``floor_max_force``, ``floor_max_torque``, with
         ``polish_steps``, ``polish_evaluations``, ``polish_wall_time`` summed
         and ``polish_runs`` counted over all rounds), ``pressure``, ``phi``,
-        ``target_pressure``, ``pressure_method`` and ``pressure_rounds`` (the
-        bisection's minimisations after the first).
+        ``target_pressure``, ``pressure_method``, ``pressure_rounds`` (the
+        minimisations after the first: the ladder's later stages and the
+        bisection's rounds), ``pressure_stages`` (the enthalpy minimisations,
+        0 without), ``ladder_start_pressure`` (the first stage's pressure;
+        nan without a ladder) and ``stage_evaluations`` (the evaluations of
+        the enthalpy stages before the last).
 
     Raises
     ------
@@ -93,10 +124,12 @@ def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, a
     sim = RodSimulation(start, platform=platform, precision=precision, fire_parameters=fire_parameters)
     options = dict(method=method, criteria=criteria, max_steps=max_steps, max_time=max_time, progress=progress,
                    polish=polish)
-    if pressure_method == "enthalpy":
-        history = [_relax(sim, {**options, "pressure": float(pressure)})]
+    rungs = _ladder_rungs(pressure, ladder_pressures) if pressure_method == "ladder" else []
+    if pressure_method in ("ladder", "enthalpy"):
+        history = _ladder(sim, rungs, options) + [_relax(sim, {**options, "pressure": float(pressure)})]
     else:
         history = [_relax(sim, options)]
+    stages = len(history) if pressure_method in ("ladder", "enthalpy") else 0
     if pressure is not None:
         history += _tune_pressure(sim, pressure, pressure_tolerance, max_pressure_rounds, options)
     final = history[-1]
@@ -109,6 +142,8 @@ def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, a
     metadata = {**result, "phi": final["phi"], "phi_start": float(phi),
                 "target_pressure": np.nan if pressure is None else float(pressure),
                 "pressure_method": pressure_method or "none", "pressure_rounds": len(history) - 1,
+                "pressure_stages": stages, "ladder_start_pressure": float(rungs[0]) if rungs else np.nan,
+                "stage_evaluations": int(sum(entry["result"].evaluations for entry in history[:max(stages - 1, 0)])),
                 "platform": platform, "precision": sim.precision}
     return sim.packing(**metadata)
 
@@ -122,12 +157,34 @@ def _check_pressure_options(pressure, tolerance, method, pressure_method):
     if not tolerance > 0:
         raise ValueError(f"random_packing: pressure_tolerance = {tolerance!r} must be positive")
     if pressure_method is None:
-        return "enthalpy" if method == "rigid-lbfgs" else "bisection"
-    if pressure_method not in ("enthalpy", "bisection"):
-        raise ValueError(f"random_packing: pressure_method = {pressure_method!r}; use 'enthalpy' or 'bisection'")
-    if pressure_method == "enthalpy" and method != "rigid-lbfgs":
-        raise ValueError(f"random_packing: pressure_method = 'enthalpy' needs method = 'rigid-lbfgs', not {method!r}")
+        return "ladder" if method == "rigid-lbfgs" else "bisection"
+    if pressure_method not in PRESSURE_METHODS:
+        raise ValueError(f"random_packing: pressure_method = {pressure_method!r}; use one of {PRESSURE_METHODS}")
+    if pressure_method != "bisection" and method != "rigid-lbfgs":
+        raise ValueError(f"random_packing: pressure_method = {pressure_method!r} needs method = 'rigid-lbfgs', "
+                         f"not {method!r}")
     return pressure_method
+
+
+def _ladder_rungs(pressure, ladder_pressures):
+    """The ladder's stage pressures before ``pressure`` (k_n/d); ValueError for a bad one."""
+    if ladder_pressures is None:
+        return [LADDER_START_PRESSURE] if pressure < LADDER_START_PRESSURE else []
+    rungs = [float(rung) for rung in ladder_pressures]
+    for rung in rungs:
+        if not (np.isfinite(rung) and rung > 0):
+            raise ValueError(f"random_packing: ladder pressure {rung!r} must be positive and finite")
+    return rungs
+
+
+def _ladder(sim, rungs, options):
+    """The enthalpy minimisations at ``rungs``, in order; their records.
+
+    A stage that fails (step or time limit, the minimum-image box) hands its
+    configuration to the next as it is: only the last stage, at the target,
+    decides the outcome.
+    """
+    return [_relax(sim, {**options, "pressure": rung}) for rung in rungs]
 
 
 def _relax(sim, options):

@@ -529,7 +529,7 @@ def _energy_resolution(context):
 
 
 def minimize_rigid_lbfgs(context, criteria, max_iterations=1_000_000, max_time=None, pressure=None, memory=20,
-                         max_move=0.3, rotation_scale=2.0, progress=False):
+                         max_move=0.3, rotation_scale=2.0, progress=False, callback=None):
     """Relax the rods of a Context by L-BFGS in their rigid-body coordinates.
 
     Parameters
@@ -556,6 +556,13 @@ def minimize_rigid_lbfgs(context, criteria, max_iterations=1_000_000, max_time=N
         with ``a`` the radius of gyration.
     progress : bool
         Show a progress bar.
+    callback : callable, optional
+        ``callback(iterations, evaluation, relative)`` after every convergence
+        check that did not stop the run (``evaluation`` a dict with
+        ``energy``, ``forces``, ``torques``, ``x``, ``box`` and, with
+        ``pressure``, ``pressure`` and ``volume``; ``relative`` the relative
+        residual on the latest ``f_c``); a true return value stops the run
+        with the stop reason it names (a str) or ``"callback"``.
 
     Returns
     -------
@@ -584,6 +591,10 @@ def minimize_rigid_lbfgs(context, criteria, max_iterations=1_000_000, max_time=N
         if not (np.isfinite(value) and np.all(np.isfinite(gradient))):
             reason = "not_finite"
         reason = reason or _limit_reached(state, max_iterations, max_time, clock)
+        if reason is None and callback is not None:
+            answer = callback(state.iterations, evaluation, relative)
+            if answer:
+                reason = answer if isinstance(answer, str) else "callback"
         if bar is not None:
             bar.update(state.iterations - bar.n)
             bar.set_postfix(force=f"{max_force:.2e}", torque=f"{max_torque:.2e}", relative=f"{relative:.2e}")

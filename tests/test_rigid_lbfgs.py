@@ -11,7 +11,7 @@ from openmm_sc.contacts import pressure_tensor
 from openmm_sc.minimize import ConvergenceCriteria, minimize
 from openmm_sc.packing import RodSimulation, box_volume, random_rods
 from openmm_sc.protocol import random_packing
-from openmm_sc.rigid_lbfgs import CurvatureMemory, RigidRodObjective, minimize_function
+from openmm_sc.rigid_lbfgs import CurvatureMemory, RigidRodObjective, minimize_function, minimize_rigid_lbfgs
 from openmm_sc.rods import find_spherocylinder_force
 from openmm_sc.store import read_packing, write_packing
 
@@ -146,9 +146,11 @@ def test_volume_gradient_is_the_derivative_of_the_enthalpy():
 
 @pytest.mark.parametrize("target", [3e-3])
 def test_enthalpy_minimisation_reaches_the_pressure_and_agrees_with_bisection(target, tmp_path):
-    enthalpy = random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=target)
+    enthalpy = random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=target,
+                              pressure_method="enthalpy")
     meta = enthalpy.metadata
     assert meta["converged"] and meta["pressure_method"] == "enthalpy" and meta["pressure_rounds"] == 0
+    assert meta["pressure_stages"] == 1 and np.isnan(meta["ladder_start_pressure"])
     assert abs(meta["pressure"] - target) <= 1e-5 * target
     assert meta["max_force"] < 1e-9 and meta["max_torque"] < 1e-9
     bisection = random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=target,
@@ -163,6 +165,78 @@ def test_enthalpy_minimisation_reaches_the_pressure_and_agrees_with_bisection(ta
         assert attrs["relative_residual"] == pytest.approx(meta["relative_residual"])
         assert attrs["mean_contact_force"] > 0 and attrs["evaluations"] == meta["evaluations"]
     assert read_packing(tmp_path / "p.h5", "p").metadata["pressure_method"] == "enthalpy"
+
+
+def test_ladder_ends_force_balanced_at_the_pressure_and_agrees_with_the_enthalpy_route(tmp_path):
+    # The default route: the enthalpy at 1e-2 to a loose balance, then at the target to the full criterion.
+    target = 3e-3
+    ladder = random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=target)
+    meta = ladder.metadata
+    assert meta["converged"] and meta["stop_reason"] == "residual"
+    assert meta["pressure_method"] == "ladder" and meta["pressure_stages"] == 2 and meta["pressure_rounds"] == 1
+    assert meta["ladder_start_pressure"] == 1e-2 and 0 < meta["stage_evaluations"] < meta["evaluations"]
+    assert abs(meta["pressure"] - target) <= 1e-5 * target
+    assert meta["max_force"] < 1e-9 and meta["max_torque"] < 1e-9
+    # The contact table's pressure of the stored packing, not only the minimiser's virial.
+    assert RodSimulation(ladder).pressure() == pytest.approx(target, rel=1e-5)
+    enthalpy = random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=target,
+                              pressure_method="enthalpy")
+    assert enthalpy.metadata["converged"]
+    assert ladder.phi == pytest.approx(enthalpy.phi, rel=0.02)
+    write_packing(tmp_path / "p.h5", "p", ladder)
+    stored = read_packing(tmp_path / "p.h5", "p").metadata
+    assert stored["pressure_method"] == "ladder" and stored["pressure_stages"] == 2
+    assert stored["ladder_start_pressure"] == 1e-2 and stored["stage_evaluations"] == meta["stage_evaluations"]
+
+
+def test_ladder_with_rungs_of_its_own_and_above_its_start():
+    # Explicit rungs run in order; a target above the default start is one enthalpy stage.
+    two = random_packing(120, 2.0, 0.6, seed=3, allow_small_box=True, pressure=2e-3, ladder_pressures=[8e-3, 4e-3])
+    assert two.metadata["converged"] and two.metadata["pressure_stages"] == 3
+    assert two.metadata["ladder_start_pressure"] == 8e-3
+    assert abs(two.metadata["pressure"] - 2e-3) <= 1e-5 * 2e-3
+    high = random_packing(120, 2.0, 0.6, seed=3, allow_small_box=True, pressure=2e-2)
+    assert high.metadata["converged"] and high.metadata["pressure_stages"] == 1
+    assert np.isnan(high.metadata["ladder_start_pressure"])
+
+
+def test_capped_ladder_is_reported_as_not_converged():
+    # A step limit too small for either stage: the result says so (the huge tolerance keeps the bisection out).
+    packing = random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=3e-3, max_steps=40,
+                             pressure_tolerance=100.0)
+    meta = packing.metadata
+    assert not meta["converged"] and meta["stop_reason"] == "max_steps"
+    assert meta["pressure_method"] == "ladder" and meta["pressure_stages"] == 2 and meta["steps"] <= 80
+
+
+@pytest.mark.parametrize("pressure", [0.0, -1e-3, float("nan"), float("inf")])
+def test_ladder_refuses_a_bad_pressure(pressure):
+    with pytest.raises(ValueError, match="pressure"):
+        random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=pressure)
+
+
+def test_ladder_refuses_bad_rungs_and_other_methods():
+    for rungs in ([0.0], [float("nan")], [1e-2, -1.0]):
+        with pytest.raises(ValueError, match="ladder pressure"):
+            random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=3e-3, ladder_pressures=rungs)
+    with pytest.raises(ValueError, match="needs method = 'rigid-lbfgs'"):
+        random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=3e-3, method="fire",
+                       pressure_method="ladder")
+    with pytest.raises(ValueError, match="pressure_method"):
+        random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=3e-3, pressure_method="staged")
+
+
+def test_callback_stops_the_rigid_minimisation_and_is_not_converged():
+    sim = RodSimulation(random_rods(120, 2.0, 0.6, seed=2, allow_small_box=True))
+    seen = []
+
+    def stop_at_ten(iterations, evaluation, relative):
+        seen.append((iterations, evaluation["pressure"]))
+        return "enough" if iterations >= 10 else None
+
+    result = minimize_rigid_lbfgs(sim.context, ConvergenceCriteria(), pressure=3e-3, callback=stop_at_ten)
+    assert not result.converged and result.stop_reason == "enough" and result.steps == 10
+    assert [iteration for iteration, _ in seen] == list(range(11)) and all(p > 0 for _, p in seen)
 
 
 def test_context_energy_stays_exact_while_the_box_is_rescaled_isotropically():
