@@ -21,7 +21,9 @@ Layout of one file (all floating-point data float64)::
                     max_torque_after_polish, floor_max_force,
                     floor_max_torque; see openmm_sc.minimize),
                     and whatever else the producer recorded
-                    (pressure, target_pressure, phi_start, pressure_rounds ...)
+                    (pressure, target_pressure, phi_start, pressure_method,
+                    pressure_rounds, pressure_stages, ladder_start_pressure,
+                    stage_evaluations; see openmm_sc.protocol.random_packing ...)
     /packings/<name>/analysis        :func:`write_analysis`
     /packings/<name>/analysis/stability   :func:`write_stability`
     /packings/<name>/moduli/bulk, /packings/<name>/moduli/shear   :func:`write_moduli`

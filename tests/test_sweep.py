@@ -229,3 +229,13 @@ def test_strain_step_scales_with_the_target_pressure_and_is_part_of_the_task():
     assert task_parameters(at_pressure, scaled)["strain_step"] == pytest.approx(1e-7, rel=1e-12)
     other = TaskSettings(allow_small_box=True, moduli=True, strain_per_pressure=1e-3)
     assert task_parameters(at_pressure, other)["strain_step"] != task_parameters(at_pressure, scaled)["strain_step"]
+
+
+def test_sweep_pressure_tasks_keep_the_enthalpy_route():
+    # random_packing's default route changed (issue 13, the ladder); a sweep task's packing must stay what its
+    # settings made before, so the sweep names the enthalpy route itself.
+    from openmm_sc.sweep.task import _make_packing
+
+    packing = _make_packing(StatePoint(2.0, 120, 2, pressure=3e-3, phi_start=0.6), TaskSettings(allow_small_box=True))
+    assert packing.metadata["converged"] and packing.metadata["pressure_method"] == "enthalpy"
+    assert packing.metadata["pressure_stages"] == 1

@@ -342,15 +342,23 @@ def _start(path, point, settings, fresh):
     write_task_record(path, delete=("task_error", "task_traceback"), **attributes)
 
 
+# The sweep's route to a target pressure: the enthalpy at P alone, as every stored task so far was made. The ladder
+# (random_packing's rigid-lbfgs default since issue 13) would change the packings without changing a task's
+# settings, so a stored task would no longer be what its record says; switching needs a TaskSettings field.
+SWEEP_PRESSURE_METHOD = {"rigid-lbfgs": "enthalpy"}
+
+
 def _make_packing(point, settings):
     from openmm_sc.protocol import random_packing
 
+    pressure_method = SWEEP_PRESSURE_METHOD.get(settings.method) if point.pressure is not None else None
     return random_packing(point.n, point.alpha, point.start_phi, point.seed, diameters=tuple(settings.diameters),
                           box_lengths=settings.box_lengths, allow_small_box=settings.allow_small_box,
                           pressure=point.pressure, pressure_tolerance=settings.pressure_tolerance,
                           max_pressure_rounds=settings.max_pressure_rounds, method=settings.method,
                           platform=settings.platform, precision=settings.precision, criteria=settings.criteria(),
-                          max_steps=settings.max_steps, max_time=settings.max_time, polish=settings.polish)
+                          max_steps=settings.max_steps, max_time=settings.max_time, polish=settings.polish,
+                          pressure_method=pressure_method)
 
 
 def _moduli_options(settings, point):
