@@ -184,7 +184,13 @@ def _ladder(sim, rungs, options):
     configuration to the next as it is: only the last stage, at the target,
     decides the outcome.
     """
-    return [_relax(sim, {**options, "pressure": rung}) for rung in rungs]
+    records = []
+    for rung in rungs:
+        result = minimize(sim.context, **{**options, "pressure": rung})
+        # At the minimum-image box the contact table (and so p of Eq. (6)) is refused; the stage's own p is the
+        # rung's to within the volume tolerance when it converged, and nothing later reads it.
+        records.append({"result": result, "pressure": float(rung) if result.converged else np.nan, "phi": sim.phi})
+    return records
 
 
 def _relax(sim, options):

@@ -310,7 +310,8 @@ class RigidRodObjective:
         self.rotation_scale = rotation_scale * np.where(is_rod, self.half, 1.0)
         self.n = top.n_rods
         self.volume_scale = float(np.cbrt(self.volume0) * np.sqrt(self.n) / 6)
-        edge = 2 * float(np.max(2 * self.reach)) if min_edge is None else float(min_edge)
+        # 1e-9 above the limit: exp(v/3) at the bound must not round the box below what the kernel accepts.
+        edge = 2 * float(np.max(2 * self.reach)) * (1 + 1e-9) if min_edge is None else float(min_edge)
         self.min_log_volume = 3 * np.log(edge / np.min(np.linalg.norm(self.box0, axis=1))) if pressure else -np.inf
         # The kernel sums the virial with the forces when the rods' force is the System's only force;
         # otherwise (or on a platform without it) p comes from sum F.R and a difference of E in the box.

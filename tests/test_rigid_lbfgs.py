@@ -200,6 +200,14 @@ def test_ladder_with_rungs_of_its_own_and_above_its_start():
     assert np.isnan(high.metadata["ladder_start_pressure"])
 
 
+def test_ladder_rung_at_the_minimum_image_box_hands_over():
+    # A rung too high for the box stops at the smallest box the minimum image allows; the last stage goes on.
+    packing = random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=3e-3, ladder_pressures=[10.0])
+    meta = packing.metadata
+    assert meta["converged"] and meta["pressure_stages"] == 2
+    assert abs(meta["pressure"] - 3e-3) <= 1e-5 * 3e-3
+
+
 def test_capped_ladder_is_reported_as_not_converged():
     # A step limit too small for either stage: the result says so (the huge tolerance keeps the bisection out).
     packing = random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=3e-3, max_steps=40,
