@@ -75,13 +75,15 @@ def main():
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument("--routes", nargs="+", choices=ROUTES, default=list(ROUTES))
     parser.add_argument("--max-time", type=float, default=3600.0, help="wall-time cap per minimisation (s)")
+    parser.add_argument("--final-phi", type=float,
+                        help="phi of fixed-final when the ladder is not among the routes (from an earlier run)")
     parser.add_argument("--out", help="JSON file (default results/pressure_route_p<P>.json)")
     args = parser.parse_args()
     out = args.out or str(Path(__file__).parent / "results" / f"pressure_route_p{args.pressure:g}.json")
     criteria = ConvergenceCriteria("both")
     rows = []
     for seed in args.seeds:
-        final_phi = None
+        final_phi = args.final_phi
         for route in args.routes:
             if route in ("ladder", "enthalpy"):
                 row = pressure_row(args, seed, route, criteria)
