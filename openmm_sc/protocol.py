@@ -16,7 +16,10 @@ to within ``volume_tolerance`` of the criteria (1e-6, relative, far inside
   decompression to ``P`` starts from a jammed, force-balanced packing. A
   stage before the last that stops short (step or time limit, or
   ``"min_volume"``: the smallest box the minimum image allows) hands its
-  configuration to the next as it is.
+  configuration to the next as it is. Measured (alpha = 10, N = 1000,
+  p = 1e-3, two seeds; README, issue 13): 0.57x and 1.13x the evaluations
+  of the enthalpy alone, 1.42x and 2.73x those of one fixed-phi
+  minimisation at the phi it ends at.
 - ``pressure_method="enthalpy"``: the enthalpy at ``P`` alone.
 
 Should the last stage fail or miss ``pressure_tolerance``, the bisection
@@ -124,6 +127,8 @@ def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, a
     sim = RodSimulation(start, platform=platform, precision=precision, fire_parameters=fire_parameters)
     options = dict(method=method, criteria=criteria, max_steps=max_steps, max_time=max_time, progress=progress,
                    polish=polish)
+    if ladder_pressures is not None and pressure_method != "ladder":
+        raise ValueError(f"random_packing: ladder_pressures need pressure_method = 'ladder', not {pressure_method!r}")
     rungs = _ladder_rungs(pressure, ladder_pressures) if pressure_method == "ladder" else []
     if pressure_method in ("ladder", "enthalpy"):
         history = _ladder(sim, rungs, options) + [_relax(sim, {**options, "pressure": float(pressure)})]

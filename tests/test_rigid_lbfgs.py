@@ -232,6 +232,9 @@ def test_ladder_refuses_bad_rungs_and_other_methods():
                        pressure_method="ladder")
     with pytest.raises(ValueError, match="pressure_method"):
         random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=3e-3, pressure_method="staged")
+    with pytest.raises(ValueError, match="ladder_pressures need"):
+        random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=3e-3, pressure_method="enthalpy",
+                       ladder_pressures=[1e-2])
 
 
 def test_callback_stops_the_rigid_minimisation_and_is_not_converged():
