@@ -310,7 +310,8 @@ class RigidRodObjective:
         self.rotation_scale = rotation_scale * np.where(is_rod, self.half, 1.0)
         self.n = top.n_rods
         self.volume_scale = float(np.cbrt(self.volume0) * np.sqrt(self.n) / 6)
-        edge = 2 * float(np.max(2 * self.reach)) if min_edge is None else float(min_edge)
+        # 1e-9 above the limit: exp(v/3) at the bound must not round the box below what the kernel accepts.
+        edge = 2 * float(np.max(2 * self.reach)) * (1 + 1e-9) if min_edge is None else float(min_edge)
         self.min_log_volume = 3 * np.log(edge / np.min(np.linalg.norm(self.box0, axis=1))) if pressure else -np.inf
         # The kernel sums the virial with the forces when the rods' force is the System's only force;
         # otherwise (or on a platform without it) p comes from sum F.R and a difference of E in the box.
@@ -529,7 +530,7 @@ def _energy_resolution(context):
 
 
 def minimize_rigid_lbfgs(context, criteria, max_iterations=1_000_000, max_time=None, pressure=None, memory=20,
-                         max_move=0.3, rotation_scale=2.0, progress=False):
+                         max_move=0.3, rotation_scale=2.0, progress=False, callback=None):
     """Relax the rods of a Context by L-BFGS in their rigid-body coordinates.
 
     Parameters
@@ -556,6 +557,13 @@ def minimize_rigid_lbfgs(context, criteria, max_iterations=1_000_000, max_time=N
         with ``a`` the radius of gyration.
     progress : bool
         Show a progress bar.
+    callback : callable, optional
+        ``callback(iterations, evaluation, relative)`` after every convergence
+        check that did not stop the run (``evaluation`` a dict with
+        ``energy``, ``forces``, ``torques``, ``x``, ``box`` and, with
+        ``pressure``, ``pressure`` and ``volume``; ``relative`` the relative
+        residual on the latest ``f_c``); a true return value stops the run
+        with the stop reason it names (a str) or ``"callback"``.
 
     Returns
     -------
@@ -584,6 +592,10 @@ def minimize_rigid_lbfgs(context, criteria, max_iterations=1_000_000, max_time=N
         if not (np.isfinite(value) and np.all(np.isfinite(gradient))):
             reason = "not_finite"
         reason = reason or _limit_reached(state, max_iterations, max_time, clock)
+        if reason is None and callback is not None:
+            answer = callback(state.iterations, evaluation, relative)
+            if answer:
+                reason = answer if isinstance(answer, str) else "callback"
         if bar is not None:
             bar.update(state.iterations - bar.n)
             bar.set_postfix(force=f"{max_force:.2e}", torque=f"{max_torque:.2e}", relative=f"{relative:.2e}")
