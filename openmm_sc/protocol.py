@@ -6,7 +6,9 @@ minimises the enthalpy ``H = E + P V`` with the box volume as a coordinate
 to within ``volume_tolerance`` of the criteria (1e-6, relative, far inside
 ``pressure_tolerance``). Two routes do that:
 
-- ``pressure_method="ladder"`` (the default): first the enthalpy at
+- ``pressure_method="enthalpy"`` (the default, :data:`DEFAULT_PRESSURE_METHOD`): the enthalpy at ``P``
+  alone, as the sweep makes its pressure tasks.
+- ``pressure_method="ladder"``: first the enthalpy at
   :data:`LADDER_START_PRESSURE` (1e-2) where ``P`` is below it, then the
   enthalpy at ``P`` from there, each to the criterion. From a dilute random
   start the enthalpy at a low ``P`` spends most of its work compacting
@@ -20,7 +22,6 @@ to within ``volume_tolerance`` of the criteria (1e-6, relative, far inside
   p = 1e-3, two seeds; README, issue 13): 0.57x and 1.13x the evaluations
   of the enthalpy alone, 1.42x and 2.73x those of one fixed-phi
   minimisation at the phi it ends at.
-- ``pressure_method="enthalpy"``: the enthalpy at ``P`` alone.
 
 Should the last stage fail or miss ``pressure_tolerance``, the bisection
 protocol below continues from where it stopped.
@@ -41,6 +42,10 @@ from openmm_sc.minimize import minimize
 from openmm_sc.packing import RodSimulation, random_rods
 
 PRESSURE_METHODS = ("ladder", "enthalpy", "bisection")
+# The one-stage enthalpy stays the default: the ladder measured 1.13x and 0.57x its evaluations on two seeds at
+# p = 1e-3 and 1.28x at p = 1e-5 (README, issue 13), too thin a case to change how packings are made, and the
+# sweep (the reproduction's rows) uses the enthalpy route, so `pack` and a sweep task make the same packing.
+DEFAULT_PRESSURE_METHOD = "enthalpy"
 # The ladder's first rung (k_n/d): from a random start at phi = 0.4 (alpha = 10, N = 1000, seed 1) the enthalpy at
 # 1e-2 balanced in 3,922 evaluations, at 3e-3 in 12,091 and at 1e-3 in 35,087; 3e-2 reached the minimum-image box.
 LADDER_START_PRESSURE = 1e-2
@@ -162,7 +167,7 @@ def _check_pressure_options(pressure, tolerance, method, pressure_method):
     if not tolerance > 0:
         raise ValueError(f"random_packing: pressure_tolerance = {tolerance!r} must be positive")
     if pressure_method is None:
-        return "ladder" if method == "rigid-lbfgs" else "bisection"
+        return DEFAULT_PRESSURE_METHOD if method == "rigid-lbfgs" else "bisection"
     if pressure_method not in PRESSURE_METHODS:
         raise ValueError(f"random_packing: pressure_method = {pressure_method!r}; use one of {PRESSURE_METHODS}")
     if pressure_method != "bisection" and method != "rigid-lbfgs":

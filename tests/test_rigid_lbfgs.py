@@ -168,9 +168,9 @@ def test_enthalpy_minimisation_reaches_the_pressure_and_agrees_with_bisection(ta
 
 
 def test_ladder_ends_force_balanced_at_the_pressure_and_agrees_with_the_enthalpy_route(tmp_path):
-    # The default route: the enthalpy at 1e-2 to a loose balance, then at the target to the full criterion.
+    # The ladder: the enthalpy at 1e-2 to the criterion, then at the target to the full criterion.
     target = 3e-3
-    ladder = random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=target)
+    ladder = random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=target, pressure_method="ladder")
     meta = ladder.metadata
     assert meta["converged"] and meta["stop_reason"] == "residual"
     assert meta["pressure_method"] == "ladder" and meta["pressure_stages"] == 2 and meta["pressure_rounds"] == 1
@@ -191,18 +191,20 @@ def test_ladder_ends_force_balanced_at_the_pressure_and_agrees_with_the_enthalpy
 
 def test_ladder_with_rungs_of_its_own_and_above_its_start():
     # Explicit rungs run in order; a target above the default start is one enthalpy stage.
-    two = random_packing(120, 2.0, 0.6, seed=3, allow_small_box=True, pressure=2e-3, ladder_pressures=[8e-3, 4e-3])
+    two = random_packing(120, 2.0, 0.6, seed=3, allow_small_box=True, pressure=2e-3, ladder_pressures=[8e-3, 4e-3],
+                         pressure_method="ladder")
     assert two.metadata["converged"] and two.metadata["pressure_stages"] == 3
     assert two.metadata["ladder_start_pressure"] == 8e-3
     assert abs(two.metadata["pressure"] - 2e-3) <= 1e-5 * 2e-3
-    high = random_packing(120, 2.0, 0.6, seed=3, allow_small_box=True, pressure=2e-2)
+    high = random_packing(120, 2.0, 0.6, seed=3, allow_small_box=True, pressure=2e-2, pressure_method="ladder")
     assert high.metadata["converged"] and high.metadata["pressure_stages"] == 1
     assert np.isnan(high.metadata["ladder_start_pressure"])
 
 
 def test_ladder_rung_at_the_minimum_image_box_hands_over():
     # A rung too high for the box stops at the smallest box the minimum image allows; the last stage goes on.
-    packing = random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=3e-3, ladder_pressures=[10.0])
+    packing = random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=3e-3, ladder_pressures=[10.0],
+                             pressure_method="ladder")
     meta = packing.metadata
     assert meta["converged"] and meta["pressure_stages"] == 2
     assert abs(meta["pressure"] - 3e-3) <= 1e-5 * 3e-3
@@ -211,7 +213,7 @@ def test_ladder_rung_at_the_minimum_image_box_hands_over():
 def test_capped_ladder_is_reported_as_not_converged():
     # A step limit too small for either stage: the result says so (the huge tolerance keeps the bisection out).
     packing = random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=3e-3, max_steps=40,
-                             pressure_tolerance=100.0)
+                             pressure_tolerance=100.0, pressure_method="ladder")
     meta = packing.metadata
     assert not meta["converged"] and meta["stop_reason"] == "max_steps"
     assert meta["pressure_method"] == "ladder" and meta["pressure_stages"] == 2 and meta["steps"] <= 80
@@ -226,7 +228,8 @@ def test_ladder_refuses_a_bad_pressure(pressure):
 def test_ladder_refuses_bad_rungs_and_other_methods():
     for rungs in ([0.0], [float("nan")], [1e-2, -1.0]):
         with pytest.raises(ValueError, match="ladder pressure"):
-            random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=3e-3, ladder_pressures=rungs)
+            random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=3e-3, ladder_pressures=rungs,
+                           pressure_method="ladder")
     with pytest.raises(ValueError, match="needs method = 'rigid-lbfgs'"):
         random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=3e-3, method="fire",
                        pressure_method="ladder")
@@ -342,3 +345,13 @@ def test_kernel_virial_pressure_equals_the_central_difference():
                                                             evaluation["box"], evaluation["volume"])
     assert evaluation["pressure"] > 0
     assert evaluation["pressure"] == pytest.approx(by_difference, rel=1e-6)
+
+
+def test_the_default_pressure_route_is_the_enthalpy_the_sweep_uses():
+    # `pack` and a sweep task of one seed must make the same packing (the reproduction's fresh-packing check).
+    from openmm_sc.protocol import DEFAULT_PRESSURE_METHOD
+    from openmm_sc.sweep.task import SWEEP_PRESSURE_METHOD
+
+    assert DEFAULT_PRESSURE_METHOD == SWEEP_PRESSURE_METHOD["rigid-lbfgs"] == "enthalpy"
+    packing = random_packing(120, 2.0, 0.6, seed=2, allow_small_box=True, pressure=3e-3)
+    assert packing.metadata["pressure_method"] == "enthalpy" and packing.metadata["converged"]

@@ -3,7 +3,7 @@
 import numpy as np
 
 from openmm_sc.commands.options import add_packing_arguments, add_progress_argument, minimizer_options, show_progress
-from openmm_sc.protocol import random_packing
+from openmm_sc.protocol import PRESSURE_METHODS, random_packing
 from openmm_sc.store import packing_name, write_packing
 
 NAME = "pack"
@@ -19,6 +19,9 @@ def add_arguments(parser):
     parser.add_argument("--out", required=True, help="HDF5 file to write (added to if it exists)")
     parser.add_argument("--name", help="packing name in the file (default from the state point)")
     parser.add_argument("--pressure", type=float, help="target pressure p (k_n/d); tunes phi")
+    parser.add_argument("--pressure-method", choices=PRESSURE_METHODS, default=None,
+                        help="route to the target pressure (default: enthalpy with rigid-lbfgs, as the sweep; "
+                             "bisection with FIRE)")
     add_packing_arguments(parser)
     add_progress_argument(parser)
 
@@ -32,7 +35,8 @@ def run(args):
     """Make, store and summarise the packing; exit status 2 if it did not converge."""
     packing = random_packing(args.n, args.alpha, args.phi, args.seed, box_lengths=args.box_lengths,
                              allow_small_box=args.allow_small_box, pressure=args.pressure,
-                             pressure_tolerance=args.pressure_tolerance, progress=show_progress(args),
+                             pressure_tolerance=args.pressure_tolerance, pressure_method=args.pressure_method,
+                             progress=show_progress(args),
                              **minimizer_options(args))
     name = args.name or default_name(args)
     write_packing(args.out, name, packing)

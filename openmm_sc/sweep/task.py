@@ -343,7 +343,7 @@ def _start(path, point, settings, fresh):
 
 
 # The sweep's route to a target pressure: the enthalpy at P alone, as every stored task so far was made. The ladder
-# (random_packing's rigid-lbfgs default since issue 13) would change the packings without changing a task's
+# (random_packing's pressure_method="ladder") would change the packings without changing a task's
 # settings, so a stored task would no longer be what its record says; switching needs a TaskSettings field.
 SWEEP_PRESSURE_METHOD = {"rigid-lbfgs": "enthalpy"}
 
