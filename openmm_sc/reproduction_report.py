@@ -217,7 +217,8 @@ def _measured_text(store):
         return "No finished task yet."
     return (markdown_table(rows, list(rows[0])) + f"\n\nIn all {total:.2f} worker-hours for "
             f"{sum(row['tasks'] for row in rows)} tasks (packing, analysis, K and mu each) on {', '.join(hosts)}: "
-            f"{MACHINE}, one Dask worker at nice 19 beside other jobs.")
+            f"{MACHINE}, one to three Dask workers at nice 19 beside other jobs (load average 4 to 15, so wall "
+            "times are up to several times the CPU times).")
 
 
 # --- the wall-time estimate ------------------------------------------------------------------------------------
