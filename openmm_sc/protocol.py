@@ -89,8 +89,8 @@ def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, a
         Passed to :class:`openmm_sc.fire.FIREIntegrator`.
     pressure_method : {"ladder", "enthalpy", "bisection"}, optional
         How to reach ``pressure``: enthalpy minimisations at a ladder of
-        pressures ending at ``pressure`` (rigid-lbfgs only; its default), one
-        enthalpy minimisation at ``pressure`` (rigid-lbfgs only), or
+        pressures ending at ``pressure`` (rigid-lbfgs only), one enthalpy
+        minimisation at ``pressure`` (rigid-lbfgs only; its default), or
         relaxations at tuned volume fractions (the default of the other
         methods, and the fallback of the other two); see the module docstring.
     ladder_pressures : sequence of float, optional
