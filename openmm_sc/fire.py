@@ -36,9 +36,16 @@ holds ``x_before`` between steps. The trajectory equals the pre-issue-10 rule
 to rounding (``tests/test_fire_restructured.py``).
 
 Massless particles (the virtual sites) are skipped by every per-DOF step.
+
+:class:`CompiledFIREIntegrator` takes the same steps in a compiled platform
+kernel (C++ ``OpenMMSC::CompiledFIREIntegrator``; Reference and CPU
+platforms), with the same parameters and the same Python interface; its
+trajectory equals FIREIntegrator's to rounding (``tests/test_compiled_fire.py``).
 """
 
 import openmm
+
+from openmm_sc import swig_plugin
 
 FIRE_DEFAULTS = {
     "dt_start": 0.005,
@@ -210,6 +217,85 @@ class FIREIntegrator(openmm.CustomIntegrator):
         self.setGlobalVariableByName("a", self.parameters["alpha_start"])
         self.setGlobalVariableByName("n_positive", 0.0)
         self.setGlobalVariableByName("drifted", 0.0)
+
+
+class CompiledFIREIntegrator(swig_plugin.CompiledFIREIntegrator):
+    """FIREIntegrator's step rule in a compiled platform kernel, with FIREIntegrator's interface.
+
+    The same parameters, defaults, variants and step-control attributes as
+    :class:`FIREIntegrator` (``variant``, ``parameters``, ``resets``,
+    ``current_step_size``, ``restart()``, and ``getGlobalVariableByName`` for
+    ``a``, ``n_positive``, ``resets``, ``uphill`` and the parameters), but a step
+    is one force-and-energy evaluation plus a few passes over the massive
+    particles in C++, with no program to interpret. The platform needs the
+    kernel: Reference and CPU have it (``has_compiled_fire``).
+
+    Parameters
+    ----------
+    variant : {"fire", "fire2"}
+        As for :class:`FIREIntegrator`.
+    **parameters
+        ``dt_start``, ``dt_max``, ``dt_min`` (ps), ``n_min``, ``f_inc``,
+        ``f_dec``, ``alpha_start``, ``f_alpha``, ``uphill_tolerance``: as for
+        :class:`FIREIntegrator`; invalid values raise ``ValueError`` naming the
+        class, the parameter and the value.
+    """
+
+    def __init__(self, variant="fire", **parameters):
+        unknown = set(parameters) - set(FIRE_DEFAULTS)
+        if unknown:
+            raise TypeError(f"CompiledFIREIntegrator: unknown parameters {sorted(unknown)}")
+        if variant not in ("fire", "fire2"):
+            raise ValueError(f"CompiledFIREIntegrator: variant = {variant!r}; use 'fire' or 'fire2'")
+        values = {**FIRE_DEFAULTS, **parameters}
+        if int(values["n_min"]) != values["n_min"]:
+            raise ValueError(f"CompiledFIREIntegrator: n_min = {values['n_min']} is invalid (an integer)")
+        compiled = swig_plugin.CompiledFIREIntegrator
+        code = compiled.FIRE2 if variant == "fire2" else compiled.FIRE
+        try:
+            super().__init__(float(values["dt_start"]), float(values["dt_max"]), float(values["dt_min"]),
+                             int(values["n_min"]), float(values["f_inc"]), float(values["f_dec"]),
+                             float(values["alpha_start"]), float(values["f_alpha"]),
+                             float(values["uphill_tolerance"]), code)
+        except openmm.OpenMMException as error:
+            raise ValueError(str(error)) from None
+        self.variant = variant
+        self.parameters = values
+
+    @property
+    def resets(self):
+        """Number of resets so far: steps with ``P < 0`` and undone uphill drifts (``P = 0`` is no reset)."""
+        return self.getNumResets()
+
+    @property
+    def current_step_size(self):
+        """The current FIRE step ``dt`` (ps)."""
+        return self.getStepSize().value_in_unit(openmm.unit.picosecond)
+
+    def getGlobalVariableByName(self, name):  # noqa: N802 - FIREIntegrator's (OpenMM's) name
+        """The value of one of FIREIntegrator's global variables.
+
+        ``a``, ``n_positive``, ``resets``, ``uphill`` (1 if the last step undid an
+        uphill drift), ``dt`` (ps) and the parameters.
+        """
+        if name in self.parameters:
+            return float(self.parameters[name])
+        values = {"a": self.getAlpha, "n_positive": self.getNumPositiveSteps, "resets": self.getNumResets,
+                  "uphill": self.getLastStepUphill, "dt": lambda: self.current_step_size}
+        if name not in values:
+            raise KeyError(f"CompiledFIREIntegrator: no global variable {name!r}")
+        return float(values[name]())
+
+
+def has_compiled_fire(platform):
+    """Whether ``platform`` (an ``openmm.Platform`` or its name) has the CompiledFIREIntegrator kernel."""
+    if isinstance(platform, str):
+        platform = openmm.Platform.getPlatformByName(platform)
+    return platform.supportsKernels(["IntegrateCompiledFIREStep"])
+
+
+#: The integrators ``minimize(method="fire")`` drives.
+FIRE_INTEGRATORS = (FIREIntegrator, CompiledFIREIntegrator)
 
 
 def _check_parameters(values):

@@ -8,6 +8,7 @@ add_custom_command(
         "-I${OPENMM_DIR}/include" "-I${CMAKE_SOURCE_DIR}/openmmapi/include"
         "${CMAKE_CURRENT_SOURCE_DIR}/openmm_sc.i"
     DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/openmm_sc.i" "${CMAKE_SOURCE_DIR}/openmmapi/include/SpherocylinderForce.h"
+        "${CMAKE_SOURCE_DIR}/openmmapi/include/CompiledFIREIntegrator.h"
     WORKING_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}")
 Python3_add_library(_swig_plugin MODULE WITH_SOABI "${WRAP_FILE}")
 execute_process(COMMAND "${Python3_EXECUTABLE}" -c "import numpy; print(numpy.get_include())"

@@ -20,6 +20,7 @@ namespace std {
 %{
 #include <numpy/arrayobject.h>
 #include "SpherocylinderForce.h"
+#include "CompiledFIREIntegrator.h"
 #include "OpenMM.h"
 #include "OpenMMAmoeba.h"
 #include "OpenMMDrude.h"
@@ -108,6 +109,38 @@ public:
             return (dynamic_cast<OpenMMSC::SpherocylinderForce*>(&force) != NULL);
         }
     }
+};
+
+/*
+ * The compiled FIRE integrator. getStepSize/setStepSize (the current FIRE step) and the constraint tolerance
+ * are inherited from openmm.Integrator, with its units; openmm_sc.fire.CompiledFIREIntegrator wraps this class
+ * with FIREIntegrator's Python interface.
+ */
+class CompiledFIREIntegrator : public OpenMM::Integrator {
+public:
+    enum Variant {
+        FIRE = 0,
+        FIRE2 = 1
+    };
+    CompiledFIREIntegrator(double dtStart = 0.005, double dtMax = 0.05, double dtMin = 1e-5, int nMin = 5,
+                           double fInc = 1.1, double fDec = 0.5, double alphaStart = 0.1, double fAlpha = 0.99,
+                           double uphillTolerance = 1e-12, Variant variant = FIRE);
+    double getStartStepSize() const;
+    double getMaxStepSize() const;
+    double getMinStepSize() const;
+    int getMinPositiveSteps() const;
+    double getStepIncrease() const;
+    double getStepDecrease() const;
+    double getAlphaStart() const;
+    double getAlphaDecay() const;
+    double getUphillTolerance() const;
+    Variant getVariant() const;
+    double getAlpha() const;
+    int getNumPositiveSteps() const;
+    int getNumResets() const;
+    bool getLastStepUphill() const;
+    void restart();
+    void step(int steps);
 };
 
 }

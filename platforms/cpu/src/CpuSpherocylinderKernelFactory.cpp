@@ -1,4 +1,5 @@
 #include "CpuSpherocylinderKernels.h"
+#include "ReferenceCompiledFIREKernel.h"
 #include "openmm/OpenMMException.h"
 #include "openmm/cpu/CpuPlatform.h"
 #include "openmm/internal/ContextImpl.h"
@@ -13,8 +14,10 @@ extern "C" OPENMM_EXPORT void registerPlatforms() {
 static void registerCpuFactories() {
     for (int i = 0; i < Platform::getNumPlatforms(); i++) {
         Platform& platform = Platform::getPlatform(i);
-        if (dynamic_cast<CpuPlatform*>(&platform) != NULL)
+        if (dynamic_cast<CpuPlatform*>(&platform) != NULL) {
             platform.registerKernelFactory(CalcSpherocylinderForceKernel::Name(), new CpuSpherocylinderKernelFactory());
+            platform.registerKernelFactory(IntegrateCompiledFIREStepKernel::Name(), new CpuSpherocylinderKernelFactory());
+        }
     }
 }
 
@@ -29,5 +32,8 @@ extern "C" OPENMM_EXPORT void registerSpherocylinderCpuKernelFactories() {
 KernelImpl* CpuSpherocylinderKernelFactory::createKernelImpl(std::string name, const Platform& platform, ContextImpl& context) const {
     if (name == CalcSpherocylinderForceKernel::Name())
         return new CpuCalcSpherocylinderForceKernel(name, platform, CpuPlatform::getPlatformData(context).threads);
+    // The CPU platform's Context data extends the Reference platform's: the Reference FIRE kernel runs on it as is.
+    if (name == IntegrateCompiledFIREStepKernel::Name())
+        return new ReferenceIntegrateCompiledFIREStepKernel(name, platform);
     throw OpenMMException((std::string("Tried to create kernel with illegal kernel name '")+name+"'").c_str());
 }

@@ -1,5 +1,6 @@
 #include "ReferenceSpherocylinderKernelFactory.h"
 #include "ReferenceSpherocylinderKernels.h"
+#include "ReferenceCompiledFIREKernel.h"
 #include "openmm/OpenMMException.h"
 #include "openmm/internal/ContextImpl.h"
 #include "openmm/reference/ReferencePlatform.h"
@@ -19,8 +20,10 @@ extern "C" OPENMM_EXPORT void registerPlatforms() {
 static void registerReferenceFactories() {
     for (int i = 0; i < Platform::getNumPlatforms(); i++) {
         Platform& platform = Platform::getPlatform(i);
-        if (dynamic_cast<ReferencePlatform*>(&platform) != NULL && platform.getName() == "Reference")
+        if (dynamic_cast<ReferencePlatform*>(&platform) != NULL && platform.getName() == "Reference") {
             platform.registerKernelFactory(CalcSpherocylinderForceKernel::Name(), new ReferenceSpherocylinderKernelFactory());
+            platform.registerKernelFactory(IntegrateCompiledFIREStepKernel::Name(), new ReferenceSpherocylinderKernelFactory());
+        }
     }
 }
 
@@ -35,5 +38,7 @@ extern "C" OPENMM_EXPORT void registerSpherocylinderReferenceKernelFactories() {
 KernelImpl* ReferenceSpherocylinderKernelFactory::createKernelImpl(std::string name, const Platform& platform, ContextImpl& context) const {
     if (name == CalcSpherocylinderForceKernel::Name())
         return new ReferenceCalcSpherocylinderForceKernel(name, platform);
+    if (name == IntegrateCompiledFIREStepKernel::Name())
+        return new ReferenceIntegrateCompiledFIREStepKernel(name, platform);
     throw OpenMMException((std::string("Tried to create kernel with illegal kernel name '")+name+"'").c_str());
 }

@@ -1,0 +1,168 @@
+#include "ReferenceCompiledFIREKernel.h"
+#include "openmm/OpenMMException.h"
+#include "openmm/internal/ContextImpl.h"
+#include "openmm/reference/ReferenceConstraints.h"
+#include "openmm/reference/ReferencePlatform.h"
+#include "openmm/reference/ReferenceVirtualSites.h"
+#include <algorithm>
+#include <cmath>
+
+using namespace OpenMMSC;
+using namespace OpenMM;
+using std::vector;
+
+// Each expression below is written as FIREIntegrator's CustomIntegrator program states it (openmm_sc/fire.py),
+// with Lepton's left-to-right evaluation, so that the two give the same trajectory to rounding; the comments
+// quote the program. step(x) is 1 for x >= 0, else 0, as in Lepton.
+
+static ReferencePlatform::PlatformData& platformData(ContextImpl& context) {
+    return *reinterpret_cast<ReferencePlatform::PlatformData*>(context.getPlatformData());
+}
+
+static double stepFunction(double x) {
+    return (x >= 0.0 ? 1.0 : 0.0);
+}
+
+void ReferenceIntegrateCompiledFIREStepKernel::initialize(const System& system, const CompiledFIREIntegrator& integrator) {
+    int numParticles = system.getNumParticles();
+    masses.resize(numParticles);
+    inverseMasses.resize(numParticles);
+    massive.clear();
+    for (int i = 0; i < numParticles; i++) {
+        masses[i] = system.getParticleMass(i);
+        inverseMasses[i] = (masses[i] == 0.0 ? 0.0 : 1.0/masses[i]);
+        if (masses[i] != 0.0)
+            massive.push_back(i);
+    }
+    saved.assign(numParticles, Vec3());
+    control = integrator.getStepControl();
+}
+
+void ReferenceIntegrateCompiledFIREStepKernel::reset(const CompiledFIREIntegrator& integrator, vector<Vec3>& velocities, bool zeroVelocities) {
+    control.stepSize = std::max(control.stepSize*integrator.getStepDecrease(), integrator.getMinStepSize()); // max(dt*f_dec, dt_min)
+    control.alpha = integrator.getAlphaStart();
+    control.numPositive = 0;
+    control.numResets++;
+    if (zeroVelocities)
+        for (int i : massive)
+            velocities[i] = Vec3();
+}
+
+void ReferenceIntegrateCompiledFIREStepKernel::execute(ContextImpl& context, const CompiledFIREIntegrator& integrator, double energy) {
+    ReferencePlatform::PlatformData& data = platformData(context);
+    vector<Vec3>& x = *data.positions;
+    vector<Vec3>& v = *data.velocities;
+    const vector<Vec3>& f = *data.forces;
+    ReferenceConstraints& constraints = *data.constraints;
+    const double tolerance = integrator.getConstraintTolerance();
+    const double uphillTolerance = integrator.getUphillTolerance();
+
+    // uphill = drifted*step(uphill_tolerance)*step(energy - energy_before - uphill_tolerance*abs(energy_before) - 1e-300)
+    const double drifted = (control.drifted ? 1.0 : 0.0);
+    const double uphill = drifted*stepFunction(uphillTolerance)
+            *stepFunction(energy - control.energyBefore - uphillTolerance*std::fabs(control.energyBefore) - 1e-300);
+    const double kick = 0.5*control.driftStepSize*drifted; // kick = 0.5*dt_drift*drifted
+    control.drifted = false;
+    control.uphill = (uphill > 0);
+    if (control.uphill) {
+        // Undo the drift (x <- saved) and reset with v <- 0; nothing else this step.
+        for (int i : massive)
+            x[i] = saved[i];
+        reset(integrator, v, true);
+    }
+    else {
+        // RATTLE on the drift velocity, then the force projected on the constraint manifold.
+        if (kick > 0)
+            constraints.applyToVelocities(x, v, inverseMasses, tolerance);
+        for (int i : massive) {
+            saved[i] = v[i];
+            for (int j = 0; j < 3; j++)
+                v[i][j] = f[i][j]/masses[i];                                             // v = f/m
+        }
+        constraints.applyToVelocities(x, v, inverseMasses, tolerance);
+        // The sums over the DOFs of (saved + kick*v), the half-kicked velocity, and m*v, the projected force.
+        double power = 0.0, vNorm = 0.0, fNorm = 0.0;
+        for (int i : massive) {
+            const double m = masses[i];
+            double p[3], vv[3], ff[3];
+            for (int j = 0; j < 3; j++) {
+                const double kicked = saved[i][j] + kick*v[i][j];
+                const double projected = m*v[i][j];
+                p[j] = projected*kicked;                                                   // m*v*(saved + kick*v)
+                vv[j] = kicked*kicked;                                                     // (saved + kick*v)^2
+                ff[j] = projected*projected;                                               // (m*v)^2
+            }
+            power += p[0]+p[1]+p[2];
+            vNorm += vv[0]+vv[1]+vv[2];
+            fNorm += ff[0]+ff[1]+ff[2];
+        }
+        vNorm = std::sqrt(vNorm);
+        fNorm = std::sqrt(fNorm);
+        const double a = control.alpha;
+        const double keep = 1 - a*(1 - stepFunction(-power)) - (1 - stepFunction(power));
+        const double steer = a*vNorm/std::max(fNorm, 1e-300)*(1 - stepFunction(-power));
+
+        // Step control.
+        if (power > 0) {
+            control.numPositive++;
+            if (control.numPositive > integrator.getMinPositiveSteps()) {
+                control.stepSize = std::min(control.stepSize*integrator.getStepIncrease(), integrator.getMaxStepSize());
+                control.alpha = control.alpha*integrator.getAlphaDecay();
+            }
+        }
+        bool drift = true;
+        if (integrator.getVariant() == CompiledFIREIntegrator::FIRE2) {
+            if (power < 0) {
+                // x = x - 0.5*dt*(saved + kick*v), RATTLE on the positions, reset with v <- 0.
+                stepBackReference = x;
+                const double halfStep = 0.5*control.stepSize;
+                for (int i : massive)
+                    for (int j = 0; j < 3; j++)
+                        x[i][j] = x[i][j] - halfStep*(saved[i][j] + kick*v[i][j]);
+                constraints.apply(stepBackReference, x, inverseMasses, tolerance);
+                reset(integrator, v, true);
+            }
+            drift = (power >= 0);
+        }
+        else if (power < 0)
+            reset(integrator, v, false);
+        if (drift) {
+            // Mixing (or the reset's v = 0) and the first half kick:
+            // v = keep*(saved + kick*v) + steer*m*v + 0.5*dt*f/m; then the drift, RATTLE, v = (x - saved)/dt.
+            const double dt = control.stepSize;
+            const double halfStep = 0.5*dt;
+            for (int i : massive) {
+                const double m = masses[i];
+                const double steerMass = steer*m;
+                for (int j = 0; j < 3; j++)
+                    v[i][j] = keep*(saved[i][j] + kick*v[i][j]) + steerMass*v[i][j] + halfStep*f[i][j]/m;
+            }
+            control.energyBefore = energy;
+            control.driftStepSize = dt;
+            for (int i : massive) {
+                saved[i] = x[i];
+                for (int j = 0; j < 3; j++)
+                    x[i][j] = x[i][j] + dt*v[i][j];
+            }
+            constraints.apply(saved, x, inverseMasses, tolerance);
+            for (int i : massive)
+                for (int j = 0; j < 3; j++)
+                    v[i][j] = (x[i][j] - saved[i][j])/dt;
+            control.drifted = true;
+        }
+    }
+    // As OpenMM's CustomIntegrator, place the virtual sites at the end of the step.
+    data.virtualSites->computePositions(context.getSystem(), x, data.periodicBoxVectors);
+    data.time += control.stepSize;
+    data.stepCount++;
+}
+
+double ReferenceIntegrateCompiledFIREStepKernel::computeKineticEnergy(ContextImpl& context, const CompiledFIREIntegrator& integrator) {
+    const vector<Vec3>& v = *platformData(context).velocities;
+    double sum = 0.0;
+    for (int i : massive) {
+        const double m = masses[i];
+        sum += m*v[i][0]*v[i][0]/2 + m*v[i][1]*v[i][1]/2 + m*v[i][2]*v[i][2]/2;
+    }
+    return sum;
+}
