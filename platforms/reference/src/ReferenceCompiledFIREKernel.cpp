@@ -1,5 +1,6 @@
 #include "ReferenceCompiledFIREKernel.h"
 #include "openmm/OpenMMException.h"
+#include "openmm/VirtualSite.h"
 #include "openmm/internal/ContextImpl.h"
 #include "openmm/reference/ReferenceConstraints.h"
 #include "openmm/reference/ReferencePlatform.h"
@@ -36,6 +37,29 @@ void ReferenceIntegrateCompiledFIREStepKernel::initialize(const System& system, 
     }
     saved.assign(numParticles, Vec3());
     control = integrator.getStepControl();
+    averageSites.clear();
+    allSitesAreAverages = true;
+    for (int i = 0; i < numParticles && allSitesAreAverages; i++) {
+        if (!system.isVirtualSite(i))
+            continue;
+        const TwoParticleAverageSite* site = dynamic_cast<const TwoParticleAverageSite*>(&system.getVirtualSite(i));
+        if (site == NULL || system.isVirtualSite(site->getParticle(0)) || system.isVirtualSite(site->getParticle(1)))
+            allSitesAreAverages = false;
+        else
+            averageSites.push_back({i, site->getParticle(0), site->getParticle(1), site->getWeight(0), site->getWeight(1)});
+    }
+    if (!allSitesAreAverages)
+        averageSites.clear();
+}
+
+void ReferenceIntegrateCompiledFIREStepKernel::placeVirtualSites(ContextImpl& context, vector<Vec3>& x) const {
+    if (!allSitesAreAverages) {
+        ReferencePlatform::PlatformData& data = platformData(context);
+        data.virtualSites->computePositions(context.getSystem(), x, data.periodicBoxVectors);
+        return;
+    }
+    for (const AverageSite& site : averageSites)
+        x[site.site] = x[site.particle1]*site.weight1 + x[site.particle2]*site.weight2;
 }
 
 void ReferenceIntegrateCompiledFIREStepKernel::reset(const CompiledFIREIntegrator& integrator, vector<Vec3>& velocities, bool zeroVelocities) {
@@ -134,16 +158,15 @@ void ReferenceIntegrateCompiledFIREStepKernel::execute(ContextImpl& context, con
             for (int i : massive) {
                 const double m = masses[i];
                 const double steerMass = steer*m;
-                for (int j = 0; j < 3; j++)
-                    v[i][j] = keep*(saved[i][j] + kick*v[i][j]) + steerMass*v[i][j] + halfStep*f[i][j]/m;
+                for (int j = 0; j < 3; j++) {
+                    const double kicked = keep*(saved[i][j] + kick*v[i][j]) + steerMass*v[i][j] + halfStep*f[i][j]/m;
+                    v[i][j] = kicked;
+                    saved[i][j] = x[i][j];
+                    x[i][j] = x[i][j] + dt*kicked;
+                }
             }
             control.energyBefore = energy;
             control.driftStepSize = dt;
-            for (int i : massive) {
-                saved[i] = x[i];
-                for (int j = 0; j < 3; j++)
-                    x[i][j] = x[i][j] + dt*v[i][j];
-            }
             constraints.apply(saved, x, inverseMasses, tolerance);
             for (int i : massive)
                 for (int j = 0; j < 3; j++)
@@ -151,8 +174,7 @@ void ReferenceIntegrateCompiledFIREStepKernel::execute(ContextImpl& context, con
             control.drifted = true;
         }
     }
-    // As OpenMM's CustomIntegrator, place the virtual sites at the end of the step.
-    data.virtualSites->computePositions(context.getSystem(), x, data.periodicBoxVectors);
+    placeVirtualSites(context, x);
     data.time += control.stepSize;
     data.stepCount++;
 }
