@@ -9,7 +9,7 @@ from openmm_sc import _plugin  # noqa: F401  (loads the platform libraries)
 from openmm_sc._plugin import plugin_load_failures
 from openmm_sc._version import __version__
 from openmm_sc.contacts import ContactTable, find_contacts, pressure_tensor
-from openmm_sc.fire import FIREIntegrator
+from openmm_sc.fire import CompiledFIREIntegrator, FIREIntegrator
 from openmm_sc.minimize import ConvergenceCriteria, MinimizationError, MinimizationResult, minimize
 from openmm_sc.packing import Packing, RodSimulation, random_rods
 from openmm_sc.protocol import PressureNotReachedError, random_packing
@@ -28,6 +28,7 @@ from openmm_sc.swig_plugin import SpherocylinderForce
 
 __all__ = [
     "__version__",
+    "CompiledFIREIntegrator",
     "ContactTable",
     "ConvergenceCriteria",
     "FIREIntegrator",

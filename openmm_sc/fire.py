@@ -298,6 +298,26 @@ def has_compiled_fire(platform):
 FIRE_INTEGRATORS = (FIREIntegrator, CompiledFIREIntegrator)
 
 
+def fire_integrator(platform, kind="auto", variant="fire", **parameters):
+    """A FIRE integrator for a Context on ``platform``.
+
+    Parameters
+    ----------
+    platform : str or openmm.Platform
+        The platform the Context will use.
+    kind : {"auto", "compiled", "custom"}
+        :class:`CompiledFIREIntegrator`, :class:`FIREIntegrator`, or (``"auto"``)
+        the compiled one where ``platform`` has its kernel, else the custom one.
+    variant, **parameters
+        As for :class:`FIREIntegrator`.
+    """
+    if kind not in ("auto", "compiled", "custom"):
+        raise ValueError(f"fire_integrator: kind = {kind!r}; use 'auto', 'compiled' or 'custom'")
+    if kind == "compiled" or (kind == "auto" and has_compiled_fire(platform)):
+        return CompiledFIREIntegrator(variant=variant, **parameters)
+    return FIREIntegrator(variant=variant, **parameters)
+
+
 def _check_parameters(values):
     rules = {
         "dt_start": values["dt_start"] > 0,

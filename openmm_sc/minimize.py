@@ -51,7 +51,7 @@ import openmm
 
 from openmm_sc._plugin import plugin_load_failures
 from openmm_sc.contacts import find_contacts
-from openmm_sc.fire import FIREIntegrator
+from openmm_sc.fire import FIRE_INTEGRATORS
 from openmm_sc.rods import find_spherocylinder_force, rod_topology
 
 METHODS = ("fire", "lbfgs", "rigid-lbfgs")
@@ -381,10 +381,12 @@ def minimize(context, method="fire", criteria=None, max_steps=1_000_000, max_tim
     ----------
     context : openmm.Context
         A Context whose System holds a SpherocylinderForce. With
-        ``method="fire"`` its integrator must be a :class:`FIREIntegrator`;
+        ``method="fire"`` its integrator must be a :class:`FIREIntegrator` or
+        a :class:`~openmm_sc.fire.CompiledFIREIntegrator` (the same steps; what
+        :class:`~openmm_sc.packing.RodSimulation` builds on Reference and CPU);
         its step size and mixing are restarted and the velocities zeroed.
     method : {"fire", "lbfgs", "rigid-lbfgs"}
-        FIRE on the Context's FIREIntegrator, OpenMM's LocalEnergyMinimizer
+        FIRE on the Context's FIRE integrator, OpenMM's LocalEnergyMinimizer
         (the rod constraints as stiff springs), or the quasi-Newton method in
         the rods' rigid-body coordinates (:mod:`openmm_sc.rigid_lbfgs`).
     criteria : ConvergenceCriteria, optional
@@ -514,9 +516,9 @@ def polish_platform_name():
 
 
 def _polish_integrator(integrator):
-    """An integrator for the polish Context: a FIREIntegrator like ``integrator``, else a plain Verlet one."""
-    if isinstance(integrator, FIREIntegrator):
-        return FIREIntegrator(variant=integrator.variant, **integrator.parameters)
+    """An integrator for the polish Context: a FIRE integrator like ``integrator``, else a plain Verlet one."""
+    if isinstance(integrator, FIRE_INTEGRATORS):
+        return type(integrator)(variant=integrator.variant, **integrator.parameters)
     return openmm.VerletIntegrator(0.001)
 
 
@@ -680,8 +682,9 @@ def _minimize_chunks(context, method, criteria, max_steps, max_time, check_inter
     start = time.perf_counter()
     if method == "fire":
         integrator = context.getIntegrator()
-        if not isinstance(integrator, FIREIntegrator):
-            raise TypeError("minimize: method='fire' needs a Context built with openmm_sc.FIREIntegrator")
+        if not isinstance(integrator, FIRE_INTEGRATORS):
+            raise TypeError("minimize: method='fire' needs a Context built with openmm_sc.FIREIntegrator "
+                            "or openmm_sc.CompiledFIREIntegrator")
         integrator.restart()
         context.setVelocities(np.zeros((context.getSystem().getNumParticles(), 3)))
     stepper = _fire_chunk if method == "fire" else _lbfgs_chunk

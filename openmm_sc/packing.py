@@ -12,7 +12,7 @@ import numpy as np
 import openmm
 
 from openmm_sc.contacts import find_contacts, pressure_tensor
-from openmm_sc.fire import FIREIntegrator
+from openmm_sc.fire import fire_integrator
 from openmm_sc.rods import add_rods, axes_to_quaternions, rod_frames, rod_topology, spherocylinder_volume
 
 
@@ -222,13 +222,18 @@ class RodSimulation:
     parallel_threshold : float
         ``theta_thres`` (rad).
     fire_parameters : dict, optional
-        Passed to :class:`FIREIntegrator`.
+        Passed to the FIRE integrator.
     mass : float
         Rod mass ``m`` (amu).
+    fire : {"auto", "compiled", "custom"}
+        The FIRE integrator: :class:`~openmm_sc.fire.CompiledFIREIntegrator`
+        (the same trajectory to rounding, a step of about one force-and-energy
+        evaluation) or the CustomIntegrator :class:`FIREIntegrator`; ``"auto"``
+        takes the compiled one where the platform has its kernel (Reference, CPU).
     """
 
     def __init__(self, packing, platform="Reference", precision=None, spring_constant=1.0,
-                 parallel_threshold=0.01, fire_parameters=None, mass=1.0):
+                 parallel_threshold=0.01, fire_parameters=None, mass=1.0, fire="auto"):
         self.alpha, self.seed, self.metadata = packing.alpha, packing.seed, dict(packing.metadata)
         self.system = openmm.System()
         self.system.setDefaultPeriodicBoxVectors(*[openmm.Vec3(*row) for row in packing.box])
@@ -239,7 +244,7 @@ class RodSimulation:
         self.force.setParallelThreshold(parallel_threshold)
         self.topology = rod_topology(self.system, self.force)
         self.sites = average_sites(self.system)
-        self.integrator = FIREIntegrator(**(fire_parameters or {}))
+        self.integrator = fire_integrator(platform, fire, **(fire_parameters or {}))
         properties = {}
         if precision is not None and platform in ("OpenCL", "CUDA", "HIP"):
             properties["Precision"] = precision

@@ -5,8 +5,10 @@ import openmm
 import pytest
 
 import openmm_sc as sc
-from openmm_sc.fire import FIRE_DEFAULTS, CompiledFIREIntegrator, FIREIntegrator
-from openmm_sc.packing import random_rods
+from openmm_sc import swig_plugin
+from openmm_sc.fire import FIRE_DEFAULTS, CompiledFIREIntegrator, FIREIntegrator, fire_integrator, has_compiled_fire
+from openmm_sc.minimize import minimize
+from openmm_sc.packing import RodSimulation, random_rods
 
 PLATFORMS = [("Reference", {}), ("CPU", {"Threads": "2"})]
 
@@ -61,3 +63,110 @@ def test_compiled_fire_follows_fire_integrator_for_1000_steps(variant, platform,
         assert control[0] == pytest.approx(control_old[0], rel=1e-12)
         assert control[1] == pytest.approx(control_old[1], rel=1e-12)
         assert control[2:] == control_old[2:]
+
+
+def caged_rod(integrator, tilt_degrees=30.0, three_particle_caps=False):
+    """A mobile rod tilted between two fixed rods whose caps are massless real particles (tests/test_fire.py).
+
+    With ``three_particle_caps`` the mobile rod's cap centres are ThreeParticleAverageSites (the same
+    places), which the compiled kernel leaves to OpenMM's ReferenceVirtualSites.
+    """
+    system = openmm.System()
+    angle = np.radians(tilt_degrees)
+    force, positions = sc.add_rods(system, [[0, 0, 0]], [[np.cos(angle), np.sin(angle), 0]], 3.0, 1.0)
+    if three_particle_caps:
+        for i in range(system.getNumParticles()):
+            if system.isVirtualSite(i):
+                site = system.getVirtualSite(i)
+                a, b = site.getParticle(0), site.getParticle(1)
+                system.setVirtualSite(i, openmm.ThreeParticleAverageSite(a, b, a, site.getWeight(0),
+                                                                         site.getWeight(1), 0.0))
+    for y in (1.05, -1.05):
+        first, second = system.addParticle(0.0), system.addParticle(0.0)
+        force.addRod(first, second, 1.0)
+        positions = np.vstack([positions, [[-6, y, 0], [6, y, 0]]])
+    context = openmm.Context(system, integrator, openmm.Platform.getPlatformByName("Reference"))
+    context.setPositions(positions)
+    context.computeVirtualSites()
+    return context
+
+
+@pytest.mark.parametrize("three_particle_caps", [False, True])
+@pytest.mark.parametrize("variant", ["fire", "fire2"])
+def test_compiled_fire_follows_fire_integrator_on_the_caged_rod(variant, three_particle_caps):
+    # Fixed massless real particles, and (three_particle_caps) sites the kernel does not place itself.
+    runs = []
+    for integrator in (CompiledFIREIntegrator(variant=variant), FIREIntegrator(variant=variant)):
+        context = caged_rod(integrator, three_particle_caps=three_particle_caps)
+        result = minimize(context, max_steps=20000, check_interval=100)
+        state = context.getState(getPositions=True)
+        runs.append((result, state.getPositions(asNumpy=True)._value, integrator.resets))
+    (compiled, x, resets), (custom, x_custom, resets_custom) = runs
+    assert compiled.converged and compiled.energy < 1e-16
+    assert compiled.steps == custom.steps and resets == resets_custom
+    assert np.abs(x - x_custom).max() <= 1e-9 * np.abs(x_custom).max()
+
+
+def test_restart_and_reinitialize_keep_fire_integrator_semantics():
+    packing = random_rods(150, 2.0, 0.4, seed=3, allow_small_box=True)
+    fire = CompiledFIREIntegrator()
+    context = rod_context(fire, packing)
+    fire.step(200)
+    control = [fire.getGlobalVariableByName(name) for name in ("dt", "a", "n_positive", "resets")]
+    assert control[0] > FIRE_DEFAULTS["dt_start"] and control[3] > 0
+    # The step-control state survives a reinitialisation of the Context (it lives in the kernel while bound).
+    resets = fire.resets
+    state = context.getState(getPositions=True, getVelocities=True)
+    context.reinitialize()
+    context.setState(state)
+    assert [fire.getGlobalVariableByName(name) for name in ("dt", "a", "n_positive", "resets")] == control
+    fire.restart()
+    assert fire.current_step_size == FIRE_DEFAULTS["dt_start"]
+    assert fire.getGlobalVariableByName("a") == FIRE_DEFAULTS["alpha_start"]
+    assert fire.getGlobalVariableByName("n_positive") == 0 and fire.resets == resets
+    fire.setStepSize(0.02)
+    assert fire.getGlobalVariableByName("dt") == pytest.approx(0.02)
+    assert fire.getGlobalVariableByName("uphill") in (0.0, 1.0)
+    with pytest.raises(KeyError, match="CompiledFIREIntegrator"):
+        fire.getGlobalVariableByName("power")
+
+
+@pytest.mark.parametrize(("name", "value"), [("dt_start", -1.0), ("dt_start", float("nan")), ("dt_max", 1e-4),
+                                             ("dt_min", 0.0), ("dt_min", 0.01), ("n_min", -1), ("f_inc", 0.9),
+                                             ("f_dec", 1.5), ("f_dec", 0.0), ("alpha_start", 1.5),
+                                             ("f_alpha", 0.0), ("f_alpha", 1.01),
+                                             ("uphill_tolerance", float("nan"))])
+def test_compiled_fire_parameters_are_validated(name, value):
+    # The C++ class names itself, the parameter and the value; the Python class raises it as a ValueError.
+    with pytest.raises(ValueError, match=rf"CompiledFIREIntegrator: {name} = {value:g}".replace("+", r"\+")):
+        CompiledFIREIntegrator(**{name: value})
+    with pytest.raises(openmm.OpenMMException, match=f"CompiledFIREIntegrator: {name} = "):
+        values = {**FIRE_DEFAULTS, name: value}
+        swig_plugin.CompiledFIREIntegrator(values["dt_start"], values["dt_max"], values["dt_min"], int(values["n_min"]),
+                                           values["f_inc"], values["f_dec"], values["alpha_start"],
+                                           values["f_alpha"], values["uphill_tolerance"])
+
+
+def test_compiled_fire_rejects_unknown_parameters_variants_and_step_sizes():
+    with pytest.raises(TypeError, match="CompiledFIREIntegrator: unknown"):
+        CompiledFIREIntegrator(dtmax=0.1)
+    with pytest.raises(ValueError, match="CompiledFIREIntegrator: variant"):
+        CompiledFIREIntegrator(variant="fire3")
+    with pytest.raises(ValueError, match="CompiledFIREIntegrator: n_min = 2.5"):
+        CompiledFIREIntegrator(n_min=2.5)
+    with pytest.raises(openmm.OpenMMException, match="CompiledFIREIntegrator: step size = -1"):
+        CompiledFIREIntegrator().setStepSize(-1.0)
+    integrator = CompiledFIREIntegrator(variant="fire2", dt_max=0.1, n_min=3)
+    assert integrator.getVariant() == swig_plugin.CompiledFIREIntegrator.FIRE2
+    assert (integrator.getMaxStepSize(), integrator.getMinPositiveSteps()) == (0.1, 3)
+    assert integrator.getConstraintTolerance() == 1e-12
+
+
+def test_rod_simulation_takes_the_compiled_integrator_where_the_platform_has_it():
+    packing = random_rods(150, 2.0, 0.3, seed=1, allow_small_box=True)
+    assert has_compiled_fire("Reference") and has_compiled_fire("CPU")
+    assert isinstance(RodSimulation(packing).integrator, CompiledFIREIntegrator)
+    assert isinstance(RodSimulation(packing, fire="custom").integrator, FIREIntegrator)
+    assert isinstance(fire_integrator("Reference", "custom", variant="fire2"), FIREIntegrator)
+    with pytest.raises(ValueError, match="kind"):
+        fire_integrator("Reference", "interpreted")
