@@ -1,4 +1,5 @@
 #include "ReferenceCompiledFIREKernel.h"
+#include "internal/CompiledFIREStepRule.h"
 #include "openmm/OpenMMException.h"
 #include "openmm/VirtualSite.h"
 #include "openmm/internal/ContextImpl.h"
@@ -14,14 +15,10 @@ using std::vector;
 
 // Each expression below is written as FIREIntegrator's CustomIntegrator program states it (openmm_sc/fire.py),
 // with Lepton's left-to-right evaluation, so that the two give the same trajectory to rounding; the comments
-// quote the program. step(x) is 1 for x >= 0, else 0, as in Lepton.
+// quote the program. The scalar part (uphill guard, mixing coefficients, step control) is CompiledFIREStepRule.
 
 static ReferencePlatform::PlatformData& platformData(ContextImpl& context) {
     return *reinterpret_cast<ReferencePlatform::PlatformData*>(context.getPlatformData());
-}
-
-static double stepFunction(double x) {
-    return (x >= 0.0 ? 1.0 : 0.0);
 }
 
 void ReferenceIntegrateCompiledFIREStepKernel::initialize(const System& system, const CompiledFIREIntegrator& integrator) {
@@ -62,16 +59,6 @@ void ReferenceIntegrateCompiledFIREStepKernel::placeVirtualSites(ContextImpl& co
         x[site.site] = x[site.particle1]*site.weight1 + x[site.particle2]*site.weight2;
 }
 
-void ReferenceIntegrateCompiledFIREStepKernel::reset(const CompiledFIREIntegrator& integrator, vector<Vec3>& velocities, bool zeroVelocities) {
-    control.stepSize = std::max(control.stepSize*integrator.getStepDecrease(), integrator.getMinStepSize()); // max(dt*f_dec, dt_min)
-    control.alpha = integrator.getAlphaStart();
-    control.numPositive = 0;
-    control.numResets++;
-    if (zeroVelocities)
-        for (int i : massive)
-            velocities[i] = Vec3();
-}
-
 void ReferenceIntegrateCompiledFIREStepKernel::execute(ContextImpl& context, const CompiledFIREIntegrator& integrator, double energy) {
     ReferencePlatform::PlatformData& data = platformData(context);
     vector<Vec3>& x = *data.positions;
@@ -79,20 +66,13 @@ void ReferenceIntegrateCompiledFIREStepKernel::execute(ContextImpl& context, con
     const vector<Vec3>& f = *data.forces;
     ReferenceConstraints& constraints = *data.constraints;
     const double tolerance = integrator.getConstraintTolerance();
-    const double uphillTolerance = integrator.getUphillTolerance();
-
-    // uphill = drifted*step(uphill_tolerance)*step(energy - energy_before - uphill_tolerance*abs(energy_before) - 1e-300)
-    const double drifted = (control.drifted ? 1.0 : 0.0);
-    const double uphill = drifted*stepFunction(uphillTolerance)
-            *stepFunction(energy - control.energyBefore - uphillTolerance*std::fabs(control.energyBefore) - 1e-300);
-    const double kick = 0.5*control.driftStepSize*drifted; // kick = 0.5*dt_drift*drifted
-    control.drifted = false;
-    control.uphill = (uphill > 0);
-    if (control.uphill) {
+    double kick;
+    if (CompiledFIREStepRule::beginStep(control, integrator, energy, kick)) {
         // Undo the drift (x <- saved) and reset with v <- 0; nothing else this step.
-        for (int i : massive)
+        for (int i : massive) {
             x[i] = saved[i];
-        reset(integrator, v, true);
+            v[i] = Vec3();
+        }
     }
     else {
         // RATTLE on the drift velocity, then the force projected on the constraint manifold.
@@ -120,41 +100,24 @@ void ReferenceIntegrateCompiledFIREStepKernel::execute(ContextImpl& context, con
             vNorm += vv[0]+vv[1]+vv[2];
             fNorm += ff[0]+ff[1]+ff[2];
         }
-        vNorm = std::sqrt(vNorm);
-        fNorm = std::sqrt(fNorm);
-        const double a = control.alpha;
-        const double keep = 1 - a*(1 - stepFunction(-power)) - (1 - stepFunction(power));
-        const double steer = a*vNorm/std::max(fNorm, 1e-300)*(1 - stepFunction(-power));
-
-        // Step control.
-        if (power > 0) {
-            control.numPositive++;
-            if (control.numPositive > integrator.getMinPositiveSteps()) {
-                control.stepSize = std::min(control.stepSize*integrator.getStepIncrease(), integrator.getMaxStepSize());
-                control.alpha = control.alpha*integrator.getAlphaDecay();
+        CompiledFIREStepRule::Mixing mixing = CompiledFIREStepRule::control(control, integrator, power, std::sqrt(vNorm),
+                                                                            std::sqrt(fNorm), energy);
+        if (mixing.stepBack) {
+            // x = x - 0.5*dt*(saved + kick*v), RATTLE on the positions, v <- 0.
+            stepBackReference = x;
+            for (int i : massive) {
+                for (int j = 0; j < 3; j++)
+                    x[i][j] = x[i][j] - mixing.stepBackSize*(saved[i][j] + kick*v[i][j]);
+                v[i] = Vec3();
             }
+            constraints.apply(stepBackReference, x, inverseMasses, tolerance);
         }
-        bool drift = true;
-        if (integrator.getVariant() == CompiledFIREIntegrator::FIRE2) {
-            if (power < 0) {
-                // x = x - 0.5*dt*(saved + kick*v), RATTLE on the positions, reset with v <- 0.
-                stepBackReference = x;
-                const double halfStep = 0.5*control.stepSize;
-                for (int i : massive)
-                    for (int j = 0; j < 3; j++)
-                        x[i][j] = x[i][j] - halfStep*(saved[i][j] + kick*v[i][j]);
-                constraints.apply(stepBackReference, x, inverseMasses, tolerance);
-                reset(integrator, v, true);
-            }
-            drift = (power >= 0);
-        }
-        else if (power < 0)
-            reset(integrator, v, false);
-        if (drift) {
+        if (mixing.drift) {
             // Mixing (or the reset's v = 0) and the first half kick:
             // v = keep*(saved + kick*v) + steer*m*v + 0.5*dt*f/m; then the drift, RATTLE, v = (x - saved)/dt.
-            const double dt = control.stepSize;
+            const double dt = mixing.stepSize;
             const double halfStep = 0.5*dt;
+            const double keep = mixing.keep, steer = mixing.steer;
             for (int i : massive) {
                 const double m = masses[i];
                 const double steerMass = steer*m;
@@ -165,13 +128,10 @@ void ReferenceIntegrateCompiledFIREStepKernel::execute(ContextImpl& context, con
                     x[i][j] = x[i][j] + dt*kicked;
                 }
             }
-            control.energyBefore = energy;
-            control.driftStepSize = dt;
             constraints.apply(saved, x, inverseMasses, tolerance);
             for (int i : massive)
                 for (int j = 0; j < 3; j++)
                     v[i][j] = (x[i][j] - saved[i][j])/dt;
-            control.drifted = true;
         }
     }
     placeVirtualSites(context, x);

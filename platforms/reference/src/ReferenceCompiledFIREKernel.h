@@ -31,8 +31,6 @@ public:
         control = newControl;
     }
 private:
-    /** dt <- max(dt f_dec, dt_min), a <- a_start, n_positive <- 0, one more reset; v <- 0 if asked. */
-    void reset(const CompiledFIREIntegrator& integrator, std::vector<OpenMM::Vec3>& velocities, bool zeroVelocities);
     /** Place the virtual sites at the end of a step, as OpenMM's CustomIntegrator does. */
     void placeVirtualSites(OpenMM::ContextImpl& context, std::vector<OpenMM::Vec3>& positions) const;
     /** A TwoParticleAverageSite of two particles that are not sites themselves: x = x1 w1 + x2 w2. */
