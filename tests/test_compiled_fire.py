@@ -170,3 +170,39 @@ def test_rod_simulation_takes_the_compiled_integrator_where_the_platform_has_it(
     assert isinstance(fire_integrator("Reference", "custom", variant="fire2"), FIREIntegrator)
     with pytest.raises(ValueError, match="kind"):
         fire_integrator("Reference", "interpreted")
+
+
+def _opencl_params():
+    names = {openmm.Platform.getPlatform(i).getName() for i in range(openmm.Platform.getNumPlatforms())}
+    reason = None
+    if "OpenCL" not in names or "OpenCL" in sc.plugin_load_failures():
+        reason = sc.plugin_load_failures().get("OpenCL", "OpenMM has no OpenCL platform here")
+    marks = [pytest.mark.skip(reason=f"OpenCL: {reason}")] if reason else []
+    return [pytest.param(precision, marks=marks, id=f"OpenCL-{precision}") for precision in ("double", "mixed")]
+
+
+@pytest.mark.parametrize("precision", _opencl_params())
+@pytest.mark.parametrize("variant", ["fire", "fire2"])
+def test_common_kernel_follows_the_fire_rule_for_1000_steps(variant, precision):
+    """The common (OpenCL/CUDA) kernel against FIREIntegrator on Reference, the double-precision oracle.
+
+    OpenCL evaluates forces in fixed point (2^-32 per contribution) and, in mixed precision, rounds each
+    particle's force to float, so the trajectory can only agree at the single-precision level: positions
+    within 100 float epsilons (1.2e-5) of the box scale over the 1000 steps, the step-control sequence
+    the same. (OpenMM's OpenCL CustomIntegrator running FIREIntegrator is no better oracle: once the rods
+    have come apart and drift freely it departs from Reference by up to 2e-3 here, measured.)
+    """
+    packing = random_rods(150, 2.0, 0.4, seed=3, allow_small_box=True)
+    new, new_controls, new_uphill = trajectory(CompiledFIREIntegrator(variant=variant), packing, 1000, 50,
+                                               "OpenCL", {"Precision": precision})
+    old, old_controls, old_uphill = trajectory(FIREIntegrator(variant=variant), packing, 1000, 50)
+    assert new_uphill == old_uphill and old_uphill > 0
+    tolerance = 100 * float(np.finfo(np.float32).eps)
+    scale = np.abs(old[0][0]).max()
+    for (x, v, e, _), (x_old, v_old, e_old, _) in zip(new, old, strict=True):
+        assert np.abs(x - x_old).max() <= tolerance * scale
+        assert np.abs(v - v_old).max() <= tolerance * max(1.0, np.abs(v_old).max())
+        assert e == pytest.approx(e_old, rel=tolerance, abs=tolerance * abs(old[0][2]))
+    for control, control_old in zip(new_controls, old_controls, strict=True):
+        assert control[0] == pytest.approx(control_old[0], rel=tolerance)
+        assert control[2:] == control_old[2:]

@@ -14,7 +14,8 @@ add_custom_command(OUTPUT "${SC_KERNELS_H}" "${SC_KERNELS_CPP}"
     DEPENDS ${SC_KERNEL_FILES} "${CMAKE_CURRENT_SOURCE_DIR}/EncodeKernelSources.cmake"
     COMMENT "Encoding the spherocylinder kernel sources")
 add_custom_target(SpherocylinderCommonKernels DEPENDS "${SC_KERNELS_H}" "${SC_KERNELS_CPP}")
-set(SC_COMMON_SOURCES "${CMAKE_CURRENT_SOURCE_DIR}/src/CommonSpherocylinderKernels.cpp" "${SC_KERNELS_CPP}")
+set(SC_COMMON_SOURCES "${CMAKE_CURRENT_SOURCE_DIR}/src/CommonSpherocylinderKernels.cpp"
+    "${CMAKE_CURRENT_SOURCE_DIR}/src/CommonCompiledFIREKernel.cpp" "${SC_KERNELS_CPP}")
 set(SC_COMMON_INCLUDES "${CMAKE_CURRENT_SOURCE_DIR}/src" "${CMAKE_CURRENT_BINARY_DIR}/src")
 set(SC_KERNEL_SOURCE_FILES ${SC_KERNEL_FILES} PARENT_SCOPE)
 

@@ -1,6 +1,7 @@
 /*
- * Registers the common SpherocylinderForce kernel on OpenMM's CUDA platform.
+ * Registers the common SpherocylinderForce and CompiledFIREIntegrator kernels on OpenMM's CUDA platform.
  */
+#include "CommonCompiledFIREKernel.h"
 #include "CommonSpherocylinderKernels.h"
 #include "openmm/KernelFactory.h"
 #include "openmm/OpenMMException.h"
@@ -20,6 +21,8 @@ public:
         CudaContext& cu = *static_cast<CudaPlatform::PlatformData*>(context.getPlatformData())->contexts[0];
         if (name == CalcSpherocylinderForceKernel::Name())
             return new CommonCalcSpherocylinderForceKernel(name, platform, cu);
+        if (name == IntegrateCompiledFIREStepKernel::Name())
+            return new CommonIntegrateCompiledFIREStepKernel(name, platform, cu);
         throw OpenMMException((std::string("Tried to create kernel with illegal kernel name '")+name+"'").c_str());
     }
 };
@@ -32,8 +35,10 @@ extern "C" OPENMM_EXPORT void registerPlatforms() {
 extern "C" OPENMM_EXPORT void registerKernelFactories() {
     for (int i = 0; i < Platform::getNumPlatforms(); i++) {
         Platform& platform = Platform::getPlatform(i);
-        if (platform.getName() == "CUDA")
+        if (platform.getName() == "CUDA") {
             platform.registerKernelFactory(CalcSpherocylinderForceKernel::Name(), new CudaSpherocylinderKernelFactory());
+            platform.registerKernelFactory(IntegrateCompiledFIREStepKernel::Name(), new CudaSpherocylinderKernelFactory());
+        }
     }
 }
 

@@ -1,6 +1,7 @@
 /*
- * Registers the common SpherocylinderForce kernel on OpenMM's OpenCL platform.
+ * Registers the common SpherocylinderForce and CompiledFIREIntegrator kernels on OpenMM's OpenCL platform.
  */
+#include "CommonCompiledFIREKernel.h"
 #include "CommonSpherocylinderKernels.h"
 #include "openmm/KernelFactory.h"
 #include "openmm/OpenMMException.h"
@@ -20,6 +21,8 @@ public:
         OpenCLContext& cl = *static_cast<OpenCLPlatform::PlatformData*>(context.getPlatformData())->contexts[0];
         if (name == CalcSpherocylinderForceKernel::Name())
             return new CommonCalcSpherocylinderForceKernel(name, platform, cl);
+        if (name == IntegrateCompiledFIREStepKernel::Name())
+            return new CommonIntegrateCompiledFIREStepKernel(name, platform, cl);
         throw OpenMMException((std::string("Tried to create kernel with illegal kernel name '")+name+"'").c_str());
     }
 };
@@ -32,8 +35,10 @@ extern "C" OPENMM_EXPORT void registerPlatforms() {
 extern "C" OPENMM_EXPORT void registerKernelFactories() {
     for (int i = 0; i < Platform::getNumPlatforms(); i++) {
         Platform& platform = Platform::getPlatform(i);
-        if (platform.getName() == "OpenCL")
+        if (platform.getName() == "OpenCL") {
             platform.registerKernelFactory(CalcSpherocylinderForceKernel::Name(), new OpenCLSpherocylinderKernelFactory());
+            platform.registerKernelFactory(IntegrateCompiledFIREStepKernel::Name(), new OpenCLSpherocylinderKernelFactory());
+        }
     }
 }
 
