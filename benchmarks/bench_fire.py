@@ -9,6 +9,15 @@ relaxed 300 FIRE steps on the platform under test, then it measures
 - the ratio FIRE step / force-and-energy evaluation (a FIRE step needs both) and
   FIRE step / force evaluation, and rod-steps/s = N / FIRE step.
 
+``--integrators custom compiled`` measures both the CustomIntegrator
+``FIREIntegrator`` and the C++ ``CompiledFIREIntegrator`` (each in its own
+Context, relaxed the same 300 steps, back to back), and the neighbour-list
+rebuilds a FIRE step includes and a static force evaluation does not: the cost
+of one rebuild (a force-and-energy evaluation after every rod was translated by
+more than the skin, minus one after the same positions were set again) times the
+rebuilds per step (OpenCL: ``getNeighborListStatistics``; Reference and CPU: the
+list's own staleness rule replayed on 100 steps' cap positions).
+
 Timings are wall-clock, the fastest of ``--repeats`` batches, so that other jobs
 on a shared machine inflate them as little as possible. Platforms: Reference,
 CPU with 1 and 2 threads (``Threads``), OpenCL (mixed precision) where present.
@@ -26,10 +35,11 @@ import platform as host_platform
 import time
 from pathlib import Path
 
+import numpy as np
 import openmm
 
 import openmm_sc
-from openmm_sc.fire import FIREIntegrator
+from openmm_sc.fire import CompiledFIREIntegrator, FIREIntegrator
 from openmm_sc.packing import random_rods
 
 # (N, alpha, phi): phi alpha = 3 where the box allows; N = 1000 at alpha = 40 needs phi <= 0.039
@@ -110,6 +120,92 @@ def measure(packing, platform, properties, args):
             "cpu_fire_step_s": step_cpu, "cpu_ratio_to_force_energy": step_cpu / both_cpu}
 
 
+INTEGRATORS = {"custom": FIREIntegrator, "compiled": CompiledFIREIntegrator}
+# SpherocylinderContactFinder::SKIN_FACTOR (Reference, CPU): the Verlet skin in units of d_max.
+REFERENCE_SKIN_FACTOR = 0.6
+
+
+def measure_integrator(packing, platform, properties, args, kind):
+    """:func:`measure` with the ``kind`` integrator, plus the neighbour-list rebuilds in a step."""
+    fire = INTEGRATORS[kind]()
+    context = rod_context(packing, platform, properties, fire)
+    fire.step(args.relax_steps)
+    force, force_cpu = fastest(lambda: context.getState(getForces=True), args.calls, args.repeats)
+    both, both_cpu = fastest(lambda: context.getState(getForces=True, getEnergy=True), args.calls, args.repeats)
+    step, step_cpu = fastest(lambda: fire.step(10), max(1, args.calls // 10), args.repeats)
+    step, step_cpu = step / 10, step_cpu / 10
+    n = len(packing.lengths)
+    row = {"integrator": kind, "force_evaluation_s": force, "force_energy_evaluation_s": both, "fire_step_s": step,
+           "ratio_to_force_energy": step / both, "ratio_to_force": step / force, "rod_steps_per_s": n / step,
+           "cpu_force_evaluation_s": force_cpu, "cpu_force_energy_evaluation_s": both_cpu,
+           "cpu_fire_step_s": step_cpu, "cpu_ratio_to_force_energy": step_cpu / both_cpu}
+    builds, rebuild = list_rebuilds(context, fire, platform, args)
+    row.update({"list_builds_per_step": builds, "list_rebuild_s": rebuild,
+                "list_rebuild_share_of_step": builds * rebuild / step,
+                "ratio_to_force_energy_without_rebuilds": (step - builds * rebuild) / both})
+    return row
+
+
+def list_rebuilds(context, fire, platform, args, steps=100):
+    """(rebuilds per FIRE step, seconds per rebuild) of the SpherocylinderForce's neighbour list."""
+    system = context.getSystem()
+    force = next(openmm_sc.SpherocylinderForce.cast(system.getForce(i)) for i in range(system.getNumForces())
+                 if openmm_sc.SpherocylinderForce.isinstance(system.getForce(i)))
+    state = context.getState(getPositions=True)
+    positions = state.getPositions(asNumpy=True).value_in_unit(openmm.unit.nanometer)
+    box = np.asarray(state.getPeriodicBoxVectors(asNumpy=True).value_in_unit(openmm.unit.nanometer))
+    ends = np.array([force.getRodParameters(i)[:2] for i in range(force.getNumRods())])
+    diameter = max(force.getRodParameters(i)[2] for i in range(force.getNumRods()))
+    if platform in ("OpenCL", "CUDA"):
+        start = force.getNeighborListStatistics(context)[0]
+        fire.step(steps)
+        builds = (force.getNeighborListStatistics(context)[0] - start) / steps
+    else:
+        builds = replayed_builds(context, fire, ends, box, REFERENCE_SKIN_FACTOR * diameter, steps)
+    # One rebuild: every rod translated by 2 d_max (more than any skin) and back, against the same positions set again.
+    shift = np.array([2.0 * diameter, 0.0, 0.0])
+    flip = [1.0]
+
+    def moved():
+        flip[0] = -flip[0]
+        context.setPositions(positions + (0.5 + 0.5 * flip[0]) * shift)
+        context.getState(getForces=True, getEnergy=True)
+
+    def same():
+        context.setPositions(positions)
+        context.getState(getForces=True, getEnergy=True)
+
+    calls = max(2, args.calls // 5)
+    rebuilt, _ = fastest(moved, calls, args.repeats)
+    static, _ = fastest(same, calls, args.repeats)
+    context.setPositions(positions)
+    return builds, max(rebuilt - static, 0.0)
+
+
+def replayed_builds(context, fire, ends, box, skin, steps):
+    """Rebuilds per step of the Reference/CPU list (SpherocylinderContactFinder::listIsStale, rectangular box)."""
+    lengths = np.diag(box)
+
+    def caps():
+        x = context.getState(getPositions=True).getPositions(asNumpy=True).value_in_unit(openmm.unit.nanometer)
+        start = x[ends[:, 0]]
+        axis = x[ends[:, 1]] - start
+        axis -= lengths * np.round(axis / lengths)
+        return start, start + axis
+
+    list_start, list_end = caps()
+    builds = 0
+    for _ in range(steps):
+        fire.step(1)
+        start, end = caps()
+        moved = np.sqrt(np.maximum(((start - list_start) ** 2).sum(1), ((end - list_end) ** 2).sum(1)))
+        largest = np.sort(moved)[-2:]
+        if not largest.sum() < skin:
+            builds += 1
+            list_start, list_end = start, end
+    return builds / steps
+
+
 def thread_scaling(packing, configs, args):
     """Force evaluations/s per configuration, measured round-robin (same load for all).
 
@@ -140,6 +236,21 @@ def scaling_table(rows):
     for r in rows:
         lines.append(f"| {r['platform']} | {r['n']} | {r['alpha']:g} | {r['force_evaluations_per_s']:.3g} | "
                      f"{r['force_evaluations_per_s'] / reference:.2f} |")
+    return "\n".join(lines)
+
+
+def compiled_table(rows):
+    """Custom against compiled FIRE steps, with the list rebuilds a step includes."""
+    lines = ["| platform | N | alpha | integrator | force+energy eval (ms) | FIRE step (ms) | step / (force+energy) | "
+             "CPU-time ratio | rebuilds / step | rebuild (ms) | rebuild share of step | ratio without rebuilds | "
+             "rod-steps/s |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['platform']} | {r['n']} | {r['alpha']:g} | {r['integrator']} | "
+                     f"{r['force_energy_evaluation_s'] * 1e3:.3g} | {r['fire_step_s'] * 1e3:.3g} | "
+                     f"{r['ratio_to_force_energy']:.2f} | {r['cpu_ratio_to_force_energy']:.2f} | "
+                     f"{r['list_builds_per_step']:.3f} | {r['list_rebuild_s'] * 1e3:.3g} | "
+                     f"{r['list_rebuild_share_of_step']:.0%} | {r['ratio_to_force_energy_without_rebuilds']:.2f} | "
+                     f"{r['rod_steps_per_s']:.3g} |")
     return "\n".join(lines)
 
 
@@ -182,6 +293,9 @@ def main(argv=None):
     parser.add_argument("--threads", type=int, nargs="*", default=None,
                         help="CPU thread counts of the round-robin scaling table (default 1 .. all cores)")
     parser.add_argument("--sections", nargs="*", default=["fire", "scaling"], help="fire, scaling")
+    parser.add_argument("--integrators", nargs="*", default=None, choices=sorted(INTEGRATORS),
+                        help="measure these FIRE integrators side by side, with the list rebuilds (default: the "
+                             "CustomIntegrator alone, the original table)")
     args = parser.parse_args(argv)
     cases = DEFAULT_CASES + (GROWTH_CASES if args.growth else []) if "fire" in args.sections else []
     output = Path(args.output)
@@ -193,21 +307,29 @@ def main(argv=None):
     for n, alpha, phi in cases:
         packing = random_rods(n, alpha, phi, seed=1, allow_small_box=True)
         for label, platform, properties in platform_configs(args.platforms):
-            row = {"platform": label, "n": n, "alpha": alpha, "phi": phi}
-            row.update(measure(packing, platform, properties, args))
-            print(row, flush=True)
-            report["rows"].append(row)
-            output.parent.mkdir(parents=True, exist_ok=True)
-            output.write_text(json.dumps(report, indent=2))
+            for kind in args.integrators or [None]:
+                row = {"platform": label, "n": n, "alpha": alpha, "phi": phi}
+                if kind is None:
+                    row.update(measure(packing, platform, properties, args))
+                else:
+                    row.update(measure_integrator(packing, platform, properties, args, kind))
+                row["load_average"] = os.getloadavg()
+                print(row, flush=True)
+                report["rows"].append(row)
+                output.parent.mkdir(parents=True, exist_ok=True)
+                output.write_text(json.dumps(report, indent=2))
     if "scaling" in args.sections and "CPU" in args.platforms:
         threads = args.threads or list(range(1, (os.cpu_count() or 1) + 1))
         configs = [("Reference", "Reference", {})] + [(f"CPU-{t}", "CPU", {"Threads": str(t)}) for t in threads]
         report["scaling"] = thread_scaling(random_rods(4000, 10.0, 0.3, seed=1, allow_small_box=True), configs, args)
     report["machine"]["load_average_end"] = os.getloadavg()
     output.write_text(json.dumps(report, indent=2))
-    print(fire_table(report.get("rows", [])))
-    print()
-    print(speedup_table(report.get("rows", [])))
+    if args.integrators:
+        print(compiled_table(report.get("rows", [])))
+    else:
+        print(fire_table(report.get("rows", [])))
+        print()
+        print(speedup_table(report.get("rows", [])))
     if "scaling" in report:
         print()
         print(scaling_table(report["scaling"]))
