@@ -16,7 +16,11 @@ rebuilds a FIRE step includes and a static force evaluation does not: the cost
 of one rebuild (a force-and-energy evaluation after every rod was translated by
 more than the skin, minus one after the same positions were set again) times the
 rebuilds per step (OpenCL: ``getNeighborListStatistics``; Reference and CPU: the
-list's own staleness rule replayed on 100 steps' cap positions).
+list's own staleness rule replayed on 100 steps' cap positions). It also times a
+``VerletIntegrator`` step (dt = 1e-9 ps, so the list is kept) at the same
+configuration: one force evaluation in OpenMM's C++ loop, without the State
+that ``getState`` builds and wraps (at N = 1000 that overhead is about half a
+millisecond, so a FIRE step can cost less than a ``getState`` evaluation).
 
 Timings are wall-clock, the fastest of ``--repeats`` batches, so that other jobs
 on a shared machine inflate them as little as possible. Platforms: Reference,
@@ -134,8 +138,11 @@ def measure_integrator(packing, platform, properties, args, kind):
     both, both_cpu = fastest(lambda: context.getState(getForces=True, getEnergy=True), args.calls, args.repeats)
     step, step_cpu = fastest(lambda: fire.step(10), max(1, args.calls // 10), args.repeats)
     step, step_cpu = step / 10, step_cpu / 10
+    verlet, verlet_cpu = verlet_step(context, platform, properties, args)
     n = len(packing.lengths)
-    row = {"integrator": kind, "force_evaluation_s": force, "force_energy_evaluation_s": both, "fire_step_s": step,
+    row = {"integrator": kind, "verlet_step_s": verlet, "ratio_to_verlet_step": step / verlet,
+           "cpu_verlet_step_s": verlet_cpu, "force_evaluation_s": force, "force_energy_evaluation_s": both,
+           "fire_step_s": step,
            "ratio_to_force_energy": step / both, "ratio_to_force": step / force, "rod_steps_per_s": n / step,
            "cpu_force_evaluation_s": force_cpu, "cpu_force_energy_evaluation_s": both_cpu,
            "cpu_fire_step_s": step_cpu, "cpu_ratio_to_force_energy": step_cpu / both_cpu}
@@ -144,6 +151,22 @@ def measure_integrator(packing, platform, properties, args, kind):
                 "list_rebuild_share_of_step": builds * rebuild / step,
                 "ratio_to_force_energy_without_rebuilds": (step - builds * rebuild) / both})
     return row
+
+
+def verlet_step(context, platform, properties, args):
+    """(wall, CPU) s of a VerletIntegrator step (dt = 1e-9 ps: no list rebuild) at ``context``'s configuration.
+
+    One force evaluation in OpenMM's own C++ loop, without the State a ``getState`` builds: the
+    cleanest price of "one force evaluation" inside a step.
+    """
+    state = context.getState(getPositions=True)
+    verlet = openmm.VerletIntegrator(1e-9)
+    other = openmm.Context(context.getSystem(), verlet, openmm.Platform.getPlatformByName(platform), properties)
+    other.setPeriodicBoxVectors(*state.getPeriodicBoxVectors())
+    other.setPositions(state.getPositions())
+    wall, cpu = fastest(lambda: verlet.step(10), max(1, args.calls // 10), args.repeats)
+    del other
+    return wall / 10, cpu / 10
 
 
 def list_rebuilds(context, fire, platform, args, steps=100):
@@ -241,13 +264,16 @@ def scaling_table(rows):
 
 def compiled_table(rows):
     """Custom against compiled FIRE steps, with the list rebuilds a step includes."""
-    lines = ["| platform | N | alpha | integrator | force+energy eval (ms) | FIRE step (ms) | step / (force+energy) | "
-             "CPU-time ratio | rebuilds / step | rebuild (ms) | rebuild share of step | ratio without rebuilds | "
-             "rod-steps/s |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| platform | N | alpha | integrator | force+energy eval (ms) | Verlet step (ms) | FIRE step (ms) | "
+             "step / (force+energy) | CPU-time ratio | step / Verlet step | rebuilds / step | rebuild (ms) | "
+             "rebuild share of step | ratio without rebuilds | rod-steps/s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['platform']} | {r['n']} | {r['alpha']:g} | {r['integrator']} | "
-                     f"{r['force_energy_evaluation_s'] * 1e3:.3g} | {r['fire_step_s'] * 1e3:.3g} | "
+                     f"{r['force_energy_evaluation_s'] * 1e3:.3g} | {r['verlet_step_s'] * 1e3:.3g} | "
+                     f"{r['fire_step_s'] * 1e3:.3g} | "
                      f"{r['ratio_to_force_energy']:.2f} | {r['cpu_ratio_to_force_energy']:.2f} | "
+                     f"{r['ratio_to_verlet_step']:.2f} | "
                      f"{r['list_builds_per_step']:.3f} | {r['list_rebuild_s'] * 1e3:.3g} | "
                      f"{r['list_rebuild_share_of_step']:.0%} | {r['ratio_to_force_energy_without_rebuilds']:.2f} | "
                      f"{r['rod_steps_per_s']:.3g} |")

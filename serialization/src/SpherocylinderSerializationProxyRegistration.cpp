@@ -1,3 +1,5 @@
+#include "CompiledFIREIntegrator.h"
+#include "CompiledFIREIntegratorProxy.h"
 #include "SpherocylinderForce.h"
 #include "SpherocylinderForceProxy.h"
 #include "openmm/serialization/SerializationProxy.h"
@@ -8,11 +10,12 @@ using namespace OpenMM;
 
 extern "C" OPENMM_EXPORT_SC void registerSpherocylinderSerializationProxies();
 
-/** Registers the proxy when the library is loaded. */
+/** Registers the proxies when the library is loaded. */
 extern "C" void __attribute__((constructor)) registerSpherocylinderSerializationProxiesOnLoad() {
     registerSpherocylinderSerializationProxies();
 }
 
 extern "C" OPENMM_EXPORT_SC void registerSpherocylinderSerializationProxies() {
     SerializationProxy::registerProxy(typeid(SpherocylinderForce), new SpherocylinderForceProxy());
+    SerializationProxy::registerProxy(typeid(CompiledFIREIntegrator), new CompiledFIREIntegratorProxy());
 }

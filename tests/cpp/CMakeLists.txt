@@ -37,3 +37,7 @@ endif()
 # Without a GPU: the common kernel source, with the defines OpenMM passes, compiles with nvcc for sm_90 (77 = skipped).
 add_test(NAME CudaKernelCompileCheck COMMAND "${Python3_EXECUTABLE}" "${CMAKE_SOURCE_DIR}/tests/cuda_kernel_check.py")
 set_tests_properties(CudaKernelCompileCheck PROPERTIES SKIP_RETURN_CODE 77)
+
+add_executable(TestSerializeCompiledFIREIntegrator TestSerializeCompiledFIREIntegrator.cpp)
+target_link_libraries(TestSerializeCompiledFIREIntegrator OpenMMSpherocylinder OpenMM)
+add_test(NAME TestSerializeCompiledFIREIntegrator COMMAND TestSerializeCompiledFIREIntegrator)

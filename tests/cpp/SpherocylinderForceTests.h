@@ -4,6 +4,7 @@
  * checks then run on every platform and precision.
  */
 
+#include "CompiledFIREIntegrator.h"
 #include "SpherocylinderForce.h"
 #include "openmm/Context.h"
 #include "openmm/OpenMMException.h"
@@ -384,6 +385,78 @@ void testValidation() {
     ASSERT(thrown);
 }
 
+/** CompiledFIREIntegrator's first step from rest is half a kick and a drift: x1 = x0 + dt^2 F0/(2m), v1 = dt F0/(2m). */
+void testCompiledFIREFirstStep() {
+    RodScene scene;
+    scene.add(Vec3(0, 0, 0), Vec3(1, 0, 0), 3.0, 1.0);
+    scene.add(Vec3(0.2, 0.1, 0.7), Vec3(0.3, 1, 0.2), 2.5, 1.2);
+    const double dt = 0.01;
+    CompiledFIREIntegrator integrator(dt);
+    Context context(scene.system, integrator, *platform, platformProperties);
+    context.setPositions(scene.positions);
+    State start = context.getState(State::Forces | State::Energy);
+    integrator.step(1);
+    State after = context.getState(State::Positions | State::Velocities);
+    double scale = 0.0;
+    for (const Vec3& f : start.getForces())
+        scale = max(scale, sqrt(f.dot(f)));
+    ASSERT(scale > 0.01);
+    for (int i = 0; i < scene.system.getNumParticles(); i++) {
+        Vec3 expected = start.getForces()[i]*(0.5*dt*dt/scene.system.getParticleMass(i));
+        // The displacement (1e-4 here) is read from positions of order 1, stored as floats in single precision.
+        double positionScale = 0.5*dt*dt*scale+1e-2*sqrt(scene.positions[i].dot(scene.positions[i]));
+        for (int k = 0; k < 3; k++) {
+            assertClose(expected[k], after.getPositions()[i][k]-scene.positions[i][k], positionScale, "CompiledFIREIntegrator: first drift");
+            assertClose(start.getForces()[i][k]*0.5*dt, after.getVelocities()[i][k], 0.5*dt*scale, "CompiledFIREIntegrator: first velocity");
+        }
+    }
+    // P = 0 on the first step (v = 0): no growth, no reset; the drift is pending for the next step's half kick.
+    ASSERT_EQUAL(dt, integrator.getStepSize());
+    ASSERT_EQUAL(0, integrator.getNumResets());
+}
+
+/** Two overlapping parallel rods, each two particles held by a constraint, relax to touching with their lengths kept. */
+void testCompiledFIRERelaxesConstrainedRods() {
+    RodScene scene;
+    scene.add(Vec3(0, 0, 0), Vec3(1, 0, 0), 4.0, 1.0);
+    scene.add(Vec3(0.5, 0.6, 0.1), Vec3(1, 0.05, 0), 4.0, 1.0);
+    for (int rod = 0; rod < 2; rod++) {
+        Vec3 d = scene.positions[2*rod+1]-scene.positions[2*rod];
+        scene.system.addConstraint(2*rod, 2*rod+1, sqrt(d.dot(d)));
+    }
+    for (int variant = 0; variant < 2; variant++) {
+        CompiledFIREIntegrator integrator(0.005, 0.05, 1e-5, 5, 1.1, 0.5, 0.1, 0.99, 1e-12, (CompiledFIREIntegrator::Variant) variant);
+        Context context(scene.system, integrator, *platform, platformProperties);
+        context.setPositions(scene.positions);
+        double energy0 = context.getState(State::Energy).getPotentialEnergy();
+        ASSERT(energy0 > 0.01);
+        integrator.step(3000);
+        State state = context.getState(State::Positions | State::Energy);
+        assertClose(0.0, state.getPotentialEnergy(), 1e-6*energy0, "CompiledFIREIntegrator: relaxed energy");
+        ASSERT(integrator.getStepSize() > 0.005);
+        for (int rod = 0; rod < 2; rod++) {
+            Vec3 d = state.getPositions()[2*rod+1]-state.getPositions()[2*rod];
+            assertClose(4.0, sqrt(d.dot(d)), 4.0, "CompiledFIREIntegrator: rod length");
+        }
+    }
+}
+
+void testCompiledFIREValidation() {
+    const double bad[][9] = {{-1, 0.05, 1e-5, 5, 1.1, 0.5, 0.1, 0.99, 1e-12}, {0.005, 0.05, 1e-5, 5, 1.1, 1.5, 0.1, 0.99, 1e-12}};
+    const char* messages[] = {"CompiledFIREIntegrator: dt_start = -1", "CompiledFIREIntegrator: f_dec = 1.5"};
+    for (int i = 0; i < 2; i++) {
+        const double* v = bad[i];
+        try {
+            CompiledFIREIntegrator integrator(v[0], v[1], v[2], (int) v[3], v[4], v[5], v[6], v[7], v[8]);
+            throw OpenMMException("CompiledFIREIntegrator accepted an invalid parameter");
+        }
+        catch (const OpenMMException& e) {
+            if (string(e.what()).find(messages[i]) == string::npos)
+                throw OpenMMException(string("unexpected message: ")+e.what());
+        }
+    }
+}
+
 } // namespace
 
 void runSpherocylinderForceTests() {
@@ -401,4 +474,7 @@ void runSpherocylinderForceTests() {
     testVirialFromNetForces();
     testVirialIsTheAffineDerivative();
     testValidation();
+    testCompiledFIREFirstStep();
+    testCompiledFIRERelaxesConstrainedRods();
+    testCompiledFIREValidation();
 }
