@@ -38,9 +38,9 @@ to rounding (``tests/test_fire_restructured.py``).
 Massless particles (the virtual sites) are skipped by every per-DOF step.
 
 :class:`CompiledFIREIntegrator` takes the same steps in a compiled platform
-kernel (C++ ``OpenMMSC::CompiledFIREIntegrator``; Reference and CPU
-platforms), with the same parameters and the same Python interface; its
-trajectory equals FIREIntegrator's to rounding (``tests/test_compiled_fire.py``).
+kernel (C++ ``OpenMMSC::CompiledFIREIntegrator``; Reference, CPU, OpenCL
+and CUDA platforms), with the same parameters and the same Python interface;
+its trajectory equals FIREIntegrator's to rounding (``tests/test_compiled_fire.py``).
 """
 
 import openmm
@@ -228,7 +228,9 @@ class CompiledFIREIntegrator(swig_plugin.CompiledFIREIntegrator):
     ``a``, ``n_positive``, ``resets``, ``uphill`` and the parameters), but a step
     is one force-and-energy evaluation plus a few passes over the massive
     particles in C++, with no program to interpret. The platform needs the
-    kernel: Reference and CPU have it (``has_compiled_fire``).
+    kernel (``has_compiled_fire``): Reference and CPU (bit for bit
+    FIREIntegrator's trajectory), OpenCL and CUDA (device passes; equal at
+    the float level).
 
     Parameters
     ----------
@@ -294,6 +296,9 @@ def has_compiled_fire(platform):
     return platform.supportsKernels(["IntegrateCompiledFIREStep"])
 
 
+#: The platforms on which ``fire_integrator(kind="auto")`` (and so RodSimulation) takes CompiledFIREIntegrator.
+AUTO_COMPILED_PLATFORMS = ("Reference", "CPU")
+
 #: The integrators ``minimize(method="fire")`` drives.
 FIRE_INTEGRATORS = (FIREIntegrator, CompiledFIREIntegrator)
 
@@ -307,13 +312,17 @@ def fire_integrator(platform, kind="auto", variant="fire", **parameters):
         The platform the Context will use.
     kind : {"auto", "compiled", "custom"}
         :class:`CompiledFIREIntegrator`, :class:`FIREIntegrator`, or (``"auto"``)
-        the compiled one where ``platform`` has its kernel, else the custom one.
+        the compiled one on Reference and CPU, where it gives FIREIntegrator's
+        trajectory bit for bit (measured), else the custom one. (OpenCL and CUDA
+        have the kernel too, equal to the rule at the float level; ask for
+        ``"compiled"`` there.)
     variant, **parameters
         As for :class:`FIREIntegrator`.
     """
     if kind not in ("auto", "compiled", "custom"):
         raise ValueError(f"fire_integrator: kind = {kind!r}; use 'auto', 'compiled' or 'custom'")
-    if kind == "compiled" or (kind == "auto" and has_compiled_fire(platform)):
+    name = platform if isinstance(platform, str) else platform.getName()
+    if kind == "compiled" or (kind == "auto" and name in AUTO_COMPILED_PLATFORMS and has_compiled_fire(name)):
         return CompiledFIREIntegrator(variant=variant, **parameters)
     return FIREIntegrator(variant=variant, **parameters)
 

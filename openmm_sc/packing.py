@@ -229,7 +229,8 @@ class RodSimulation:
         The FIRE integrator: :class:`~openmm_sc.fire.CompiledFIREIntegrator`
         (the same trajectory to rounding, a step of about one force-and-energy
         evaluation) or the CustomIntegrator :class:`FIREIntegrator`; ``"auto"``
-        takes the compiled one where the platform has its kernel (Reference, CPU).
+        takes the compiled one on Reference and CPU (see
+        :func:`~openmm_sc.fire.fire_integrator`).
     """
 
     def __init__(self, packing, platform="Reference", precision=None, spring_constant=1.0,

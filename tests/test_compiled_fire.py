@@ -168,6 +168,9 @@ def test_rod_simulation_takes_the_compiled_integrator_where_the_platform_has_it(
     assert isinstance(RodSimulation(packing).integrator, CompiledFIREIntegrator)
     assert isinstance(RodSimulation(packing, fire="custom").integrator, FIREIntegrator)
     assert isinstance(fire_integrator("Reference", "custom", variant="fire2"), FIREIntegrator)
+    # OpenCL/CUDA keep the CustomIntegrator unless asked: there the two agree at the float level only.
+    assert isinstance(fire_integrator("OpenCL"), FIREIntegrator)
+    assert isinstance(fire_integrator(openmm.Platform.getPlatformByName("CPU")), CompiledFIREIntegrator)
     with pytest.raises(ValueError, match="kind"):
         fire_integrator("Reference", "interpreted")
 
