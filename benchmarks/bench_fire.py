@@ -11,7 +11,9 @@ relaxed 300 FIRE steps on the platform under test, then it measures
 
 ``--integrators custom compiled`` measures both the CustomIntegrator
 ``FIREIntegrator`` and the C++ ``CompiledFIREIntegrator`` (each in its own
-Context, relaxed the same 300 steps, back to back), and the neighbour-list
+Context, relaxed the same 300 steps, back to back; within a row the
+evaluations and steps are timed in alternating batches, the fastest of
+2 ``--repeats`` rounds each), and the neighbour-list
 rebuilds a FIRE step includes and a static force evaluation does not: the cost
 of one rebuild (a force-and-energy evaluation after every rod was translated by
 more than the skin, minus one after the same positions were set again) times the
@@ -129,18 +131,55 @@ INTEGRATORS = {"custom": FIREIntegrator, "compiled": CompiledFIREIntegrator}
 REFERENCE_SKIN_FACTOR = 0.6
 
 
+def interleaved(functions, calls, repeats):
+    """{name: (wall, CPU) s per call}: the fastest of ``repeats`` rounds, each round one batch of every function.
+
+    ``functions`` maps a name to (function, calls of the unit it does per call); ``calls`` maps it to the
+    calls in a batch.
+
+    The batches of the functions alternate, so that on a shared machine they meet the same load (the
+    fastest batch of each counts), unlike :func:`fastest` run one function after the other.
+    """
+    for function, _ in functions.values():
+        function()
+    best = {name: [float("inf"), float("inf")] for name in functions}
+    for _ in range(repeats):
+        for name, (function, per_call) in functions.items():
+            start, start_cpu = time.perf_counter(), time.process_time()
+            for _ in range(calls[name]):
+                function()
+            best[name][0] = min(best[name][0], (time.perf_counter() - start) / (calls[name] * per_call))
+            best[name][1] = min(best[name][1], (time.process_time() - start_cpu) / (calls[name] * per_call))
+    return {name: tuple(value) for name, value in best.items()}
+
+
 def measure_integrator(packing, platform, properties, args, kind):
-    """:func:`measure` with the ``kind`` integrator, plus the neighbour-list rebuilds in a step."""
+    """:func:`measure` with the ``kind`` integrator, plus a Verlet step and the list rebuilds in a FIRE step.
+
+    The force evaluation, the force-and-energy evaluation, the FIRE step (10 a batch) and the Verlet step
+    (10 a batch) are timed interleaved (:func:`interleaved`), 2 ``repeats`` rounds.
+    """
     fire = INTEGRATORS[kind]()
     context = rod_context(packing, platform, properties, fire)
     fire.step(args.relax_steps)
-    force, force_cpu = fastest(lambda: context.getState(getForces=True), args.calls, args.repeats)
-    both, both_cpu = fastest(lambda: context.getState(getForces=True, getEnergy=True), args.calls, args.repeats)
-    step, step_cpu = fastest(lambda: fire.step(10), max(1, args.calls // 10), args.repeats)
-    step, step_cpu = step / 10, step_cpu / 10
-    verlet, verlet_cpu = verlet_step(context, platform, properties, args)
+    state = context.getState(getPositions=True)
+    verlet = openmm.VerletIntegrator(1e-9)
+    # One force evaluation in OpenMM's C++ loop (dt = 1e-9 ps keeps the list), without the State getState builds.
+    other = openmm.Context(context.getSystem(), verlet, openmm.Platform.getPlatformByName(platform), properties)
+    other.setPeriodicBoxVectors(*state.getPeriodicBoxVectors())
+    other.setPositions(state.getPositions())
+    step_calls = max(1, args.calls // 10)
+    times = interleaved({"force": (lambda: context.getState(getForces=True), 1),
+                         "both": (lambda: context.getState(getForces=True, getEnergy=True), 1),
+                         "step": (lambda: fire.step(10), 10),
+                         "verlet": (lambda: verlet.step(10), 10)},
+                        {"force": args.calls, "both": args.calls, "step": step_calls, "verlet": step_calls},
+                        2 * args.repeats)
+    del other
+    (force, force_cpu), (both, both_cpu) = times["force"], times["both"]
+    (step, step_cpu), (verlet_s, verlet_cpu) = times["step"], times["verlet"]
     n = len(packing.lengths)
-    row = {"integrator": kind, "verlet_step_s": verlet, "ratio_to_verlet_step": step / verlet,
+    row = {"integrator": kind, "verlet_step_s": verlet_s, "ratio_to_verlet_step": step / verlet_s,
            "cpu_verlet_step_s": verlet_cpu, "force_evaluation_s": force, "force_energy_evaluation_s": both,
            "fire_step_s": step,
            "ratio_to_force_energy": step / both, "ratio_to_force": step / force, "rod_steps_per_s": n / step,
@@ -151,22 +190,6 @@ def measure_integrator(packing, platform, properties, args, kind):
                 "list_rebuild_share_of_step": builds * rebuild / step,
                 "ratio_to_force_energy_without_rebuilds": (step - builds * rebuild) / both})
     return row
-
-
-def verlet_step(context, platform, properties, args):
-    """(wall, CPU) s of a VerletIntegrator step (dt = 1e-9 ps: no list rebuild) at ``context``'s configuration.
-
-    One force evaluation in OpenMM's own C++ loop, without the State a ``getState`` builds: the
-    cleanest price of "one force evaluation" inside a step.
-    """
-    state = context.getState(getPositions=True)
-    verlet = openmm.VerletIntegrator(1e-9)
-    other = openmm.Context(context.getSystem(), verlet, openmm.Platform.getPlatformByName(platform), properties)
-    other.setPeriodicBoxVectors(*state.getPeriodicBoxVectors())
-    other.setPositions(state.getPositions())
-    wall, cpu = fastest(lambda: verlet.step(10), max(1, args.calls // 10), args.repeats)
-    del other
-    return wall / 10, cpu / 10
 
 
 def list_rebuilds(context, fire, platform, args, steps=100):
