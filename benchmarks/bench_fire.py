@@ -345,8 +345,12 @@ def main(argv=None):
     parser.add_argument("--integrators", nargs="*", default=None, choices=sorted(INTEGRATORS),
                         help="measure these FIRE integrators side by side, with the list rebuilds (default: the "
                              "CustomIntegrator alone, the original table)")
+    parser.add_argument("--cases", nargs="*", default=None, metavar="N:ALPHA:PHI",
+                        help="measure these cases instead of the default ones (e.g. 4000:40:0.075)")
     args = parser.parse_args(argv)
     cases = DEFAULT_CASES + (GROWTH_CASES if args.growth else []) if "fire" in args.sections else []
+    if args.cases is not None and "fire" in args.sections:
+        cases = [(int(n), float(alpha), float(phi)) for n, alpha, phi in (case.split(":") for case in args.cases)]
     output = Path(args.output)
     report = json.loads(output.read_text()) if output.exists() else {}
     report.update({"machine": machine(), "relax_steps": args.relax_steps, "calls": args.calls,
