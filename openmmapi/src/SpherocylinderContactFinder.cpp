@@ -218,7 +218,7 @@ private:
 } // namespace OpenMMSC
 
 SpherocylinderContactFinder::SpherocylinderContactFinder(const SpherocylinderForce& force) :
-        skin(0.0), listValid(false), numListBuilds(0), threadPool(NULL) {
+        skin(0.0), listValid(false), numListBuilds(0), numListRefreshes(0), listScale(1.0), buildTests(0), threadPool(NULL) {
     int numRods = force.getNumRods();
     end1.resize(numRods);
     end2.resize(numRods);
@@ -312,15 +312,18 @@ const vector<pair<int, int> >& SpherocylinderContactFinder::updateNeighbourList(
     }
     if (box != NULL)
         SpherocylinderForceImpl::checkPeriodicBox(box, maxLength+maxDiameter);
-    if (listIsStale(box, maxDiameter))
+    ListUpdate update = assessList(box, maxDiameter);
+    if (update == RebuildList)
         buildNeighbourList(box, maxLength+maxDiameter);
+    else if (update == RefreshMovedRods)
+        refreshMovedRods(box);
     return neighbourPairs;
 }
 
-bool SpherocylinderContactFinder::listIsStale(const Vec3* box, double maxDiameter) const {
+SpherocylinderContactFinder::ListUpdate SpherocylinderContactFinder::assessList(const Vec3* box, double maxDiameter) const {
     int numRods = end1.size();
     if (!listValid || skin == 0.0 || (int) listStart.size() != numRods)
-        return true;
+        return RebuildList;
     // An isotropic rescaling of the box by lambda (affine compression, as in an enthalpy minimisation) keeps the
     // list, measured against the rescaled configuration, with what is left of the skin after the pair distances
     // shrank by at most |1 - lambda| (d_max + skin).
@@ -333,24 +336,105 @@ bool SpherocylinderContactFinder::listIsStale(const Vec3* box, double maxDiamete
             mismatch += sqrt(d.dot(d));
         }
         if (!(mismatch <= 1e-12*sqrt(box[0].dot(box[0]))))
-            return true;
+            return RebuildList;
         margin -= fabs(1.0-scale)*(maxDiameter+skin)+mismatch;
         if (margin <= 0.0)
-            return true;
+            return RebuildList;
     }
     // A rod is rigid between its caps, so no point of its backbone moved more than its farther cap, m_i. A pair left
     // out of the list was at least d_ij + margin apart and is now at least d_ij + margin - m_i - m_j apart: the list
     // holds while the two largest m_i (of different rods) add up to less than the margin.
-    double largest2 = 0.0, second2 = 0.0;
+    moved.resize(numRods);
+    double largest = 0.0, second = 0.0;
     for (int i = 0; i < numRods; i++) {
         Vec3 d1 = capStart[i]-listStart[i]*scale, d2 = capEnd[i]-listEnd[i]*scale;
-        double moved2 = max(d1.dot(d1), d2.dot(d2));
-        if (moved2 > second2) {
-            second2 = min(moved2, largest2);
-            largest2 = max(moved2, largest2);
+        moved[i] = sqrt(max(d1.dot(d1), d2.dot(d2)));
+        if (moved[i] > second) {
+            second = min(moved[i], largest);
+            largest = max(moved[i], largest);
         }
     }
-    return !(sqrt(largest2)+sqrt(second2) < margin);
+    if (largest+second < margin)
+        return KeepList;
+    // Often only a few rods (rattlers, a rod turning) have used up the skin. Once the rods that moved at least half the
+    // margin are searched again from where they are now, every other rod has moved less than half of it, so the two
+    // largest displacements add up to less than the margin again. Worth it while those searches are much cheaper
+    // than the last full build, and while the rescaling has left at least half the skin.
+    movedRods.clear();
+    for (int i = 0; i < numRods; i++)
+        if (!(moved[i] < 0.5*margin))
+            movedRods.push_back(i);
+    listScale = scale;
+    if (margin < 0.5*skin || 4.0*(double) movedRods.size()*numRods > (double) buildTests)
+        return RebuildList;
+    return RefreshMovedRods;
+}
+
+void SpherocylinderContactFinder::refreshMovedRods(const Vec3* box) const {
+    // A pair (f, j) with f refreshed is left out only if its backbones are at least lambda (d_fj + skin) + m_j apart
+    // now: then in the list's frame (positions / lambda) it stands at least d_fj + skin - m_f' - m_j' from contact
+    // later, with m' the displacements from the references, exactly as a pair of a full build does (the triangle
+    // inequality carries m_j from the reference to now). The references of f move to now.
+    int numRods = end1.size();
+    double scale = listScale, largestMoved = 0.0, largestRadius = 0.0;
+    vector<char> refreshed(numRods, 0);
+    for (int f : movedRods)
+        refreshed[f] = 1;
+    for (int i = 0; i < numRods; i++) {
+        if (!refreshed[i])
+            largestMoved = max(largestMoved, moved[i]);
+        largestRadius = max(largestRadius, 0.5*diameter[i]);
+    }
+    // All rods as plain arrays in index order, for the same conservative filter as the full build, with a reach that
+    // covers lambda (r_f + r_j + skin) + m_j for every j.
+    SweepArrays all;
+    for (vector<double>* v : {&all.x, &all.y, &all.z, &all.ux, &all.uy, &all.uz, &all.halfLength, &all.radius})
+        v->resize(numRods);
+    for (int i = 0; i < numRods; i++) {
+        Vec3 axis = (halfLength[i] > 0 ? (capEnd[i]-capStart[i])/(2*halfLength[i]) : Vec3(1, 0, 0));
+        all.x[i] = centre[i][0];
+        all.y[i] = centre[i][1];
+        all.z[i] = centre[i][2];
+        all.ux[i] = axis[0];
+        all.uy[i] = axis[1];
+        all.uz[i] = axis[2];
+        all.halfLength[i] = halfLength[i];
+        all.radius[i] = 0.5*diameter[i];
+    }
+    double grow = max(scale, 1.0);
+    int numMoved = movedRods.size();
+    int numChunks = min(numMoved, 4*numThreads());
+    vector<vector<pair<int, int> > > chunkPairs(numChunks);
+    forEachChunk(numChunks, [&](int chunk) {
+        vector<double> candidate(numRods);
+        vector<pair<int, int> >& found = chunkPairs[chunk];
+        found.clear();
+        int first = (int) ((long long) numMoved*chunk/numChunks), last = (int) ((long long) numMoved*(chunk+1)/numChunks);
+        for (int k = first; k < last; k++) {
+            int f = movedRods[k];
+            double reach = grow*(0.5*diameter[f]+skin)+(grow-1.0)*largestRadius+largestMoved;
+            filterAgainst(all, f, reach, box, &candidate[0]);
+            for (int j = 0; j < numRods; j++) {
+                if (candidate[j] == 0.0 || j == f || (refreshed[j] && j < f))
+                    continue;
+                double limit = scale*(0.5*(diameter[f]+diameter[j])+skin)+(refreshed[j] ? 0.0 : moved[j]);
+                if (backboneDistance(f, j, box) < limit)
+                    found.push_back(make_pair(min(f, j), max(f, j)));
+            }
+        }
+    });
+    size_t kept = 0;
+    for (size_t p = 0; p < neighbourPairs.size(); p++)
+        if (!refreshed[neighbourPairs[p].first] && !refreshed[neighbourPairs[p].second])
+            neighbourPairs[kept++] = neighbourPairs[p];
+    neighbourPairs.resize(kept);
+    for (const vector<pair<int, int> >& found : chunkPairs)
+        neighbourPairs.insert(neighbourPairs.end(), found.begin(), found.end());
+    for (int f : movedRods) {
+        listStart[f] = capStart[f]/scale;
+        listEnd[f] = capEnd[f]/scale;
+    }
+    numListRefreshes++;
 }
 
 void SpherocylinderContactFinder::buildNeighbourList(const Vec3* box, double reach) const {
@@ -378,7 +462,9 @@ void SpherocylinderContactFinder::buildNeighbourList(const Vec3* box, double rea
     int numCells = cells.getNumCells();
     int numChunks = min(numCells, 16*numThreads());
     vector<vector<pair<int, int> > > chunkPairs(numChunks);
+    atomic<long long> totalTests(0);
     forEachChunk(numChunks, [&](int chunk) {
+        long long tests = 0;
         vector<int> neighbours;
         vector<double> candidate;
         SweepArrays near;
@@ -397,6 +483,7 @@ void SpherocylinderContactFinder::buildNeighbourList(const Vec3* box, double rea
             candidate.resize(count);
             for (int a = begin; a < end; a++) {
                 int from = a-begin+1;
+                tests += count-from;
                 if (box != NULL)
                     filterCandidates<true>(a, near, from, count, box, &candidate[0]);
                 else
@@ -406,7 +493,9 @@ void SpherocylinderContactFinder::buildNeighbourList(const Vec3* box, double rea
                         testCandidate(sweep.index[a], near.index[b], box, found);
             }
         }
+        totalTests += tests;
     });
+    buildTests = totalTests;
     neighbourPairs.clear();
     for (const vector<pair<int, int> >& found : chunkPairs)
         neighbourPairs.insert(neighbourPairs.end(), found.begin(), found.end());
@@ -513,6 +602,20 @@ void SpherocylinderContactFinder::filterCandidates(int a, const SweepArrays& nea
     sweepFilter<PERIODIC>(p, from, to, r.x[a], r.y[a], r.z[a], r.ux[a], r.uy[a], r.uz[a], r.halfLength[a], r.radius[a]+skin, boxData, candidate);
 }
 
+void SpherocylinderContactFinder::filterAgainst(const SweepArrays& all, int f, double reach, const Vec3* box, double* candidate) const {
+    SweepPointers p = {&all.x[0], &all.y[0], &all.z[0], &all.ux[0], &all.uy[0], &all.uz[0], &all.halfLength[0], &all.radius[0]};
+    double boxData[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+    int numRods = all.x.size();
+    if (box != NULL) {
+        for (int k = 0; k < 3; k++)
+            for (int m = 0; m < 3; m++)
+                boxData[3*k+m] = box[k][m];
+        sweepFilter<true>(p, 0, numRods, all.x[f], all.y[f], all.z[f], all.ux[f], all.uy[f], all.uz[f], all.halfLength[f], reach, boxData, candidate);
+    }
+    else
+        sweepFilter<false>(p, 0, numRods, all.x[f], all.y[f], all.z[f], all.ux[f], all.uy[f], all.uz[f], all.halfLength[f], reach, boxData, candidate);
+}
+
 void SpherocylinderContactFinder::gatherRods(const CentreCells& cells, const vector<int>& cellList, SweepArrays& near) const {
     for (vector<double>* v : {&near.x, &near.y, &near.z, &near.ux, &near.uy, &near.uz, &near.halfLength, &near.radius})
         v->clear();
@@ -534,16 +637,19 @@ void SpherocylinderContactFinder::gatherRods(const CentreCells& cells, const vec
 void SpherocylinderContactFinder::testCandidate(int i, int j, const Vec3* box, vector<pair<int, int> >& found) const {
     if (i > j)
         swap(i, j);
+    if (backboneDistance(i, j, box) < 0.5*(diameter[i]+diameter[j])+skin)
+        found.push_back(make_pair(i, j));
+}
+
+double SpherocylinderContactFinder::backboneDistance(int i, int j, const Vec3* box) const {
     Vec3 d = centre[i]-centre[j];
     if (box != NULL)
         d = minimumImage(d, box);
-    double range = 0.5*(diameter[i]+diameter[j])+skin;
     Vec3 shift = (centre[i]-d)-centre[j];
     Backbone<double> bi(toVec3T(capStart[i]), toVec3T(capEnd[i]));
     Backbone<double> bj(toVec3T(capStart[j]+shift), toVec3T(capEnd[j]+shift));
     PairGeometry<double> g(bi, bj, 0.0);
-    if (g.r.dot(g.r) < range*range)
-        found.push_back(make_pair(i, j));
+    return sqrt(g.r.dot(g.r));
 }
 
 void SpherocylinderContactFinder::forEachChunk(int numChunks, const function<void (int)>& work) const {

@@ -37,3 +37,8 @@ endif()
 # Without a GPU: the common kernel source, with the defines OpenMM passes, compiles with nvcc for sm_90 (77 = skipped).
 add_test(NAME CudaKernelCompileCheck COMMAND "${Python3_EXECUTABLE}" "${CMAKE_SOURCE_DIR}/tests/cuda_kernel_check.py")
 set_tests_properties(CudaKernelCompileCheck PROPERTIES SKIP_RETURN_CODE 77)
+
+# The Verlet list kept across moves (full builds and the refresh of moved rods) against a search of all pairs.
+add_executable(TestContactFinderList TestContactFinderList.cpp)
+target_link_libraries(TestContactFinderList OpenMMSpherocylinder OpenMM)
+add_test(NAME TestContactFinderList COMMAND TestContactFinderList)

@@ -83,9 +83,17 @@ public:
     void setThreadPool(OpenMM::ThreadPool* pool) {
         threadPool = pool;
     }
-    /** The number of times the Verlet list has been built. */
+    /** The number of times the Verlet list has been built from scratch. */
     long long getNumListBuilds() const {
         return numListBuilds;
+    }
+    /**
+     * The number of times the list was refreshed for the few rods that moved: when only rods that
+     * moved at least half the remaining skin make it stale, their pairs are searched again against
+     * all rods and the rest of the list is kept (see refreshMovedRods()).
+     */
+    long long getNumListRefreshes() const {
+        return numListRefreshes;
     }
     /**
      * Find every contact (r < d_ij) at the given positions.
@@ -157,13 +165,18 @@ public:
         return end2;
     }
 private:
-    bool listIsStale(const OpenMM::Vec3* box, double maxDiameter) const;
+    /** What the Verlet list needs at the current positions. */
+    enum ListUpdate {KeepList, RefreshMovedRods, RebuildList};
+    ListUpdate assessList(const OpenMM::Vec3* box, double maxDiameter) const;
     void buildNeighbourList(const OpenMM::Vec3* box, double reach) const;
+    void refreshMovedRods(const OpenMM::Vec3* box) const;
     struct SweepArrays;
     template <bool PERIODIC>
     void filterCandidates(int a, const SweepArrays& near, int from, int to, const OpenMM::Vec3* box, double* candidate) const;
+    void filterAgainst(const SweepArrays& all, int f, double reach, const OpenMM::Vec3* box, double* candidate) const;
     void gatherRods(const CentreCells& cells, const std::vector<int>& cellList, SweepArrays& near) const;
     void testCandidate(int i, int j, const OpenMM::Vec3* box, std::vector<std::pair<int, int> >& found) const;
+    double backboneDistance(int i, int j, const OpenMM::Vec3* box) const;
     void forEachChunk(int numChunks, const std::function<void (int)>& work) const;
     int numThreads() const;
     /** The rods as the list build sweeps them: in cell order, centre, unit axis, half length, radius. */
@@ -184,7 +197,13 @@ private:
     mutable std::vector<OpenMM::Vec3> listStart, listEnd;
     mutable OpenMM::Vec3 listBox[3];
     mutable bool listValid;
-    mutable long long numListBuilds;
+    mutable long long numListBuilds, numListRefreshes;
+    // Set by assessList(): each rod's displacement since its list reference (nm), the rods to refresh, the
+    // isotropic scale of the box since the list was built, and the filter tests the last full build made.
+    mutable std::vector<double> moved;
+    mutable std::vector<int> movedRods;
+    mutable double listScale;
+    mutable long long buildTests;
     mutable SweepArrays sweep;
     mutable std::vector<std::vector<RodPairContact> > chunkContacts;
     OpenMM::ThreadPool* threadPool;

@@ -1,0 +1,188 @@
+/*
+ * The Verlet list of SpherocylinderContactFinder kept across moves: full builds and the refresh of the few rods that
+ * moved (issue 14's enthalpy minimisations at alpha = 40 rebuilt the list every second evaluation because one to a few
+ * rods of 8,144 had used up the skin). After every move the contacts of the kept list must be exactly those of a
+ * finder that searches all pairs from scratch (skin 0).
+ */
+#include "SpherocylinderForce.h"
+#include "internal/SpherocylinderContactFinder.h"
+#include "openmm/internal/AssertionUtilities.h"
+#include <algorithm>
+#include <cmath>
+#include <iostream>
+#include <random>
+#include <vector>
+
+using namespace OpenMM;
+using namespace OpenMMSC;
+using namespace std;
+
+namespace {
+
+/** A rod system: caps of rod k are particles 2k and 2k+1. */
+struct Rods {
+    vector<Vec3> caps;
+    vector<double> diameters;
+};
+
+Rods randomRods(int numRods, double length, double edge, mt19937& rng) {
+    uniform_real_distribution<double> uniform(0.0, 1.0);
+    normal_distribution<double> gauss(0.0, 1.0);
+    Rods rods;
+    for (int k = 0; k < numRods; k++) {
+        Vec3 centre(uniform(rng)*edge, uniform(rng)*edge, uniform(rng)*edge);
+        Vec3 axis(gauss(rng), gauss(rng), gauss(rng));
+        axis /= sqrt(axis.dot(axis));
+        rods.caps.push_back(centre-axis*(0.5*length));
+        rods.caps.push_back(centre+axis*(0.5*length));
+        rods.diameters.push_back(k%2 == 0 ? 1.0 : 1.4);
+    }
+    return rods;
+}
+
+SpherocylinderForce makeForce(const Rods& rods) {
+    SpherocylinderForce force;
+    force.setUsesPeriodicBoundaryConditions(true);
+    for (int k = 0; k < (int) rods.diameters.size(); k++)
+        force.addRod(2*k, 2*k+1, rods.diameters[k]);
+    return force;
+}
+
+/** (rodI, rodJ, overlap) of every contact, sorted. */
+vector<pair<pair<int, int>, double> > contactsOf(const SpherocylinderContactFinder& finder, const vector<Vec3>& caps, const Vec3* box) {
+    vector<RodPairContact> contacts;
+    finder.findContacts(caps, box, contacts);
+    vector<pair<pair<int, int>, double> > rows;
+    for (const RodPairContact& c : contacts)
+        rows.push_back(make_pair(make_pair(c.rodI, c.rodJ), c.overlap));
+    sort(rows.begin(), rows.end());
+    return rows;
+}
+
+/** Move rod k rigidly: translate by `shift` and turn about its centre by `angle` about a random axis. */
+void moveRod(Rods& rods, int k, Vec3 shift, double angle, mt19937& rng) {
+    normal_distribution<double> gauss(0.0, 1.0);
+    Vec3 p = rods.caps[2*k], q = rods.caps[2*k+1], centre = (p+q)*0.5, half = (q-p)*0.5;
+    Vec3 turn(gauss(rng), gauss(rng), gauss(rng));
+    turn /= sqrt(turn.dot(turn));
+    // Rodrigues' rotation of the half axis.
+    Vec3 turned = half*cos(angle)+turn.cross(half)*sin(angle)+turn*(turn.dot(half))*(1.0-cos(angle));
+    rods.caps[2*k] = centre+shift-turned;
+    rods.caps[2*k+1] = centre+shift+turned;
+}
+
+/**
+ * Small moves of every rod, large moves (translations and turns beyond the skin) of a few, now and then an isotropic
+ * rescaling of the box with the centres (rods keep their lengths), as an enthalpy minimisation makes them, and every
+ * 50 moves a large move of all rods (a full build).
+ */
+void testListFollowsMoves(double alpha, int numRods, double edge, int numMoves, unsigned seed) {
+    mt19937 rng(seed);
+    uniform_real_distribution<double> uniform(-1.0, 1.0);
+    Rods rods = randomRods(numRods, alpha, edge, rng);
+    Vec3 box[3] = {Vec3(edge, 0, 0), Vec3(0.1*edge, edge, 0), Vec3(-0.2*edge, 0.15*edge, edge)};
+    SpherocylinderForce force = makeForce(rods);
+    SpherocylinderContactFinder kept(force), fresh(force);
+    fresh.setSkin(0.0);
+    double skin = SpherocylinderContactFinder::SKIN_FACTOR*1.4;
+    long long compared = 0;
+    for (int move = 0; move < numMoves; move++) {
+        for (int k = 0; k < numRods; k++)
+            moveRod(rods, k, Vec3(uniform(rng), uniform(rng), uniform(rng))*(0.06*skin), 0.06*skin/alpha*uniform(rng), rng);
+        if (move%50 == 49)
+            for (int k = 0; k < numRods; k++)
+                moveRod(rods, k, Vec3(uniform(rng), uniform(rng), uniform(rng))*(0.6*skin), 0.6*skin/alpha*uniform(rng), rng);
+        int fast = move%3;
+        for (int n = 0; n < fast; n++) {
+            int k = (int) ((0.5+0.5*uniform(rng))*(numRods-1));
+            moveRod(rods, k, Vec3(uniform(rng), uniform(rng), uniform(rng))*(0.8*skin), 1.2*skin/alpha*uniform(rng), rng);
+        }
+        if (move%7 == 6) {
+            double scale = 1.0+2e-3*uniform(rng);
+            for (int k = 0; k < 3; k++)
+                box[k] *= scale;
+            for (int k = 0; k < numRods; k++) {
+                Vec3 p = rods.caps[2*k], q = rods.caps[2*k+1], centre = (p+q)*0.5;
+                rods.caps[2*k] = centre*scale+(p-centre);
+                rods.caps[2*k+1] = centre*scale+(q-centre);
+            }
+        }
+        vector<pair<pair<int, int>, double> > listed = contactsOf(kept, rods.caps, box), all = contactsOf(fresh, rods.caps, box);
+        ASSERT_EQUAL(all.size(), listed.size());
+        for (size_t c = 0; c < all.size(); c++) {
+            ASSERT(all[c].first == listed[c].first);
+            ASSERT_EQUAL_TOL(all[c].second, listed[c].second, 1e-12);
+        }
+        compared += all.size();
+    }
+    // The test must have exercised what it is about: contacts, refreshes, and fewer full builds than moves.
+    ASSERT(compared > 10*numMoves);
+    ASSERT(kept.getNumListRefreshes() > numMoves/10);
+    ASSERT(kept.getNumListBuilds() > 1 && kept.getNumListBuilds() < numMoves/10);
+    cout << "alpha " << alpha << ": " << numMoves << " moves, " << compared << " contacts compared, "
+         << kept.getNumListBuilds() << " builds, " << kept.getNumListRefreshes() << " refreshes" << endl;
+}
+
+/**
+ * A rod jumps to just beyond d + skin from a rod that has itself moved almost half the skin away from there; the
+ * refresh lists the pair because it adds the slow rod's displacement to the reach. The slow rod then comes back and
+ * on towards the jumper, 1.4 skins in all, while the list is kept (its displacement from its reference stays below
+ * the skin): the contact that forms must be found.
+ */
+void testRefreshCountsTheSlowRodsDisplacement() {
+    Rods rods;
+    double edge = 40.0, length = 10.0, skin = SpherocylinderContactFinder::SKIN_FACTOR*1.0;
+    // Four parallel rods along z in a row along x, 6 apart, and 160 static ones (spacing 2) far from them, so
+    // that a full build costs far more than one rod's search.
+    for (int k = 0; k < 4; k++) {
+        Vec3 centre(5.0+6.0*k, 5.0, 20.0);
+        rods.caps.push_back(centre-Vec3(0, 0, 0.5*length));
+        rods.caps.push_back(centre+Vec3(0, 0, 0.5*length));
+        rods.diameters.push_back(1.0);
+    }
+    for (int a = 0; a < 20; a++)
+        for (int b = 0; b < 8; b++) {
+            Vec3 centre(1.0+2.0*a, 20.0+2.0*b, 20.0);
+            rods.caps.push_back(centre-Vec3(0, 0, 0.5*length));
+            rods.caps.push_back(centre+Vec3(0, 0, 0.5*length));
+            rods.diameters.push_back(1.0);
+        }
+    Vec3 box[3] = {Vec3(edge, 0, 0), Vec3(0, edge, 0), Vec3(0, 0, edge)};
+    SpherocylinderForce force = makeForce(rods);
+    SpherocylinderContactFinder kept(force), fresh(force);
+    fresh.setSkin(0.0);
+    ASSERT(contactsOf(kept, rods.caps, box).empty());
+    // Rod 1 moves 0.45 skin along +x (slow); rod 3 jumps to 1 + 1.1 skin on rod 1's -x side (fast).
+    for (int m : {0, 1})
+        rods.caps[2+m] += Vec3(0.45*skin, 0, 0);
+    for (int m : {0, 1})
+        rods.caps[6+m] = rods.caps[2+m]-Vec3(1.0+1.1*skin, 0, 0);
+    ASSERT(contactsOf(kept, rods.caps, box).empty());
+    ASSERT_EQUAL(1, kept.getNumListBuilds());
+    ASSERT_EQUAL(1, kept.getNumListRefreshes());
+    // Rod 1 moves 1.4 skins along -x: 0.95 skin from its reference, so the list is kept; the pair now overlaps.
+    for (int m : {0, 1})
+        rods.caps[2+m] -= Vec3(1.4*skin, 0, 0);
+    vector<pair<pair<int, int>, double> > listed = contactsOf(kept, rods.caps, box), all = contactsOf(fresh, rods.caps, box);
+    ASSERT_EQUAL(1, kept.getNumListBuilds());
+    ASSERT_EQUAL(1, kept.getNumListRefreshes());
+    ASSERT_EQUAL(1, all.size());
+    ASSERT(all[0].first == make_pair(1, 3));
+    ASSERT(listed == all);
+}
+
+} // namespace
+
+int main() {
+    try {
+        testRefreshCountsTheSlowRodsDisplacement();
+        testListFollowsMoves(10.0, 400, 30.0, 300, 1);
+        testListFollowsMoves(40.0, 300, 100.0, 200, 2);
+    }
+    catch (const exception& e) {
+        cout << "exception: " << e.what() << endl;
+        return 1;
+    }
+    cout << "Done" << endl;
+    return 0;
+}
