@@ -36,6 +36,17 @@ the strong-Wolfe curvature condition ``|phi'(t)| <= c_2 |phi'(0)|``. Energy
 decrease (Armijo) is tested only where it exceeds the energy's rounding
 (near force balance ``E`` cannot resolve the changes). A direction that is
 not a descent direction restarts the memory.
+
+Cost
+----
+An iteration's own arithmetic is a few products of vectors of ``5 N + 1``
+numbers and of the ``m x n`` curvature ring with one vector: memory-bound
+work that a threaded BLAS only slows. On the shared 2-core development
+machine under load, OpenBLAS's two threads made a 16,800-number dot product
+cost 2.3 ms and the iterations' own work 31 ms against a 25 ms force
+evaluation (alpha = 20, N = 3,360); the minimiser therefore runs with BLAS
+limited to :data:`BLAS_THREADS` thread (through ``threadpoolctl``), which
+cut 1,500 iterations from 89 s to 35 s there.
 """
 
 import time
@@ -43,6 +54,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import openmm
+from threadpoolctl import threadpool_limits
 
 from openmm_sc.minimize import (
     MinimizationResult,
@@ -55,6 +67,8 @@ from openmm_sc.rods import find_spherocylinder_force, rod_topology
 
 NM = openmm.unit.nanometer
 KJ = openmm.unit.kilojoule_per_mole
+# BLAS threads while the minimiser runs (see "Cost" above).
+BLAS_THREADS = 1
 
 
 def cross_rows(a, b):
@@ -571,6 +585,13 @@ def minimize_rigid_lbfgs(context, criteria, max_iterations=1_000_000, max_time=N
         ``steps`` counts iterations, ``evaluations`` energy-and-force
         evaluations; ``pressure`` is ``P`` (nan without).
     """
+    with threadpool_limits(limits=BLAS_THREADS, user_api="blas"):
+        return _minimize_rigid_lbfgs(context, criteria, max_iterations, max_time, pressure, memory, max_move,
+                                     rotation_scale, progress, callback)
+
+
+def _minimize_rigid_lbfgs(context, criteria, max_iterations, max_time, pressure, memory, max_move, rotation_scale,
+                          progress, callback):
     if criteria.criterion == "paper":
         raise ValueError("minimize_rigid_lbfgs: criterion = 'paper' needs kinetic energy; use 'residual', "
                          "'relative' or 'both'")
