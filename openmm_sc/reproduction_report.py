@@ -50,7 +50,7 @@ from openmm_sc.summary import (
     write_csv,
 )
 
-MACHINE = "the shared 2-core AMD EPYC development machine (24 GiB), Reference platform"
+MACHINE = "the shared 2-core AMD EPYC development machine (24 GiB)"
 FIGURES = ("fig1_state_points", "fig2_end_fraction", "fig3_pressure", "fig4_overlap", "fig5_bulk_modulus",
            "fig6_shear_modulus")
 RUN_COMMAND = "python examples/reproduction.py run --store runs/reproduction --workers W"
@@ -204,11 +204,21 @@ def measured_wall_times(store):
         if record.get("task_status") != "complete" or "task_wall_time" not in record:
             continue
         key = (float(record["point_alpha"]), float(record["point_pressure"]), int(record["point_n"]))
-        groups.setdefault(key, []).append(float(record["task_wall_time"]))
+        groups.setdefault(key, []).append((float(record["task_wall_time"]), _task_platform(record)))
         hosts.add(str(record.get("host", "?")))
-    rows = [{"alpha": a, "target_pressure": p, "n": n, "tasks": len(times), "mean_s": float(np.mean(times)),
-             "total_h": float(np.sum(times)) / 3600} for (a, p, n), times in sorted(groups.items())]
+    rows = [{"alpha": a, "target_pressure": p, "n": n, "tasks": len(tasks),
+             "mean_s": float(np.mean([t for t, _ in tasks])), "total_h": float(np.sum([t for t, _ in tasks])) / 3600,
+             "platforms": ", ".join(sorted({name for _, name in tasks}))}
+            for (a, p, n), tasks in sorted(groups.items())]
     return rows, sum(row["total_h"] for row in rows), sorted(hosts)
+
+
+def _task_platform(record):
+    """The OpenMM platform a task record names (``"?"`` where it names none)."""
+    try:
+        return str(json.loads(record.get("task_parameters", "{}")).get("platform") or "?")
+    except (TypeError, ValueError):
+        return "?"
 
 
 def _measured_text(store):
@@ -217,8 +227,9 @@ def _measured_text(store):
         return "No finished task yet."
     return (markdown_table(rows, list(rows[0])) + f"\n\nIn all {total:.2f} worker-hours for "
             f"{sum(row['tasks'] for row in rows)} tasks (packing, analysis, K and mu each) on {', '.join(hosts)}: "
-            f"{MACHINE}, one to three Dask workers at nice 19 beside other jobs (load average 4 to 15, so wall "
-            "times are up to several times the CPU times).")
+            f"{MACHINE} (platforms per state point in the table; the CPU platform on one thread per worker from "
+            "session 6 on), one to three Dask workers at nice 10 to 19 beside other jobs (load average 4 to 15, "
+            "so wall times are up to several times the CPU times).")
 
 
 # --- the wall-time estimate ------------------------------------------------------------------------------------

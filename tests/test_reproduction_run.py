@@ -1,5 +1,6 @@
 """The reproduction script end to end on tiny inputs: a killed run resumes, the report comes out of the store."""
 
+import json
 import os
 import shutil
 import signal
@@ -137,3 +138,8 @@ def test_measured_wall_times_add_up_the_finished_tasks(tmp_path):
     assert {(row["alpha"], row["target_pressure"]) for row in rows} == {
         (r["point_alpha"], r["point_pressure"]) for r in finished}
     assert hosts and measured_wall_times(tmp_path / "none") == ([], 0, [])
+    # Each state point names the platforms its tasks ran on, as their records say.
+    for row in rows:
+        named = {json.loads(r["task_parameters"])["platform"] for r in finished
+                 if (r["point_alpha"], r["point_pressure"]) == (row["alpha"], row["target_pressure"])}
+        assert row["platforms"] == ", ".join(sorted(named))
