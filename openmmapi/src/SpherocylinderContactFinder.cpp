@@ -388,19 +388,10 @@ void SpherocylinderContactFinder::refreshMovedRods(const Vec3* box) const {
     // All rods as plain arrays in index order, for the same conservative filter as the full build, with a reach that
     // covers lambda (r_f + r_j + skin) + m_j for every j.
     SweepArrays all;
-    for (vector<double>* v : {&all.x, &all.y, &all.z, &all.ux, &all.uy, &all.uz, &all.halfLength, &all.radius})
-        v->resize(numRods);
-    for (int i = 0; i < numRods; i++) {
-        Vec3 axis = (halfLength[i] > 0 ? (capEnd[i]-capStart[i])/(2*halfLength[i]) : Vec3(1, 0, 0));
-        all.x[i] = centre[i][0];
-        all.y[i] = centre[i][1];
-        all.z[i] = centre[i][2];
-        all.ux[i] = axis[0];
-        all.uy[i] = axis[1];
-        all.uz[i] = axis[2];
-        all.halfLength[i] = halfLength[i];
-        all.radius[i] = 0.5*diameter[i];
-    }
+    vector<int> byIndex(numRods);
+    for (int i = 0; i < numRods; i++)
+        byIndex[i] = i;
+    fillSweepArrays(byIndex, all);
     double grow = max(scale, 1.0);
     int numMoved = movedRods.size();
     int numChunks = min(numMoved, 4*numThreads());
@@ -438,27 +429,10 @@ void SpherocylinderContactFinder::refreshMovedRods(const Vec3* box) const {
 }
 
 void SpherocylinderContactFinder::buildNeighbourList(const Vec3* box, double reach) const {
-    int numRods = end1.size();
     CentreCells cells(centre, box, max(reach+skin, 1e-6), CELL_SUBDIVISIONS);
     const vector<int>& members = cells.getMembers();
     // The rods in cell order, as separate arrays so that the filter loop is a plain sweep the compiler vectorises.
-    SweepArrays& r = sweep;
-    for (vector<double>* v : {&r.x, &r.y, &r.z, &r.ux, &r.uy, &r.uz, &r.halfLength, &r.radius})
-        v->resize(numRods);
-    r.index.resize(numRods);
-    for (int a = 0; a < numRods; a++) {
-        int i = members[a];
-        Vec3 axis = (halfLength[i] > 0 ? (capEnd[i]-capStart[i])/(2*halfLength[i]) : Vec3(1, 0, 0));
-        r.index[a] = i;
-        r.x[a] = centre[i][0];
-        r.y[a] = centre[i][1];
-        r.z[a] = centre[i][2];
-        r.ux[a] = axis[0];
-        r.uy[a] = axis[1];
-        r.uz[a] = axis[2];
-        r.halfLength[a] = halfLength[i];
-        r.radius[a] = 0.5*diameter[i];
-    }
+    fillSweepArrays(members, sweep);
     int numCells = cells.getNumCells();
     int numChunks = min(numCells, 16*numThreads());
     vector<vector<pair<int, int> > > chunkPairs(numChunks);
@@ -614,6 +588,26 @@ void SpherocylinderContactFinder::filterAgainst(const SweepArrays& all, int f, d
     }
     else
         sweepFilter<false>(p, 0, numRods, all.x[f], all.y[f], all.z[f], all.ux[f], all.uy[f], all.uz[f], all.halfLength[f], reach, boxData, candidate);
+}
+
+void SpherocylinderContactFinder::fillSweepArrays(const vector<int>& order, SweepArrays& r) const {
+    int count = order.size();
+    for (vector<double>* v : {&r.x, &r.y, &r.z, &r.ux, &r.uy, &r.uz, &r.halfLength, &r.radius})
+        v->resize(count);
+    r.index.resize(count);
+    for (int a = 0; a < count; a++) {
+        int i = order[a];
+        Vec3 axis = (halfLength[i] > 0 ? (capEnd[i]-capStart[i])/(2*halfLength[i]) : Vec3(1, 0, 0));
+        r.index[a] = i;
+        r.x[a] = centre[i][0];
+        r.y[a] = centre[i][1];
+        r.z[a] = centre[i][2];
+        r.ux[a] = axis[0];
+        r.uy[a] = axis[1];
+        r.uz[a] = axis[2];
+        r.halfLength[a] = halfLength[i];
+        r.radius[a] = 0.5*diameter[i];
+    }
 }
 
 void SpherocylinderContactFinder::gatherRods(const CentreCells& cells, const vector<int>& cellList, SweepArrays& near) const {
