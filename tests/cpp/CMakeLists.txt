@@ -41,3 +41,8 @@ set_tests_properties(CudaKernelCompileCheck PROPERTIES SKIP_RETURN_CODE 77)
 add_executable(TestSerializeCompiledFIREIntegrator TestSerializeCompiledFIREIntegrator.cpp)
 target_link_libraries(TestSerializeCompiledFIREIntegrator OpenMMSpherocylinder OpenMM)
 add_test(NAME TestSerializeCompiledFIREIntegrator COMMAND TestSerializeCompiledFIREIntegrator)
+
+# The Verlet list kept across moves (full builds and the refresh of moved rods) against a search of all pairs.
+add_executable(TestContactFinderList TestContactFinderList.cpp)
+target_link_libraries(TestContactFinderList OpenMMSpherocylinder OpenMM)
+add_test(NAME TestContactFinderList COMMAND TestContactFinderList)
