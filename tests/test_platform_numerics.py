@@ -257,7 +257,8 @@ def test_kernel_property_validation():
 
 @pytest.mark.parametrize("name, allowed", [("MixedGeometry", ("double", "single")),
                                            ("ForceAccumulation", ("extended", "fixed")),
-                                           ("AxialForce", ("keep", "remove"))])
+                                           ("AxialForce", ("keep", "remove")),
+                                           ("NeighborListRebuild", ("pair", "each"))])
 def test_two_choice_kernel_properties(name, allowed):
     force = openmm_sc.SpherocylinderForce()
     for value in (*allowed, ""):

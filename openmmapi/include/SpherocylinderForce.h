@@ -121,6 +121,15 @@ public:
      * take effect when a Context is created or reinitialized. Names and values:
      * - "NeighborListSkin": the Verlet skin in units of the largest diameter,
      *   a positive number (default "0.25");
+     * - "NeighborListCells": "1", "2" (default) or "3", cells of the list's
+     *   grid per search radius: finer cells look at fewer candidate pairs
+     *   of backbone samples per rebuild, at more cells;
+     * - "NeighborListRebuild": "pair" (default) or "each", when the list is
+     *   rebuilt: "pair" when the two largest rod displacements since the last
+     *   build (a rod's displacement is its farther cap's) add up to more than
+     *   the skin, "each" when any cap has moved more than half the skin. Both
+     *   are exact (no contact is missed); "pair" rebuilds less often when the
+     *   rods move unevenly;
      * - "GenericKernel": specialisations to leave out of the compiled program,
      *   comma separated from "triclinic", "damping", "diameter", "energy", or
      *   "all" (default "": every specialisation the scene allows);

@@ -77,6 +77,11 @@ void SpherocylinderForceImpl::validateKernelProperty(const string& name, const s
             return;
         msg << "it must be a positive number (the skin in units of the largest diameter)";
     }
+    else if (name == "NeighborListCells") {
+        if (value.empty() || value == "1" || value == "2" || value == "3")
+            return;
+        msg << "it must be 1, 2 or 3 (cells per search radius of the neighbour list)";
+    }
     else if (name == "GenericKernel") {
         stringstream items(value);
         string item;
@@ -88,12 +93,13 @@ void SpherocylinderForceImpl::validateKernelProperty(const string& name, const s
             return;
         msg << "it must list, comma separated, some of triclinic, damping, diameter, energy, all";
     }
-    else if (name == "MixedGeometry" || name == "ForceAccumulation" || name == "AxialForce") {
+    else if (name == "MixedGeometry" || name == "ForceAccumulation" || name == "AxialForce" || name == "NeighborListRebuild") {
         // Each of these takes one of two words (empty: the platform's default).
         static const map<string, pair<string, string> > choices = {
             {"MixedGeometry", {"double", "single"}},
             {"ForceAccumulation", {"extended", "fixed"}},
-            {"AxialForce", {"keep", "remove"}}};
+            {"AxialForce", {"keep", "remove"}},
+            {"NeighborListRebuild", {"pair", "each"}}};
         const pair<string, string>& allowed = choices.at(name);
         if (value.empty() || value == allowed.first || value == allowed.second)
             return;
@@ -102,7 +108,8 @@ void SpherocylinderForceImpl::validateKernelProperty(const string& name, const s
     else {
         msg.str("");
         msg << "SpherocylinderForce: unknown kernel property \"" << name
-            << "\"; the properties are NeighborListSkin, GenericKernel, MixedGeometry, ForceAccumulation, AxialForce";
+            << "\"; the properties are NeighborListSkin, NeighborListCells, NeighborListRebuild, GenericKernel, "
+            << "MixedGeometry, ForceAccumulation, AxialForce";
     }
     throw OpenMMException(msg.str());
 }

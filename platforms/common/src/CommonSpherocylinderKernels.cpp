@@ -23,6 +23,8 @@ namespace {
 /** Slots of the flags array (the same numbers as in spherocylinder.cc). */
 const int FLAG_REBUILD = 0, FLAG_PAIR_COUNT = 1, FLAG_LENGTH_EXCEEDED = 2, FLAG_REBUILT = 3, FLAG_NOT_FINITE = 4, FLAG_BAD_ROD = 5;
 const int NUM_FLAGS = 8;
+/** Threads of the one block that finds the two largest rod displacements (a power of two). */
+const int CHECK_BLOCK = 64;
 
 Vec3 minimumImage(Vec3 d, const Vec3* box) {
     d -= box[2]*floor(d[2]/box[2][2]+0.5);
@@ -128,6 +130,9 @@ void CommonCalcSpherocylinderForceKernel::initialize(const System& system, const
     singleGeometry = (cc.getUseMixedPrecision() && force.getKernelProperty("MixedGeometry") == "single");
     string skinText = force.getKernelProperty("NeighborListSkin");
     skinFraction = (skinText.empty() ? 0.25 : atof(skinText.c_str()));
+    string cellsText = force.getKernelProperty("NeighborListCells");
+    cellReach = (cellsText.empty() ? 2 : atoi(cellsText.c_str()));
+    rebuildEach = (force.getKernelProperty("NeighborListRebuild") == "each");
     bool doubleGeometry = (cc.getUseDoublePrecision() || (cc.getUseMixedPrecision() && !singleGeometry));
     extendedForces = (force.getKernelProperty("ForceAccumulation") != "fixed" && doubleGeometry);
     string axial = force.getKernelProperty("AxialForce");
@@ -168,12 +173,14 @@ void CommonCalcSpherocylinderForceKernel::initialize(const System& system, const
         rodOffset.initialize<mm_double4>(cc, n, "rodOffset");
         rodCentre.initialize<mm_double4>(cc, n, "rodCentre");
         buildPositions.initialize<mm_double4>(cc, 2*n, "rodBuildPositions");
+        rodMoved.initialize<double>(cc, n, "rodMoved");
     }
     else {
         rodOrigin.initialize<mm_float4>(cc, n, "rodOrigin");
         rodOffset.initialize<mm_float4>(cc, n, "rodOffset");
         rodCentre.initialize<mm_float4>(cc, n, "rodCentre");
         buildPositions.initialize<mm_float4>(cc, 2*n, "rodBuildPositions");
+        rodMoved.initialize<float>(cc, n, "rodMoved");
     }
     // w_a + w_b - 1 per cap, in long double; an affine average (within 4 ulp of 1) gets exactly 0, so that a cap
     // centre is x_a + w_b (x_b - x_a) and keeps its digits far from the origin.
@@ -368,7 +375,8 @@ void CommonCalcSpherocylinderForceKernel::plan(ContextImpl& context) {
     double spacing = (samples > 1 ? 2*halfLengthLimit/(samples-1) : 0.0);
     double radius = reach+spacing;
     prefilter2 = pow(radius*(1+5e-4)+1e-9, 2);
-    cellWidth = radius*(1+1e-3)+2e-9;
+    // Samples within `radius` are at most cellReach cells apart along each direction.
+    cellWidth = (radius*(1+1e-3)+2e-9)/cellReach;
     int newTable = 1024;
     while (newTable < 2*numRods*samples)
         newTable *= 2;
@@ -377,13 +385,18 @@ void CommonCalcSpherocylinderForceKernel::plan(ContextImpl& context) {
         tableSize = newTable;
         if (cellHead.isInitialized()) {
             cellHead.resize(tableSize);
-            sampleNext.resize(numRods*samplesPerRod);
-            sampleCell.resize(numRods*samplesPerRod);
+            sampleNext.resize(max(1, numRods*samplesPerRod));
+            sampleCell.resize(max(1, numRods*samplesPerRod));
+            samplePos.resize(max(1, numRods*samplesPerRod));
         }
         else {
             cellHead.initialize<int>(cc, tableSize, "rodCellHead");
             sampleNext.initialize<int>(cc, max(1, numRods*samplesPerRod), "rodSampleNext");
             sampleCell.initialize<mm_int4>(cc, max(1, numRods*samplesPerRod), "rodSampleCell");
+            if (cc.getUseDoublePrecision() || cc.getUseMixedPrecision())
+                samplePos.initialize<mm_double4>(cc, max(1, numRods*samplesPerRod), "rodSamplePositions");
+            else
+                samplePos.initialize<mm_float4>(cc, max(1, numRods*samplesPerRod), "rodSamplePositions");
         }
         needsCompile = true;
     }
@@ -406,6 +419,10 @@ void CommonCalcSpherocylinderForceKernel::compile() {
     defines["SKIN"] = literal(skin);
     defines["HALF_SKIN2"] = literal(0.25*skin*skin);
     defines["MAX_HALF_LENGTH"] = literal(halfLengthLimit);
+    defines["CELL_REACH"] = cc.intToString(cellReach);
+    defines["CHECK_BLOCK"] = cc.intToString(CHECK_BLOCK);
+    if (rebuildEach)
+        defines["REBUILD_EACH"] = "1";
     if (periodic) {
         defines["USE_PERIODIC"] = "1";
         if (triclinic || genericTriclinic)
@@ -434,6 +451,8 @@ void CommonCalcSpherocylinderForceKernel::compile() {
     ComputeProgram program = cc.compileProgram(CommonSpherocylinderKernelSources::spherocylinder, defines);
     prepareKernel = program->createKernel("prepareRods");
     clearKernel = program->createKernel("clearCells");
+    if (!rebuildEach)
+        checkKernel = program->createKernel("checkDisplacements");
     assignKernel = program->createKernel("assignSamples");
     findKernel = program->createKernel("findPairs");
     finishKernel = program->createKernel("finishBuild");
@@ -458,16 +477,20 @@ void CommonCalcSpherocylinderForceKernel::compile() {
 
     count = 0;
     for (ArrayInterface* a : std::initializer_list<ArrayInterface*>{&cc.getPosq(), &correction, &rodSources, &rodWeights, &rodWeightExcess, &rodOrigin, &rodOffset, &rodCentre, &rodAxis,
-                              &buildPositions, &flags})
+                              &buildPositions, &flags, &rodMoved})
         array(prepareKernel, *a);
     args.prepareRebuild = later(prepareKernel, 1);
     args.prepareBox = later(prepareKernel, 5);
 
     clearKernel->addArg(cellHead);
     clearKernel->addArg(flags);
+    if (!rebuildEach) {
+        checkKernel->addArg(rodMoved);
+        checkKernel->addArg(flags);
+    }
 
     count = 0;
-    for (ArrayInterface* a : std::initializer_list<ArrayInterface*>{&rodCentre, &rodAxis, &buildPositions, &cellHead, &sampleNext, &sampleCell, &flags})
+    for (ArrayInterface* a : std::initializer_list<ArrayInterface*>{&rodCentre, &rodAxis, &buildPositions, &cellHead, &sampleNext, &sampleCell, &samplePos, &flags})
         array(assignKernel, *a);
     args.assignCells = later(assignKernel, 1);
     args.assignWidth = later(assignKernel, 1);
@@ -481,12 +504,14 @@ void CommonCalcSpherocylinderForceKernel::compile() {
     array(findKernel, cellHead);
     array(findKernel, sampleNext);
     array(findKernel, sampleCell);
+    array(findKernel, samplePos);
     args.findPairs = array(findKernel, pairs);
     args.findMaxPairs = later(findKernel, 1);
     array(findKernel, flags);
     args.findCells = later(findKernel, 1);
     args.findWidth = later(findKernel, 1);
     args.findPrefilter = later(findKernel, 1);
+    args.findHalfShell = later(findKernel, 1);
     args.findBox = later(findKernel, 5);
 
     finishKernel->addArg(flags);
@@ -555,8 +580,15 @@ void CommonCalcSpherocylinderForceKernel::setBoxArgs(ComputeKernel& kernel, int 
 void CommonCalcSpherocylinderForceKernel::updateCells() {
     Vec3 box[3];
     cc.getPeriodicBoxVectors(box[0], box[1], box[2]);
-    for (int k = 0; k < 3; k++)
+    // With more than 2 cellReach cells along every periodic direction, no two cell offsets name the same cell
+    // and each pair of samples need be looked at from one side only (the half shell).
+    bool halfShell = true;
+    for (int k = 0; k < 3; k++) {
         numCells[k] = (periodic ? max(1, min(1 << 20, (int) floor(faceWidth(box, k)/cellWidth))) : 1);
+        if (periodic && numCells[k] <= 2*cellReach)
+            halfShell = false;
+    }
+    findKernel->setArg(args.findHalfShell, halfShell ? 1 : 0);
     mm_int4 cells(numCells[0], numCells[1], numCells[2], 0);
     assignKernel->setArg(args.assignCells, cells);
     findKernel->setArg(args.findCells, cells);
@@ -612,7 +644,10 @@ double CommonCalcSpherocylinderForceKernel::execute(ContextImpl& context, bool i
     }
     prepareKernel->setArg(args.prepareRebuild, forceRebuild ? 1 : 0);
     prepareKernel->execute(numRods);
-    clearKernel->execute(tableSize);
+    if (!rebuildEach)
+        checkKernel->execute(CHECK_BLOCK, CHECK_BLOCK);
+    // The kernel loops over the table: a few thread blocks do, also when it returns at once (no rebuild).
+    clearKernel->execute(min(tableSize, cc.getNumThreadBlocks()*ComputeContext::ThreadBlockSize));
     assignKernel->execute(numRods*samplesPerRod);
     findKernel->execute(numRods*samplesPerRod);
     finishKernel->execute(1);

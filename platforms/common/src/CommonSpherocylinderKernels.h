@@ -18,9 +18,14 @@ namespace OpenMMSC {
  *
  * Per force evaluation it places each rod's cap centres from the particles
  * behind them (in double weights), rebuilds the rod neighbour list on the
- * device when some cap centre has moved more than half the skin since the
- * last build (or the box has changed), and evaluates every listed pair; the
- * forces go to the particles the caps are placed from. Forces accumulate in
+ * device when the two largest rod displacements since the last build add up
+ * to more than the skin (NeighborListRebuild "pair"; "each": when some cap has
+ * moved more than half the skin) or the box has changed, and evaluates every
+ * listed pair; the forces go to the particles the caps are placed from. The
+ * list samples each backbone at points at most 2 (d_max + skin) apart, hashes
+ * the samples into cells of the search radius / NeighborListCells, and looks
+ * at each pair of samples in nearby cells once (a half shell of cell offsets
+ * where the periodic box has room). Forces accumulate in
  * OpenMM's fixed-point force buffer, in mixed and double precision with a
  * second word for the remainder (see SpherocylinderForce::setKernelProperty).
  * The program is compiled for the scene: periodic or not, triclinic or not,
@@ -33,7 +38,8 @@ namespace OpenMMSC {
  * OpenMM evaluates them again.
  *
  * Tuning knobs are SpherocylinderForce kernel properties: NeighborListSkin,
- * GenericKernel, MixedGeometry, ForceAccumulation.
+ * NeighborListCells, NeighborListRebuild, GenericKernel, MixedGeometry,
+ * ForceAccumulation, AxialForce.
  */
 class CommonCalcSpherocylinderForceKernel : public CalcSpherocylinderForceKernel {
 public:
@@ -52,7 +58,7 @@ private:
     /** Argument positions recorded when the kernels are created in compile(). */
     struct ArgIndices {
         int prepareRebuild, prepareBox, assignCells, assignWidth, assignBox, findPairs, findMaxPairs, findCells,
-            findWidth, findPrefilter, findBox, forcePairs, forceMaxPairs, forceBox;
+            findWidth, findPrefilter, findHalfShell, findBox, forcePairs, forceMaxPairs, forceBox;
     };
     /** Look at the rods (lengths, diameters) and size the neighbour list and the cell grid. */
     void plan(OpenMM::ContextImpl& context);
@@ -73,6 +79,8 @@ private:
     ForceInfo* info;
     bool hasPlanned, needsCompile, periodic, triclinic, damping, singleDiameter, useBand, singleGeometry, extendedForces, removeAxial;
     bool genericTriclinic, genericDamping, genericDiameter, genericEnergy, flagsPending, forceRebuild, hasVirial;
+    bool rebuildEach;  // NeighborListRebuild = "each": the classic test, every cap within half the skin
+    int cellReach;     // NeighborListCells: the cells are the search radius / cellReach wide
     int numRods, samplesPerRod, tableSize, maxPairs, numBuilds, numGrowths, numPairs;
     double springConstant, dampingCoefficient, sin2Threshold, skinFraction, skin, maxLength, maxDiameter, halfLengthLimit;
     double cellWidth, prefilter2;
@@ -85,9 +93,11 @@ private:
     std::vector<double> capWeights;    // 4 per rod
     std::vector<OpenMM::mm_int4> forceGroups;  // (a, b or -1, constrained, 0): see planForceGroups()
     OpenMM::ComputeArray rodSources, rodWeights, rodWeightExcess, rodOrigin, rodOffset, rodCentre, rodAxis, rodDiameter, buildPositions, flags;
+    OpenMM::ComputeArray rodMoved;   // per rod: how far its farther cap is from where it was at the last build
+    OpenMM::ComputeArray samplePos;  // per sample: its position at the last build
     OpenMM::ComputeArray cellHead, sampleNext, sampleCell, pairs, highForces, lowForces, forceGroupArray;
     OpenMM::ComputeArray virialBuffer;  // 9 mixed per thread of the pair kernel: its sum of f_a D_b
-    OpenMM::ComputeKernel prepareKernel, clearKernel, assignKernel, findKernel, finishKernel, forceKernel, forceEnergyKernel;
+    OpenMM::ComputeKernel prepareKernel, checkKernel, clearKernel, assignKernel, findKernel, finishKernel, forceKernel, forceEnergyKernel;
     OpenMM::ComputeKernel energyKernel, finishForcesKernel;
     OpenMM::ComputeEvent flagsEvent;
     std::vector<int> hostFlags, downloadedFlags;

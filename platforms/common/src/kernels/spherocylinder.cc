@@ -8,6 +8,7 @@
  * Defines set by CommonCalcSpherocylinderForceKernel (the scene):
  *   NUM_RODS, SAMPLES_PER_ROD, TABLE_MASK, PADDED_NUM_ATOMS, SPRING_CONSTANT,
  *   PARALLEL_SIN2, SPHERE_LENGTH2, SKIN, HALF_SKIN2, MAX_HALF_LENGTH,
+ *   CELL_REACH, CHECK_BLOCK, REBUILD_EACH,
  *   USE_PERIODIC, TRICLINIC, USE_BAND (+ SIN2_THRESHOLD), USE_DAMPING (+ DAMPING),
  *   SINGLE_DIAMETER (+ DIAMETER), USE_SINGLE_GEOMETRY, EXTENDED_FORCES.
  * OpenMM defines USE_MIXED_PRECISION / USE_DOUBLE_PRECISION, real* and mixed*.
@@ -121,7 +122,8 @@ KERNEL void prepareRods(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* R
         GLOBAL const int4* RESTRICT rodSources, GLOBAL const geom4* RESTRICT rodWeights,
         GLOBAL const geom2* RESTRICT rodWeightExcess, GLOBAL mixed4* RESTRICT rodOrigin,
         GLOBAL mixed4* RESTRICT rodOffset, GLOBAL mixed4* RESTRICT rodCentre, GLOBAL geom4* RESTRICT rodAxis,
-        GLOBAL const mixed4* RESTRICT buildPositions, GLOBAL int* RESTRICT flags, int forceRebuild, BOX_ARGS) {
+        GLOBAL const mixed4* RESTRICT buildPositions, GLOBAL int* RESTRICT flags, GLOBAL mixed* RESTRICT rodMoved,
+        int forceRebuild, BOX_ARGS) {
     if (GLOBAL_ID == 0 && forceRebuild)
         flags[FLAG_REBUILD] = 1;
     for (int rod = GLOBAL_ID; rod < NUM_RODS; rod += GLOBAL_SIZE) {
@@ -166,19 +168,66 @@ KERNEL void prepareRods(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* R
         mixed3 p = o+pOff, q = p+e;
         mixed4 p0 = buildPositions[2*rod], q0 = buildPositions[2*rod+1];
         mixed3 dp = p-make_mixed3(p0.x, p0.y, p0.z), dq = q-make_mixed3(q0.x, q0.y, q0.z);
-        if (dot(dp, dp) > HALF_SKIN2 || dot(dq, dq) > HALF_SKIN2)
+        mixed moved2 = max(dot(dp, dp), dot(dq, dq));
+#ifdef REBUILD_EACH
+        if (moved2 > HALF_SKIN2)
             flags[FLAG_REBUILD] = 1;
+#else
+        // Every point of a backbone moves at most as far as one of its caps (it interpolates them).
+        rodMoved[rod] = sqrt(moved2);
+#endif
     }
 }
+
+#ifndef REBUILD_EACH
+/**
+ * One thread block: flags a rebuild when the two largest displacements of
+ * rods since the last build add up to more than the skin. A pair of rods
+ * unlisted at the build was more than d_ij + SKIN apart; their closest
+ * distance has since shrunk by at most the sum of their displacements, so no
+ * contact can be missing while that sum, at most the two largest, is within
+ * the skin. (Every rod more than SKIN/2 from its place, the classic test, is
+ * the special case of two equal displacements.)
+ */
+KERNEL void checkDisplacements(GLOBAL const mixed* RESTRICT rodMoved, GLOBAL int* RESTRICT flags) {
+    LOCAL mixed first[CHECK_BLOCK];
+    LOCAL mixed second[CHECK_BLOCK];
+    mixed a = 0, b = 0;  // the largest and second largest of this thread's rods
+    for (int rod = LOCAL_ID; rod < NUM_RODS; rod += CHECK_BLOCK) {
+        mixed m = rodMoved[rod];
+        if (m > a) {
+            b = a;
+            a = m;
+        }
+        else if (m > b)
+            b = m;
+    }
+    first[LOCAL_ID] = a;
+    second[LOCAL_ID] = b;
+    SYNC_THREADS;
+    for (int step = CHECK_BLOCK/2; step > 0; step /= 2) {
+        if (LOCAL_ID < step) {
+            mixed a2 = first[LOCAL_ID+step], b2 = second[LOCAL_ID+step];
+            mixed a1 = first[LOCAL_ID], b1 = second[LOCAL_ID];
+            first[LOCAL_ID] = max(a1, a2);
+            second[LOCAL_ID] = max(min(a1, a2), max(b1, b2));
+        }
+        SYNC_THREADS;
+    }
+    if (LOCAL_ID == 0 && !(first[0]+second[0] <= (mixed) SKIN))
+        flags[FLAG_REBUILD] = 1;
+}
+#endif
 
 /*
  * The neighbour list. Every rod is sampled at SAMPLES_PER_ROD points spread
  * evenly along its backbone, at most `spacing` apart; the samples are put into
- * a grid of cells at least CELL_WIDTH = d_max + skin + spacing wide (a hash
- * table of linked lists). Two backbones within d_ij + skin have samples, the
- * ones nearest their closest points, in the same or adjacent cells; each pair
- * is recorded once, from that canonical pair of samples. The work per rebuild
- * is linear in the number of rods for a uniform packing.
+ * a grid of cells at least (d_max + skin + spacing) / CELL_REACH wide (a hash
+ * table of linked lists), and each sample's position is kept. Two backbones
+ * within d_ij + skin have samples, the ones nearest their closest points,
+ * within CELL_REACH cells of each other along each direction; each pair is
+ * recorded once, from that canonical pair of samples. The work per rebuild is
+ * linear in the number of rods for a uniform packing.
  */
 
 DEVICE unsigned int hashCell(int x, int y, int z) {
@@ -222,7 +271,8 @@ KERNEL void clearCells(GLOBAL int* RESTRICT cellHead, GLOBAL int* RESTRICT flags
 
 KERNEL void assignSamples(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom4* RESTRICT rodAxis,
         GLOBAL mixed4* RESTRICT buildPositions, GLOBAL int* RESTRICT cellHead, GLOBAL int* RESTRICT sampleNext,
-        GLOBAL int4* RESTRICT sampleCell, GLOBAL const int* RESTRICT flags, int4 numCells, mixed cellWidth, BOX_ARGS) {
+        GLOBAL int4* RESTRICT sampleCell, GLOBAL mixed4* RESTRICT samplePos, GLOBAL const int* RESTRICT flags,
+        int4 numCells, mixed cellWidth, BOX_ARGS) {
     if (flags[FLAG_REBUILD] == 0)
         return;
     for (int sample = GLOBAL_ID; sample < NUM_RODS*SAMPLES_PER_ROD; sample += GLOBAL_SIZE) {
@@ -231,6 +281,7 @@ KERNEL void assignSamples(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const 
         int4 cell = cellOf(pos, numCells, cellWidth, boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
         cell.w = rod;
         sampleCell[sample] = cell;
+        samplePos[sample] = make_mixed4(pos.x, pos.y, pos.z, 0);
         sampleNext[sample] = ATOMIC_EXCH_INT(&cellHead[hashCell(cell.x, cell.y, cell.z)], sample);
         if (k == 0) {
             // The cap centres at this build (as prepareRods compares them).
@@ -282,35 +333,52 @@ DEVICE void closestPoint(geom b, geom c, geom e, geom hi, geom hj, geom sin2, ge
 #define CONTACT_DISTANCE(i, j) ((geom) 0.5f*(rodDiameter[i]+rodDiameter[j]))
 #endif
 
+/**
+ * Candidates are the samples in the cells within CELL_REACH cells of a
+ * sample's own (the cells are at least the search radius / CELL_REACH wide).
+ * With halfShell (every periodic direction has at least 2 CELL_REACH + 1
+ * cells, so that no two offsets name the same cell) each pair of samples is
+ * looked at once: from the sample whose cell comes first in the half of the
+ * offsets taken, or, in one cell, from the lower sample index. Otherwise all
+ * offsets are taken (each distinct cell once) and a pair is looked at from
+ * the sample of its lower rod. Either way the exact test and the canonical
+ * samples are evaluated for the pair ordered (lower rod, higher rod), so that
+ * every sample pair of two rods agrees on them.
+ */
 KERNEL void findPairs(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom4* RESTRICT rodAxis,
 #ifndef SINGLE_DIAMETER
         GLOBAL const geom* RESTRICT rodDiameter,
 #endif
         GLOBAL const int* RESTRICT cellHead, GLOBAL const int* RESTRICT sampleNext, GLOBAL const int4* RESTRICT sampleCell,
-        GLOBAL int2* RESTRICT pairs, int maxPairs, GLOBAL int* RESTRICT flags, int4 numCells, mixed cellWidth, mixed prefilter2, BOX_ARGS) {
+        GLOBAL const mixed4* RESTRICT samplePos, GLOBAL int2* RESTRICT pairs, int maxPairs, GLOBAL int* RESTRICT flags,
+        int4 numCells, mixed cellWidth, mixed prefilter2, int halfShell, BOX_ARGS) {
     if (flags[FLAG_REBUILD] == 0)
         return;
     for (int sample = GLOBAL_ID; sample < NUM_RODS*SAMPLES_PER_ROD; sample += GLOBAL_SIZE) {
         int4 cell = sampleCell[sample];
-        int i = cell.w, ki = sample-i*SAMPLES_PER_ROD;
-        mixed4 ci = rodCentre[i];
-        geom4 ai = rodAxis[i];
-        mixed3 posI = samplePosition(ci, ai, ki);
+        int self = cell.w;
+        mixed4 selfPos4 = samplePos[sample];
+        mixed3 posSelf = make_mixed3(selfPos4.x, selfPos4.y, selfPos4.z);
         int lower[3], upper[3];
 #ifdef USE_PERIODIC
-        // With fewer than three cells along a direction, -1 and +1 are the same neighbour.
-        lower[0] = (numCells.x >= 3 ? -1 : 0); upper[0] = (numCells.x >= 2 ? 1 : 0);
-        lower[1] = (numCells.y >= 3 ? -1 : 0); upper[1] = (numCells.y >= 2 ? 1 : 0);
-        lower[2] = (numCells.z >= 3 ? -1 : 0); upper[2] = (numCells.z >= 2 ? 1 : 0);
+        // With at most 2 CELL_REACH cells along a direction, every cell of it is taken once.
+        int counts[3] = {numCells.x, numCells.y, numCells.z};
+        for (int k = 0; k < 3; k++) {
+            lower[k] = (counts[k] > 2*CELL_REACH ? -CELL_REACH : 0);
+            upper[k] = (counts[k] > 2*CELL_REACH ? CELL_REACH : counts[k]-1);
+        }
 #else
         for (int k = 0; k < 3; k++) {
-            lower[k] = -1;
-            upper[k] = 1;
+            lower[k] = -CELL_REACH;
+            upper[k] = CELL_REACH;
         }
 #endif
+        if (halfShell)
+            lower[2] = 0;
         for (int dz = lower[2]; dz <= upper[2]; dz++)
-            for (int dy = lower[1]; dy <= upper[1]; dy++)
-                for (int dx = lower[0]; dx <= upper[0]; dx++) {
+            for (int dy = (halfShell && dz == 0 ? 0 : lower[1]); dy <= upper[1]; dy++)
+                for (int dx = (halfShell && dz == 0 && dy == 0 ? 0 : lower[0]); dx <= upper[0]; dx++) {
+                    bool ownCell = (dx == 0 && dy == 0 && dz == 0);
                     int x = cell.x+dx, y = cell.y+dy, z = cell.z+dz;
 #ifdef USE_PERIODIC
                     x = (x+numCells.x)%numCells.x;
@@ -319,16 +387,22 @@ KERNEL void findPairs(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom
 #endif
                     for (int other = cellHead[hashCell(x, y, z)]; other >= 0; other = sampleNext[other]) {
                         int4 otherCell = sampleCell[other];
-                        int j = otherCell.w;
-                        if (j <= i || otherCell.x != x || otherCell.y != y || otherCell.z != z)
+                        int rodOther = otherCell.w;
+                        if (otherCell.x != x || otherCell.y != y || otherCell.z != z || rodOther == self)
                             continue;
-                        int kj = other-j*SAMPLES_PER_ROD;
-                        mixed4 cj = rodCentre[j];
-                        geom4 aj = rodAxis[j];
-                        mixed3 posJ = samplePosition(cj, aj, kj);
-                        mixed3 delta = minimumImage(posI-posJ, boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
+                        if (halfShell ? (ownCell && other < sample) : (rodOther < self))
+                            continue;
+                        mixed4 otherPos4 = samplePos[other];
+                        mixed3 delta = minimumImage(posSelf-make_mixed3(otherPos4.x, otherPos4.y, otherPos4.z),
+                                                    boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
                         if (dot(delta, delta) > prefilter2)
                             continue;
+                        // The pair as (i, j), i < j, with its samples ki and kj.
+                        int i = min(self, rodOther), j = max(self, rodOther);
+                        int ki = (i == self ? sample : other)-i*SAMPLES_PER_ROD;
+                        int kj = (i == self ? other : sample)-j*SAMPLES_PER_ROD;
+                        mixed4 ci = rodCentre[i], cj = rodCentre[j];
+                        geom4 ai = rodAxis[i], aj = rodAxis[j];
                         // The exact test: the true closest approach, in the centres' minimum image.
                         mixed3 dm = minimumImage(make_mixed3(ci.x-cj.x, ci.y-cj.y, ci.z-cj.z), boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
                         geom3 D = make_geom3((geom) dm.x, (geom) dm.y, (geom) dm.z);
