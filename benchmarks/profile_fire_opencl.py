@@ -32,15 +32,16 @@ import openmm_sc
 from openmm_sc.fire import FIREIntegrator
 from openmm_sc.packing import random_rods
 
+# The bench_fire cases (bench_fire.DEFAULT_CASES), the two large ones first.
 CASES = [(4000, 40.0, 0.075), (4000, 10.0, 0.3), (1000, 10.0, 0.3), (1000, 40.0, 0.035)]
 
 
-def build(packing, platform, properties, with_force=True, skin=None):
+def build(packing, platform, properties, with_force=True, kernel_properties=None):
     system = openmm.System()
     force, positions = openmm_sc.add_rods(system, packing.centers, packing.axes, packing.lengths, packing.diameters)
     force.setUsesPeriodicBoundaryConditions(True)
-    if skin is not None:
-        force.setKernelProperty("NeighborListSkin", str(skin))
+    for name, value in (kernel_properties or {}).items():
+        force.setKernelProperty(name, value)
     system.setDefaultPeriodicBoxVectors(*[openmm.Vec3(*row) for row in packing.box])
     if not with_force:
         for i in reversed(range(system.getNumForces())):
@@ -66,12 +67,12 @@ def fastest(function, calls, repeats):
     return best, cpu_best
 
 
-def profile(n, alpha, phi, platform, properties, args, skin=None):
+def profile(n, alpha, phi, platform, properties, args, kernel_properties=None):
     packing = random_rods(n, alpha, phi, seed=1, allow_small_box=True)
-    system, force, fire, context = build(packing, platform, properties, skin=skin)
+    system, force, fire, context = build(packing, platform, properties, kernel_properties=kernel_properties)
     fire.step(args.relax_steps)
-    row = {"n": n, "alpha": alpha, "phi": phi, "platform": platform, "skin": skin,
-           "load_before": os.getloadavg()}
+    row = {"n": n, "alpha": alpha, "phi": phi, "platform": platform, "label": args.label,
+           "kernel_properties": kernel_properties or {}, "load_before": os.getloadavg()}
     row["force_energy_s"], row["cpu_force_energy_s"] = fastest(
         lambda: context.getState(getForces=True, getEnergy=True), args.calls, args.repeats)
     state = context.getState(getPositions=True)
@@ -105,51 +106,76 @@ def profile(n, alpha, phi, platform, properties, args, skin=None):
     builds, growths, pairs = force.getNeighborListStatistics(context)
     row["rebuilds_per_step"] = (builds - builds0) / args.steps
     row["pairs"] = pairs
-    del context, fire
+    if not args.integrator_only:
+        row["integrator_only_step_s"] = row["cpu_integrator_only_step_s"] = None
+        row["load_after"] = os.getloadavg()
+        return row
+    context = fire = None  # free the first Context before the second
     _, _, fire2, context2 = build(packing, platform, properties, with_force=False)
     context2.setPositions(x0)
     fire2.step(10)
     start, cpu = time.perf_counter(), time.process_time()
     fire2.step(args.steps)
     row["integrator_only_step_s"] = (time.perf_counter() - start) / args.steps
+    row["rebuild_share_per_step_s"] = row["rebuilds_per_step"] * row["rebuild_s"]
     row["cpu_integrator_only_step_s"] = (time.process_time() - cpu) / args.steps
     row["load_after"] = os.getloadavg()
     return row
 
 
+def _ms(value):
+    return "-" if value is None else f"{value * 1e3:.3g}"
+
+
 def table(rows):
-    lines = ["| N | alpha | phi | skin | F+E eval (ms) | list rebuild (ms) | rebuilds/step | integrator only (ms) | "
-             "FIRE step (ms) | step/(F+E) |", "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| label | N | alpha | phi | kernel properties | F+E eval (ms) | list rebuild (ms) | rebuilds/step | "
+             "rebuild share/step (ms) | integrator alone (ms) | FIRE step (ms) | step/(F+E) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['n']} | {r['alpha']:g} | {r['phi']:g} | {r['skin'] if r['skin'] is not None else 'default'} | "
-                     f"{r['force_energy_s'] * 1e3:.3g} | {r['rebuild_s'] * 1e3:.3g} | {r['rebuilds_per_step']:.3f} | "
-                     f"{r['integrator_only_step_s'] * 1e3:.3g} | {r['fire_step_s'] * 1e3:.3g} | "
-                     f"{r['fire_step_s'] / r['force_energy_s']:.2f} |")
+        props = ",".join(f"{k}={v}" for k, v in r["kernel_properties"].items()) or "defaults"
+        lines.append(f"| {r['label']} | {r['n']} | {r['alpha']:g} | {r['phi']:g} | {props} | "
+                     f"{_ms(r['force_energy_s'])} | {_ms(r['rebuild_s'])} | {r['rebuilds_per_step']:.3f} | "
+                     f"{_ms(r['rebuild_share_per_step_s'])} | {_ms(r['integrator_only_step_s'])} | "
+                     f"{_ms(r['fire_step_s'])} | {r['fire_step_s'] / r['force_energy_s']:.2f} |")
     return "\n".join(lines)
+
+
+def parse_properties(spec):
+    """``"A=1,B=x"`` -> ``{"A": "1", "B": "x"}``; ``""`` -> ``{}``."""
+    return dict(item.split("=", 1) for item in spec.split(",") if item)
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--output", default=None)
+    parser.add_argument("--output", default=None, help="JSON file; rows are appended to those it holds")
     parser.add_argument("--platform", default="OpenCL")
-    parser.add_argument("--cases", type=int, default=2, help="how many of CASES")
-    parser.add_argument("--skins", type=float, nargs="*", default=[None])
+    parser.add_argument("--cases", type=int, nargs="*", default=[0, 1], help="indices into CASES")
+    parser.add_argument("--properties", nargs="*", default=[""],
+                        help='kernel-property sets, each "Name=value,Name=value" ("" = defaults)')
+    parser.add_argument("--label", default="", help="a name for these rows (e.g. before / after)")
+    parser.add_argument("--no-integrator-only", dest="integrator_only", action="store_false")
     parser.add_argument("--relax-steps", dest="relax_steps", type=int, default=300)
     parser.add_argument("--steps", type=int, default=100)
     parser.add_argument("--calls", type=int, default=10)
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args(argv)
     properties = {"Precision": "mixed"} if args.platform in ("OpenCL", "CUDA") else {}
+    output = Path(args.output) if args.output else None
+    report = json.loads(output.read_text()) if output and output.exists() else {"rows": []}
+    with open("/proc/cpuinfo") as info:
+        model = next((line.split(":", 1)[1].strip() for line in info if line.startswith("model name")), "?")
+    report.update({"cpu": model, "cores": os.cpu_count(), "relax_steps": args.relax_steps, "steps": args.steps})
     rows = []
-    for n, alpha, phi in CASES[:args.cases]:
-        for skin in args.skins:
-            row = profile(n, alpha, phi, args.platform, properties, args, skin)
+    for index in args.cases:
+        n, alpha, phi = CASES[index]
+        for spec in args.properties:
+            row = profile(n, alpha, phi, args.platform, properties, args, parse_properties(spec))
             print(row, flush=True)
             rows.append(row)
+            report["rows"].append(row)
+            if output:
+                output.write_text(json.dumps(report, indent=2))
     print(table(rows))
-    if args.output:
-        Path(args.output).write_text(json.dumps({"cpu": open("/proc/cpuinfo").read().split("model name")[1].split("\n")[0].strip(": \t"),
-                                                 "cores": os.cpu_count(), "rows": rows}, indent=2))
 
 
 if __name__ == "__main__":

@@ -126,8 +126,10 @@ def test_every_grid_and_rebuild_test_agree_with_reference_along_a_walk(platform,
             builds[cells, rebuild] = force.getNeighborListStatistics(context)[0]
     assert len(set(first_pairs.values())) == 1, first_pairs
     assert first_pairs["1", "pair"] > 0.3 * n
-    for cells in ("1", "2", "3"):
-        assert builds[cells, "pair"] < builds[cells, "each"], builds
+    for cells in ("1", "2", "3"):  # 40 rods with 2 big movers a step rebuild as often with either test
+        assert builds[cells, "pair"] <= builds[cells, "each"], builds
+        if n >= 200:
+            assert builds[cells, "pair"] < builds[cells, "each"], builds
 
 
 def test_neighbour_list_cells_property_is_validated():

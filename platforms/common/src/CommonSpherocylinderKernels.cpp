@@ -25,6 +25,8 @@ const int FLAG_REBUILD = 0, FLAG_PAIR_COUNT = 1, FLAG_LENGTH_EXCEEDED = 2, FLAG_
 const int NUM_FLAGS = 8;
 /** Threads of the one block that finds the two largest rod displacements (a power of two). */
 const int CHECK_BLOCK = 64;
+/** Threads of the one block that sums the cell counts of the hash table (a power of two, at most the table's 1024). */
+const int SCAN_BLOCK = 256;
 
 Vec3 minimumImage(Vec3 d, const Vec3* box) {
     d -= box[2]*floor(d[2]/box[2][2]+0.5);
@@ -377,26 +379,36 @@ void CommonCalcSpherocylinderForceKernel::plan(ContextImpl& context) {
     prefilter2 = pow(radius*(1+5e-4)+1e-9, 2);
     // Samples within `radius` are at most cellReach cells apart along each direction.
     cellWidth = (radius*(1+1e-3)+2e-9)/cellReach;
-    int newTable = 1024;
+    int newTable = max(1024, SCAN_BLOCK);
     while (newTable < 2*numRods*samples)
         newTable *= 2;
-    if (samples != samplesPerRod || newTable != tableSize || !sampleNext.isInitialized()) {
+    if (samples != samplesPerRod || newTable != tableSize || !sampleRank.isInitialized()) {
         samplesPerRod = samples;
         tableSize = newTable;
-        if (cellHead.isInitialized()) {
-            cellHead.resize(tableSize);
-            sampleNext.resize(max(1, numRods*samplesPerRod));
+        if (cellCount.isInitialized()) {
+            cellCount.resize(tableSize);
+            cellStart.resize(tableSize);
+            sampleRank.resize(max(1, numRods*samplesPerRod));
             sampleCell.resize(max(1, numRods*samplesPerRod));
             samplePos.resize(max(1, numRods*samplesPerRod));
+            sortedCell.resize(max(1, numRods*samplesPerRod));
+            sortedPos.resize(max(1, numRods*samplesPerRod));
         }
         else {
-            cellHead.initialize<int>(cc, tableSize, "rodCellHead");
-            sampleNext.initialize<int>(cc, max(1, numRods*samplesPerRod), "rodSampleNext");
-            sampleCell.initialize<mm_int4>(cc, max(1, numRods*samplesPerRod), "rodSampleCell");
-            if (cc.getUseDoublePrecision() || cc.getUseMixedPrecision())
-                samplePos.initialize<mm_double4>(cc, max(1, numRods*samplesPerRod), "rodSamplePositions");
-            else
-                samplePos.initialize<mm_float4>(cc, max(1, numRods*samplesPerRod), "rodSamplePositions");
+            int numSamples = max(1, numRods*samplesPerRod);
+            cellCount.initialize<int>(cc, tableSize, "rodCellCount");
+            cellStart.initialize<int>(cc, tableSize, "rodCellStart");
+            sampleRank.initialize<int>(cc, numSamples, "rodSampleRank");
+            sampleCell.initialize<mm_int4>(cc, numSamples, "rodSampleCell");
+            sortedCell.initialize<mm_int4>(cc, numSamples, "rodSortedCell");
+            if (cc.getUseDoublePrecision() || cc.getUseMixedPrecision()) {
+                samplePos.initialize<mm_double4>(cc, numSamples, "rodSamplePositions");
+                sortedPos.initialize<mm_double4>(cc, numSamples, "rodSortedPositions");
+            }
+            else {
+                samplePos.initialize<mm_float4>(cc, numSamples, "rodSamplePositions");
+                sortedPos.initialize<mm_float4>(cc, numSamples, "rodSortedPositions");
+            }
         }
         needsCompile = true;
     }
@@ -421,6 +433,7 @@ void CommonCalcSpherocylinderForceKernel::compile() {
     defines["MAX_HALF_LENGTH"] = literal(halfLengthLimit);
     defines["CELL_REACH"] = cc.intToString(cellReach);
     defines["CHECK_BLOCK"] = cc.intToString(CHECK_BLOCK);
+    defines["SCAN_BLOCK"] = cc.intToString(SCAN_BLOCK);
     if (rebuildEach)
         defines["REBUILD_EACH"] = "1";
     if (periodic) {
@@ -454,6 +467,8 @@ void CommonCalcSpherocylinderForceKernel::compile() {
     if (!rebuildEach)
         checkKernel = program->createKernel("checkDisplacements");
     assignKernel = program->createKernel("assignSamples");
+    scanKernel = program->createKernel("scanCells");
+    scatterKernel = program->createKernel("scatterSamples");
     findKernel = program->createKernel("findPairs");
     finishKernel = program->createKernel("finishBuild");
     forceKernel = program->createKernel("computeForces");
@@ -482,7 +497,7 @@ void CommonCalcSpherocylinderForceKernel::compile() {
     args.prepareRebuild = later(prepareKernel, 1);
     args.prepareBox = later(prepareKernel, 5);
 
-    clearKernel->addArg(cellHead);
+    clearKernel->addArg(cellCount);
     clearKernel->addArg(flags);
     if (!rebuildEach) {
         checkKernel->addArg(rodMoved);
@@ -490,7 +505,7 @@ void CommonCalcSpherocylinderForceKernel::compile() {
     }
 
     count = 0;
-    for (ArrayInterface* a : std::initializer_list<ArrayInterface*>{&rodCentre, &rodAxis, &buildPositions, &cellHead, &sampleNext, &sampleCell, &samplePos, &flags})
+    for (ArrayInterface* a : std::initializer_list<ArrayInterface*>{&rodCentre, &rodAxis, &buildPositions, &cellCount, &sampleRank, &sampleCell, &samplePos, &flags})
         array(assignKernel, *a);
     args.assignCells = later(assignKernel, 1);
     args.assignWidth = later(assignKernel, 1);
@@ -501,10 +516,10 @@ void CommonCalcSpherocylinderForceKernel::compile() {
     array(findKernel, rodAxis);
     if (!singleDiameter)
         array(findKernel, rodDiameter);
-    array(findKernel, cellHead);
-    array(findKernel, sampleNext);
-    array(findKernel, sampleCell);
-    array(findKernel, samplePos);
+    array(findKernel, cellCount);
+    array(findKernel, cellStart);
+    array(findKernel, sortedCell);
+    array(findKernel, sortedPos);
     args.findPairs = array(findKernel, pairs);
     args.findMaxPairs = later(findKernel, 1);
     array(findKernel, flags);
@@ -514,6 +529,10 @@ void CommonCalcSpherocylinderForceKernel::compile() {
     args.findHalfShell = later(findKernel, 1);
     args.findBox = later(findKernel, 5);
 
+    for (ArrayInterface* a : std::initializer_list<ArrayInterface*>{&cellCount, &cellStart, &flags})
+        scanKernel->addArg(*a);
+    for (ArrayInterface* a : std::initializer_list<ArrayInterface*>{&sampleCell, &samplePos, &sampleRank, &cellStart, &sortedCell, &sortedPos, &flags})
+        scatterKernel->addArg(*a);
     finishKernel->addArg(flags);
 
     for (ComputeKernel* kernel : {&forceKernel, &forceEnergyKernel, &energyKernel}) {
@@ -649,6 +668,8 @@ double CommonCalcSpherocylinderForceKernel::execute(ContextImpl& context, bool i
     // The kernel loops over the table: a few thread blocks do, also when it returns at once (no rebuild).
     clearKernel->execute(min(tableSize, cc.getNumThreadBlocks()*ComputeContext::ThreadBlockSize));
     assignKernel->execute(numRods*samplesPerRod);
+    scanKernel->execute(SCAN_BLOCK, SCAN_BLOCK);
+    scatterKernel->execute(numRods*samplesPerRod);
     findKernel->execute(numRods*samplesPerRod);
     finishKernel->execute(1);
     forceRebuild = false;

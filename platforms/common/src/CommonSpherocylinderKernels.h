@@ -94,9 +94,12 @@ private:
     std::vector<OpenMM::mm_int4> forceGroups;  // (a, b or -1, constrained, 0): see planForceGroups()
     OpenMM::ComputeArray rodSources, rodWeights, rodWeightExcess, rodOrigin, rodOffset, rodCentre, rodAxis, rodDiameter, buildPositions, flags;
     OpenMM::ComputeArray rodMoved;   // per rod: how far its farther cap is from where it was at the last build
-    OpenMM::ComputeArray samplePos;  // per sample: its position at the last build
-    OpenMM::ComputeArray cellHead, sampleNext, sampleCell, pairs, highForces, lowForces, forceGroupArray;
+    OpenMM::ComputeArray samplePos;  // per sample: its position at the last build (w: its index along the rod)
+    OpenMM::ComputeArray cellStart;  // per hash-table slot: where its samples start in sortedCell and sortedPos
+    OpenMM::ComputeArray sortedCell, sortedPos;  // sampleCell and samplePos in slot order
+    OpenMM::ComputeArray cellCount, sampleRank, sampleCell, pairs, highForces, lowForces, forceGroupArray;  // per slot / per sample
     OpenMM::ComputeArray virialBuffer;  // 9 mixed per thread of the pair kernel: its sum of f_a D_b
+    OpenMM::ComputeKernel scanKernel, scatterKernel;
     OpenMM::ComputeKernel prepareKernel, checkKernel, clearKernel, assignKernel, findKernel, finishKernel, forceKernel, forceEnergyKernel;
     OpenMM::ComputeKernel energyKernel, finishForcesKernel;
     OpenMM::ComputeEvent flagsEvent;

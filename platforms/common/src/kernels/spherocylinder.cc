@@ -222,8 +222,9 @@ KERNEL void checkDisplacements(GLOBAL const mixed* RESTRICT rodMoved, GLOBAL int
 /*
  * The neighbour list. Every rod is sampled at SAMPLES_PER_ROD points spread
  * evenly along its backbone, at most `spacing` apart; the samples are put into
- * a grid of cells at least (d_max + skin + spacing) / CELL_REACH wide (a hash
- * table of linked lists), and each sample's position is kept. Two backbones
+ * a grid of cells at least (d_max + skin + spacing) / CELL_REACH wide, hashed
+ * into a table; the samples are sorted by table slot (a count, a prefix sum
+ * and a scatter), so that a cell's samples, cell and position, lie together. Two backbones
  * within d_ij + skin have samples, the ones nearest their closest points,
  * within CELL_REACH cells of each other along each direction; each pair is
  * recorded once, from that canonical pair of samples. The work per rebuild is
@@ -260,17 +261,17 @@ DEVICE mixed3 samplePosition(mixed4 centre, geom4 axis, int k) {
     return make_mixed3(centre.x + (mixed) (axis.x*s), centre.y + (mixed) (axis.y*s), centre.z + (mixed) (axis.z*s));
 }
 
-KERNEL void clearCells(GLOBAL int* RESTRICT cellHead, GLOBAL int* RESTRICT flags) {
+KERNEL void clearCells(GLOBAL int* RESTRICT cellCount, GLOBAL int* RESTRICT flags) {
     if (flags[FLAG_REBUILD] == 0)
         return;
     for (int i = GLOBAL_ID; i <= TABLE_MASK; i += GLOBAL_SIZE)
-        cellHead[i] = -1;
+        cellCount[i] = 0;
     if (GLOBAL_ID == 0)
         flags[FLAG_PAIR_COUNT] = 0;
 }
 
 KERNEL void assignSamples(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom4* RESTRICT rodAxis,
-        GLOBAL mixed4* RESTRICT buildPositions, GLOBAL int* RESTRICT cellHead, GLOBAL int* RESTRICT sampleNext,
+        GLOBAL mixed4* RESTRICT buildPositions, GLOBAL int* RESTRICT cellCount, GLOBAL int* RESTRICT sampleRank,
         GLOBAL int4* RESTRICT sampleCell, GLOBAL mixed4* RESTRICT samplePos, GLOBAL const int* RESTRICT flags,
         int4 numCells, mixed cellWidth, BOX_ARGS) {
     if (flags[FLAG_REBUILD] == 0)
@@ -281,8 +282,8 @@ KERNEL void assignSamples(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const 
         int4 cell = cellOf(pos, numCells, cellWidth, boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
         cell.w = rod;
         sampleCell[sample] = cell;
-        samplePos[sample] = make_mixed4(pos.x, pos.y, pos.z, 0);
-        sampleNext[sample] = ATOMIC_EXCH_INT(&cellHead[hashCell(cell.x, cell.y, cell.z)], sample);
+        samplePos[sample] = make_mixed4(pos.x, pos.y, pos.z, (mixed) k);
+        sampleRank[sample] = ATOMIC_INC_INT(&cellCount[hashCell(cell.x, cell.y, cell.z)]);
         if (k == 0) {
             // The cap centres at this build (as prepareRods compares them).
             mixed4 c = rodCentre[rod];
@@ -291,6 +292,50 @@ KERNEL void assignSamples(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const 
             buildPositions[2*rod] = make_mixed4(c.x-halfAxis.x, c.y-halfAxis.y, c.z-halfAxis.z, 0);
             buildPositions[2*rod+1] = make_mixed4(c.x+halfAxis.x, c.y+halfAxis.y, c.z+halfAxis.z, 0);
         }
+    }
+}
+
+/**
+ * One thread block: cellStart = the exclusive prefix sum of cellCount over the
+ * hash table, so that the samples of a table slot lie together from there.
+ */
+KERNEL void scanCells(GLOBAL const int* RESTRICT cellCount, GLOBAL int* RESTRICT cellStart, GLOBAL const int* RESTRICT flags) {
+    if (flags[FLAG_REBUILD] == 0)
+        return;
+    LOCAL int partial[SCAN_BLOCK];
+    const int chunk = (TABLE_MASK+1)/SCAN_BLOCK;
+    int first = LOCAL_ID*chunk, sum = 0;
+    for (int i = first; i < first+chunk; i++)
+        sum += cellCount[i];
+    partial[LOCAL_ID] = sum;
+    SYNC_THREADS;
+    if (LOCAL_ID == 0) {
+        int running = 0;
+        for (int k = 0; k < SCAN_BLOCK; k++) {
+            int value = partial[k];
+            partial[k] = running;
+            running += value;
+        }
+    }
+    SYNC_THREADS;
+    int running = partial[LOCAL_ID];
+    for (int i = first; i < first+chunk; i++) {
+        cellStart[i] = running;
+        running += cellCount[i];
+    }
+}
+
+/** Put each sample's cell (w: its rod) and position (w: its index along the rod) at its place in slot order. */
+KERNEL void scatterSamples(GLOBAL const int4* RESTRICT sampleCell, GLOBAL const mixed4* RESTRICT samplePos,
+        GLOBAL const int* RESTRICT sampleRank, GLOBAL const int* RESTRICT cellStart, GLOBAL int4* RESTRICT sortedCell,
+        GLOBAL mixed4* RESTRICT sortedPos, GLOBAL const int* RESTRICT flags) {
+    if (flags[FLAG_REBUILD] == 0)
+        return;
+    for (int sample = GLOBAL_ID; sample < NUM_RODS*SAMPLES_PER_ROD; sample += GLOBAL_SIZE) {
+        int4 cell = sampleCell[sample];
+        int index = cellStart[hashCell(cell.x, cell.y, cell.z)]+sampleRank[sample];
+        sortedCell[index] = cell;
+        sortedPos[index] = samplePos[sample];
     }
 }
 
@@ -339,7 +384,7 @@ DEVICE void closestPoint(geom b, geom c, geom e, geom hi, geom hj, geom sin2, ge
  * With halfShell (every periodic direction has at least 2 CELL_REACH + 1
  * cells, so that no two offsets name the same cell) each pair of samples is
  * looked at once: from the sample whose cell comes first in the half of the
- * offsets taken, or, in one cell, from the lower sample index. Otherwise all
+ * offsets taken, or, in one cell, from the later in slot order. Otherwise all
  * offsets are taken (each distinct cell once) and a pair is looked at from
  * the sample of its lower rod. Either way the exact test and the canonical
  * samples are evaluated for the pair ordered (lower rod, higher rod), so that
@@ -349,15 +394,16 @@ KERNEL void findPairs(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom
 #ifndef SINGLE_DIAMETER
         GLOBAL const geom* RESTRICT rodDiameter,
 #endif
-        GLOBAL const int* RESTRICT cellHead, GLOBAL const int* RESTRICT sampleNext, GLOBAL const int4* RESTRICT sampleCell,
-        GLOBAL const mixed4* RESTRICT samplePos, GLOBAL int2* RESTRICT pairs, int maxPairs, GLOBAL int* RESTRICT flags,
+        GLOBAL const int* RESTRICT cellCount, GLOBAL const int* RESTRICT cellStart, GLOBAL const int4* RESTRICT sortedCell,
+        GLOBAL const mixed4* RESTRICT sortedPos, GLOBAL int2* RESTRICT pairs, int maxPairs, GLOBAL int* RESTRICT flags,
         int4 numCells, mixed cellWidth, mixed prefilter2, int halfShell, BOX_ARGS) {
     if (flags[FLAG_REBUILD] == 0)
         return;
-    for (int sample = GLOBAL_ID; sample < NUM_RODS*SAMPLES_PER_ROD; sample += GLOBAL_SIZE) {
-        int4 cell = sampleCell[sample];
+    for (int index = GLOBAL_ID; index < NUM_RODS*SAMPLES_PER_ROD; index += GLOBAL_SIZE) {
+        int4 cell = sortedCell[index];
         int self = cell.w;
-        mixed4 selfPos4 = samplePos[sample];
+        mixed4 selfPos4 = sortedPos[index];
+        int selfK = (int) selfPos4.w;
         mixed3 posSelf = make_mixed3(selfPos4.x, selfPos4.y, selfPos4.z);
         int lower[3], upper[3];
 #ifdef USE_PERIODIC
@@ -385,22 +431,27 @@ KERNEL void findPairs(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom
                     y = (y+numCells.y)%numCells.y;
                     z = (z+numCells.z)%numCells.z;
 #endif
-                    for (int other = cellHead[hashCell(x, y, z)]; other >= 0; other = sampleNext[other]) {
-                        int4 otherCell = sampleCell[other];
+                    unsigned int slot = hashCell(x, y, z);
+                    int begin = cellStart[slot], end = begin+cellCount[slot];
+                    // In the half shell, a pair of samples in one cell is looked at from the later one.
+                    if (halfShell && ownCell)
+                        end = index;
+                    for (int other = begin; other < end; other++) {
+                        int4 otherCell = sortedCell[other];
                         int rodOther = otherCell.w;
                         if (otherCell.x != x || otherCell.y != y || otherCell.z != z || rodOther == self)
                             continue;
-                        if (halfShell ? (ownCell && other < sample) : (rodOther < self))
+                        if (!halfShell && rodOther < self)
                             continue;
-                        mixed4 otherPos4 = samplePos[other];
+                        mixed4 otherPos4 = sortedPos[other];
                         mixed3 delta = minimumImage(posSelf-make_mixed3(otherPos4.x, otherPos4.y, otherPos4.z),
                                                     boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
                         if (dot(delta, delta) > prefilter2)
                             continue;
+                        int otherK = (int) otherPos4.w;
                         // The pair as (i, j), i < j, with its samples ki and kj.
                         int i = min(self, rodOther), j = max(self, rodOther);
-                        int ki = (i == self ? sample : other)-i*SAMPLES_PER_ROD;
-                        int kj = (i == self ? other : sample)-j*SAMPLES_PER_ROD;
+                        int ki = (i == self ? selfK : otherK), kj = (i == self ? otherK : selfK);
                         mixed4 ci = rodCentre[i], cj = rodCentre[j];
                         geom4 ai = rodAxis[i], aj = rodAxis[j];
                         // The exact test: the true closest approach, in the centres' minimum image.
@@ -422,9 +473,9 @@ KERNEL void findPairs(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom
                             canonicalJ = min(SAMPLES_PER_ROD-1, max(0, (int) floor((t+aj.w)*(SAMPLES_PER_ROD-1)/(2*aj.w)+0.5f)));
                         if (canonicalI != ki || canonicalJ != kj)
                             continue;
-                        int index = ATOMIC_INC_INT(&flags[FLAG_PAIR_COUNT]);
-                        if (index < maxPairs)
-                            pairs[index] = make_int2(i, j);
+                        int pairIndex = ATOMIC_INC_INT(&flags[FLAG_PAIR_COUNT]);
+                        if (pairIndex < maxPairs)
+                            pairs[pairIndex] = make_int2(i, j);
                     }
                 }
     }
