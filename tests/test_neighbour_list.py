@@ -78,7 +78,8 @@ def test_one_rod_moving_most_of_the_skin_keeps_the_list(platform, precision):
     assert builds == {"pair": 0, "each": 1}
 
 
-def _packing_system(n, alpha, phi, seed, properties):
+def _packing_system(n, alpha, phi, seed, properties, tilt=0.0):
+    """Random rods in random_rods' cubic box, or in a triclinic one with b and c tilted by `tilt` box edges."""
     packing = random_rods(n, alpha, phi, seed=seed, allow_small_box=True)
     system = openmm.System()
     force, positions = openmm_sc.add_rods(system, packing.centers, packing.axes, packing.lengths,
@@ -86,22 +87,28 @@ def _packing_system(n, alpha, phi, seed, properties):
     force.setUsesPeriodicBoundaryConditions(True)
     for name, value in properties.items():
         force.setKernelProperty(name, value)
-    system.setDefaultPeriodicBoxVectors(*[openmm.Vec3(*row) for row in packing.box])
+    box = np.array(packing.box, dtype=float)
+    edge = box[0, 0]
+    box[1, 0] = tilt * edge
+    box[2, 0], box[2, 1] = -tilt * edge, 0.5 * tilt * edge
+    system.setDefaultPeriodicBoxVectors(*[openmm.Vec3(*row) for row in box])
     return system, force, np.array(positions)
 
 
 @pytest.mark.parametrize(("platform", "precision"), MIXED_AND_DOUBLE)
-@pytest.mark.parametrize(("n", "alpha", "phi"), [(300, 5.0, 0.3), (200, 10.0, 0.03), (40, 1.0, 0.5)])
-def test_every_grid_and_rebuild_test_agree_with_reference_along_a_walk(platform, precision, n, alpha, phi):
+@pytest.mark.parametrize(("n", "alpha", "phi", "tilt"), [(300, 5.0, 0.3, 0.0), (200, 10.0, 0.03, 0.0),
+                                                         (200, 10.0, 0.03, 0.3), (40, 1.0, 0.5, 0.0)])
+def test_every_grid_and_rebuild_test_agree_with_reference_along_a_walk(platform, precision, n, alpha, phi, tilt):
     """Random rods walked in steps of uneven size (most small, a few up to ~0.4 skin), energy after each step.
 
-    The first two boxes have room for the half shell of cell offsets with every NeighborListCells; the
-    third (40 short rods, box edge ~6) has at most 2 NeighborListCells cells per direction and takes the
+    The first three boxes (the third triclinic) have room for the half shell of cell offsets with every
+    NeighborListCells, where a neighbour cell's samples are shifted by the lattice vector the offset
+    crosses; the fourth (40 short rods, box edge ~6) has at most 2 NeighborListCells cells per direction and takes the
     full shell. Every grid and both rebuild tests must give the Reference energy at every step and, after
     the same build, the same number of listed pairs.
     """
     rng = np.random.default_rng(5)
-    system, _, start = _packing_system(n, alpha, phi, 2, {})
+    system, _, start = _packing_system(n, alpha, phi, 2, {}, tilt)
     reference = _context(system, "Reference")
     per_rod = system.getNumParticles() // n
     path = [start]
@@ -117,7 +124,7 @@ def test_every_grid_and_rebuild_test_agree_with_reference_along_a_walk(platform,
     for cells in ("1", "2", "3"):
         for rebuild in ("pair", "each"):
             system, force, _ = _packing_system(n, alpha, phi, 2, {"NeighborListCells": cells,
-                                                                   "NeighborListRebuild": rebuild})
+                                                                   "NeighborListRebuild": rebuild}, tilt)
             context = _context(system, platform, precision)
             for k, x in enumerate(path):
                 assert _energy(context, x) == pytest.approx(expected[k], rel=1e-8, abs=1e-12), (cells, rebuild, k)

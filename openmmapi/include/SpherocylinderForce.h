@@ -121,9 +121,10 @@ public:
      * take effect when a Context is created or reinitialized. Names and values:
      * - "NeighborListSkin": the Verlet skin in units of the largest diameter,
      *   a positive number (default "0.25");
-     * - "NeighborListCells": "1", "2" (default) or "3", cells of the list's
+     * - "NeighborListCells": "1" (default), "2" or "3", cells of the list's
      *   grid per search radius: finer cells look at fewer candidate pairs
-     *   of backbone samples per rebuild, at more cells;
+     *   of backbone samples per rebuild, in more cells (on PoCL, a CPU, 1 is
+     *   the fastest);
      * - "NeighborListRebuild": "pair" (default) or "each", when the list is
      *   rebuilt: "pair" when the two largest rod displacements since the last
      *   build (a rod's displacement is its farther cap's) add up to more than

@@ -133,7 +133,7 @@ void CommonCalcSpherocylinderForceKernel::initialize(const System& system, const
     string skinText = force.getKernelProperty("NeighborListSkin");
     skinFraction = (skinText.empty() ? 0.25 : atof(skinText.c_str()));
     string cellsText = force.getKernelProperty("NeighborListCells");
-    cellReach = (cellsText.empty() ? 2 : atoi(cellsText.c_str()));
+    cellReach = (cellsText.empty() ? 1 : atoi(cellsText.c_str()));
     rebuildEach = (force.getKernelProperty("NeighborListRebuild") == "each");
     bool doubleGeometry = (cc.getUseDoublePrecision() || (cc.getUseMixedPrecision() && !singleGeometry));
     extendedForces = (force.getKernelProperty("ForceAccumulation") != "fixed" && doubleGeometry);

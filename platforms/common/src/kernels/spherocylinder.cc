@@ -235,21 +235,28 @@ DEVICE unsigned int hashCell(int x, int y, int z) {
     return (((unsigned int) x)*73856093u ^ ((unsigned int) y)*19349663u ^ ((unsigned int) z)*83492791u) & TABLE_MASK;
 }
 
-/** Integer cell coordinates of a point (wrapped into the box when periodic). */
-DEVICE int4 cellOf(mixed3 pos, int4 numCells, mixed cellWidth, BOX_ARGS) {
+/**
+ * Integer cell coordinates of a point (wrapped into the box when periodic);
+ * *wrapped is the point moved by the same lattice vector into the box (the
+ * point itself when not periodic).
+ */
+DEVICE int4 cellOf(mixed3 pos, int4 numCells, mixed cellWidth, mixed3* wrapped, BOX_ARGS) {
 #ifdef USE_PERIODIC
     mixed fc = pos.z*invBoxSize.z;
     mixed fb = (pos.y-fc*boxVecZ.y)*invBoxSize.y;
     mixed fa = (pos.x-fc*boxVecZ.x-fb*boxVecY.x)*invBoxSize.x;
-    fa -= floor(fa);
-    fb -= floor(fb);
-    fc -= floor(fc);
+    mixed na = floor(fa), nb = floor(fb), nc = floor(fc);
+    *wrapped = make_mixed3(pos.x-na*boxVecX.x-nb*boxVecY.x-nc*boxVecZ.x, pos.y-nb*boxVecY.y-nc*boxVecZ.y, pos.z-nc*boxVecZ.z);
+    fa -= na;
+    fb -= nb;
+    fc -= nc;
     int4 c = make_int4((int) (fa*numCells.x), (int) (fb*numCells.y), (int) (fc*numCells.z), 0);
     c.x = min(max(c.x, 0), numCells.x-1);
     c.y = min(max(c.y, 0), numCells.y-1);
     c.z = min(max(c.z, 0), numCells.z-1);
     return c;
 #else
+    *wrapped = pos;
     mixed limit = 1.0e9f;
     mixed x = floor(pos.x/cellWidth), y = floor(pos.y/cellWidth), z = floor(pos.z/cellWidth);
     return make_int4((int) min(max(x, -limit), limit), (int) min(max(y, -limit), limit), (int) min(max(z, -limit), limit), 0);
@@ -279,10 +286,11 @@ KERNEL void assignSamples(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const 
     for (int sample = GLOBAL_ID; sample < NUM_RODS*SAMPLES_PER_ROD; sample += GLOBAL_SIZE) {
         int rod = sample/SAMPLES_PER_ROD, k = sample-rod*SAMPLES_PER_ROD;
         mixed3 pos = samplePosition(rodCentre[rod], rodAxis[rod], k);
-        int4 cell = cellOf(pos, numCells, cellWidth, boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
+        mixed3 wrapped;
+        int4 cell = cellOf(pos, numCells, cellWidth, &wrapped, boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
         cell.w = rod;
         sampleCell[sample] = cell;
-        samplePos[sample] = make_mixed4(pos.x, pos.y, pos.z, (mixed) k);
+        samplePos[sample] = make_mixed4(wrapped.x, wrapped.y, wrapped.z, (mixed) k);
         sampleRank[sample] = ATOMIC_INC_INT(&cellCount[hashCell(cell.x, cell.y, cell.z)]);
         if (k == 0) {
             // The cap centres at this build (as prepareRods compares them).
@@ -426,7 +434,16 @@ KERNEL void findPairs(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom
                 for (int dx = (halfShell && dz == 0 && dy == 0 ? 0 : lower[0]); dx <= upper[0]; dx++) {
                     bool ownCell = (dx == 0 && dy == 0 && dz == 0);
                     int x = cell.x+dx, y = cell.y+dy, z = cell.z+dz;
+                    // In the half shell, the image of a sample of cell (x, y, z) next to this one is its wrapped
+                    // position plus the lattice vector by which the offset left the box: self - that = posShifted.
+                    mixed3 posShifted = posSelf;
 #ifdef USE_PERIODIC
+                    int wx = (x < 0 ? -1 : (x >= numCells.x ? 1 : 0));
+                    int wy = (y < 0 ? -1 : (y >= numCells.y ? 1 : 0));
+                    int wz = (z < 0 ? -1 : (z >= numCells.z ? 1 : 0));
+                    posShifted.x -= wx*boxVecX.x+wy*boxVecY.x+wz*boxVecZ.x;
+                    posShifted.y -= wy*boxVecY.y+wz*boxVecZ.y;
+                    posShifted.z -= wz*boxVecZ.z;
                     x = (x+numCells.x)%numCells.x;
                     y = (y+numCells.y)%numCells.y;
                     z = (z+numCells.z)%numCells.z;
@@ -444,8 +461,9 @@ KERNEL void findPairs(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom
                         if (!halfShell && rodOther < self)
                             continue;
                         mixed4 otherPos4 = sortedPos[other];
-                        mixed3 delta = minimumImage(posSelf-make_mixed3(otherPos4.x, otherPos4.y, otherPos4.z),
-                                                    boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
+                        mixed3 delta = posShifted-make_mixed3(otherPos4.x, otherPos4.y, otherPos4.z);
+                        if (!halfShell)
+                            delta = minimumImage(delta, boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
                         if (dot(delta, delta) > prefilter2)
                             continue;
                         int otherK = (int) otherPos4.w;
