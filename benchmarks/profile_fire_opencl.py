@@ -90,13 +90,14 @@ def profile(n, alpha, phi, platform, properties, args, kernel_properties=None):
         context.getState(getForces=True, getEnergy=True)
 
     builds0 = force.getNeighborListStatistics(context)[0]
-    row["rebuild_eval_s"], _ = fastest(rebuild, args.calls, args.repeats)
+    row["rebuild_eval_s"], row["cpu_rebuild_eval_s"] = fastest(rebuild, args.calls, args.repeats)
     row["rebuilds_in_rebuild_eval"] = force.getNeighborListStatistics(context)[0] - builds0
     row["rebuild_eval_calls"] = (args.calls * args.repeats + 1)
     builds0 = force.getNeighborListStatistics(context)[0]
-    row["setpos_eval_s"], _ = fastest(same, args.calls, args.repeats)
+    row["setpos_eval_s"], row["cpu_setpos_eval_s"] = fastest(same, args.calls, args.repeats)
     row["rebuilds_in_setpos_eval"] = force.getNeighborListStatistics(context)[0] - builds0
     row["rebuild_s"] = row["rebuild_eval_s"] - row["setpos_eval_s"]
+    row["cpu_rebuild_s"] = row["cpu_rebuild_eval_s"] - row["cpu_setpos_eval_s"]
     context.setPositions(x0)
     builds0 = force.getNeighborListStatistics(context)[0]
     start, cpu = time.perf_counter(), time.process_time()

@@ -20,7 +20,7 @@ from openmm_sc.packing import random_rods
 
 MIXED_AND_DOUBLE = [p for p in GPU_PARAMS if p.values[1] != "single"]
 ENERGY_UNIT = openmm.unit.kilojoule_per_mole
-SKIN = 0.25  # NeighborListSkin's default, in units of the largest diameter (1 here)
+SKIN = 0.5  # NeighborListSkin's default, in units of the largest diameter (1 here)
 
 
 def _context(system, platform, precision=None):

@@ -120,7 +120,7 @@ public:
      * OpenMM's platforms, so they live on the force (as in other plugins) and
      * take effect when a Context is created or reinitialized. Names and values:
      * - "NeighborListSkin": the Verlet skin in units of the largest diameter,
-     *   a positive number (default "0.25");
+     *   a positive number (default "0.5");
      * - "NeighborListCells": "1" (default), "2" or "3", cells of the list's
      *   grid per search radius: finer cells look at fewer candidate pairs
      *   of backbone samples per rebuild, in more cells (on PoCL, a CPU, 1 is

@@ -131,7 +131,7 @@ void CommonCalcSpherocylinderForceKernel::initialize(const System& system, const
     genericEnergy = listsOption(generic, "energy");
     singleGeometry = (cc.getUseMixedPrecision() && force.getKernelProperty("MixedGeometry") == "single");
     string skinText = force.getKernelProperty("NeighborListSkin");
-    skinFraction = (skinText.empty() ? 0.25 : atof(skinText.c_str()));
+    skinFraction = (skinText.empty() ? 0.5 : atof(skinText.c_str()));
     string cellsText = force.getKernelProperty("NeighborListCells");
     cellReach = (cellsText.empty() ? 1 : atoi(cellsText.c_str()));
     rebuildEach = (force.getKernelProperty("NeighborListRebuild") == "each");
