@@ -107,6 +107,8 @@ def profile(n, alpha, phi, platform, properties, args, kernel_properties=None):
     builds, growths, pairs = force.getNeighborListStatistics(context)
     row["rebuilds_per_step"] = (builds - builds0) / args.steps
     row["pairs"] = pairs
+    row["rebuild_share_per_step_s"] = row["rebuilds_per_step"] * row["rebuild_s"]
+    row["cpu_rebuild_share_per_step_s"] = row["rebuilds_per_step"] * row["cpu_rebuild_s"]
     if not args.integrator_only:
         row["integrator_only_step_s"] = row["cpu_integrator_only_step_s"] = None
         row["load_after"] = os.getloadavg()
@@ -118,7 +120,6 @@ def profile(n, alpha, phi, platform, properties, args, kernel_properties=None):
     start, cpu = time.perf_counter(), time.process_time()
     fire2.step(args.steps)
     row["integrator_only_step_s"] = (time.perf_counter() - start) / args.steps
-    row["rebuild_share_per_step_s"] = row["rebuilds_per_step"] * row["rebuild_s"]
     row["cpu_integrator_only_step_s"] = (time.process_time() - cpu) / args.steps
     row["load_after"] = os.getloadavg()
     return row
