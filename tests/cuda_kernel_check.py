@@ -89,7 +89,11 @@ def kernel_defines(precision, scene):
     suffix = "" if precision != "single" else "f"
     defines = {"NUM_RODS": "1000", "SAMPLES_PER_ROD": "4", "TABLE_MASK": "8191", "PADDED_NUM_ATOMS": "4032",
                "SPRING_CONSTANT": "1.0" + suffix, "PARALLEL_SIN2": "1e-14" + suffix, "SPHERE_LENGTH2": "1e-24" + suffix,
-               "SKIN": "0.35" + suffix, "HALF_SKIN2": "0.030625" + suffix, "MAX_HALF_LENGTH": "7.0" + suffix}
+               "SKIN": "0.35" + suffix, "HALF_SKIN2": "0.030625" + suffix, "MAX_HALF_LENGTH": "7.0" + suffix,
+               "CELL_REACH": "1", "CHECK_BLOCK": "64", "SCAN_BLOCK": "256"}
+    if scene == "open-several-diameters":  # the other neighbour-list options: the classic rebuild test, finer cells
+        defines["REBUILD_EACH"] = "1"
+        defines["CELL_REACH"] = "2"
     for key, value in SCENES[scene].items():
         defines[key] = value + suffix if value[0].isdigit() and "." in value else value
     # Extended force accumulation is the default in mixed and double; the first scene keeps the fixed path.

@@ -308,9 +308,9 @@ KERNEL void assignSamples(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const 
  * hash table, so that the samples of a table slot lie together from there.
  */
 KERNEL void scanCells(GLOBAL const int* RESTRICT cellCount, GLOBAL int* RESTRICT cellStart, GLOBAL const int* RESTRICT flags) {
-    if (flags[FLAG_REBUILD] == 0)
-        return;
     LOCAL int partial[SCAN_BLOCK];
+    if (flags[FLAG_REBUILD] == 0)
+        return;  // the same for every thread of the block
     const int chunk = (TABLE_MASK+1)/SCAN_BLOCK;
     int first = LOCAL_ID*chunk, sum = 0;
     for (int i = first; i < first+chunk; i++)
