@@ -533,6 +533,7 @@ void CommonCalcSpherocylinderForceKernel::compile() {
         scanKernel->addArg(*a);
     for (ArrayInterface* a : std::initializer_list<ArrayInterface*>{&sampleCell, &samplePos, &sampleRank, &cellStart, &sortedCell, &sortedPos, &flags})
         scatterKernel->addArg(*a);
+    scatterKernel->addArg();  // the cells, set in updateCells()
     finishKernel->addArg(flags);
 
     for (ComputeKernel* kernel : {&forceKernel, &forceEnergyKernel, &energyKernel}) {
@@ -608,8 +609,11 @@ void CommonCalcSpherocylinderForceKernel::updateCells() {
             halfShell = false;
     }
     findKernel->setArg(args.findHalfShell, halfShell ? 1 : 0);
-    mm_int4 cells(numCells[0], numCells[1], numCells[2], 0);
+    // A periodic grid that fits the table is stored densely (w = 1: slot = cell index), else hashed.
+    bool dense = periodic && (long long) numCells[0]*numCells[1]*numCells[2] <= tableSize;
+    mm_int4 cells(numCells[0], numCells[1], numCells[2], dense ? 1 : 0);
     assignKernel->setArg(args.assignCells, cells);
+    scatterKernel->setArg(7, cells);
     findKernel->setArg(args.findCells, cells);
     if (cc.getUseDoublePrecision() || cc.getUseMixedPrecision()) {
         assignKernel->setArg(args.assignWidth, cellWidth);

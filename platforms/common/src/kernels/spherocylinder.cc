@@ -222,8 +222,9 @@ KERNEL void checkDisplacements(GLOBAL const mixed* RESTRICT rodMoved, GLOBAL int
 /*
  * The neighbour list. Every rod is sampled at SAMPLES_PER_ROD points spread
  * evenly along its backbone, at most `spacing` apart; the samples are put into
- * a grid of cells at least (d_max + skin + spacing) / CELL_REACH wide, hashed
- * into a table; the samples are sorted by table slot (a count, a prefix sum
+ * a grid of cells at least (d_max + skin + spacing) / CELL_REACH wide, stored
+ * in a table (densely when periodic and it fits, else hashed); the samples
+ * are sorted by table slot (a count, a prefix sum
  * and a scatter), so that a cell's samples, cell and position, lie together. Two backbones
  * within d_ij + skin have samples, the ones nearest their closest points,
  * within CELL_REACH cells of each other along each direction; each pair is
@@ -231,7 +232,14 @@ KERNEL void checkDisplacements(GLOBAL const mixed* RESTRICT rodMoved, GLOBAL int
  * linear in the number of rods for a uniform packing.
  */
 
-DEVICE unsigned int hashCell(int x, int y, int z) {
+/**
+ * The table slot of a cell: with numCells.w set (a periodic grid that fits the
+ * table) the cell's index in the grid, x fastest, so that neighbouring cells
+ * and their samples lie near each other; otherwise a hash.
+ */
+DEVICE unsigned int hashCell(int x, int y, int z, int4 numCells) {
+    if (numCells.w != 0)
+        return (unsigned int) (x+numCells.x*(y+numCells.y*z));
     return (((unsigned int) x)*73856093u ^ ((unsigned int) y)*19349663u ^ ((unsigned int) z)*83492791u) & TABLE_MASK;
 }
 
@@ -291,7 +299,7 @@ KERNEL void assignSamples(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const 
         cell.w = rod;
         sampleCell[sample] = cell;
         samplePos[sample] = make_mixed4(wrapped.x, wrapped.y, wrapped.z, (mixed) k);
-        sampleRank[sample] = ATOMIC_INC_INT(&cellCount[hashCell(cell.x, cell.y, cell.z)]);
+        sampleRank[sample] = ATOMIC_INC_INT(&cellCount[hashCell(cell.x, cell.y, cell.z, numCells)]);
         if (k == 0) {
             // The cap centres at this build (as prepareRods compares them).
             mixed4 c = rodCentre[rod];
@@ -336,12 +344,12 @@ KERNEL void scanCells(GLOBAL const int* RESTRICT cellCount, GLOBAL int* RESTRICT
 /** Put each sample's cell (w: its rod) and position (w: its index along the rod) at its place in slot order. */
 KERNEL void scatterSamples(GLOBAL const int4* RESTRICT sampleCell, GLOBAL const mixed4* RESTRICT samplePos,
         GLOBAL const int* RESTRICT sampleRank, GLOBAL const int* RESTRICT cellStart, GLOBAL int4* RESTRICT sortedCell,
-        GLOBAL mixed4* RESTRICT sortedPos, GLOBAL const int* RESTRICT flags) {
+        GLOBAL mixed4* RESTRICT sortedPos, GLOBAL const int* RESTRICT flags, int4 numCells) {
     if (flags[FLAG_REBUILD] == 0)
         return;
     for (int sample = GLOBAL_ID; sample < NUM_RODS*SAMPLES_PER_ROD; sample += GLOBAL_SIZE) {
         int4 cell = sampleCell[sample];
-        int index = cellStart[hashCell(cell.x, cell.y, cell.z)]+sampleRank[sample];
+        int index = cellStart[hashCell(cell.x, cell.y, cell.z, numCells)]+sampleRank[sample];
         sortedCell[index] = cell;
         sortedPos[index] = samplePos[sample];
     }
@@ -448,7 +456,7 @@ KERNEL void findPairs(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom
                     y = (y+numCells.y)%numCells.y;
                     z = (z+numCells.z)%numCells.z;
 #endif
-                    unsigned int slot = hashCell(x, y, z);
+                    unsigned int slot = hashCell(x, y, z, numCells);
                     int begin = cellStart[slot], end = begin+cellCount[slot];
                     // In the half shell, a pair of samples in one cell is looked at from the later one.
                     if (halfShell && ownCell)
