@@ -120,7 +120,17 @@ public:
      * OpenMM's platforms, so they live on the force (as in other plugins) and
      * take effect when a Context is created or reinitialized. Names and values:
      * - "NeighborListSkin": the Verlet skin in units of the largest diameter,
-     *   a positive number (default "0.25");
+     *   a positive number (default "0.5");
+     * - "NeighborListCells": "1" (default), "2" or "3", cells of the list's
+     *   grid per search radius: finer cells look at fewer candidate pairs
+     *   of backbone samples per rebuild, in more cells (on PoCL, a CPU, 1 is
+     *   the fastest);
+     * - "NeighborListRebuild": "pair" (default) or "each", when the list is
+     *   rebuilt: "pair" when the two largest rod displacements since the last
+     *   build (a rod's displacement is its farther cap's) add up to more than
+     *   the skin, "each" when any cap has moved more than half the skin. Both
+     *   are exact (no contact is missed); "pair" rebuilds less often when the
+     *   rods move unevenly;
      * - "GenericKernel": specialisations to leave out of the compiled program,
      *   comma separated from "triclinic", "damping", "diameter", "energy", or
      *   "all" (default "": every specialisation the scene allows);

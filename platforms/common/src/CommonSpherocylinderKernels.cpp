@@ -23,6 +23,10 @@ namespace {
 /** Slots of the flags array (the same numbers as in spherocylinder.cc). */
 const int FLAG_REBUILD = 0, FLAG_PAIR_COUNT = 1, FLAG_LENGTH_EXCEEDED = 2, FLAG_REBUILT = 3, FLAG_NOT_FINITE = 4, FLAG_BAD_ROD = 5;
 const int NUM_FLAGS = 8;
+/** Threads of the one block that finds the two largest rod displacements (a power of two). */
+const int CHECK_BLOCK = 64;
+/** Threads of the one block that sums the cell counts of the hash table (a power of two, at most the table's 1024). */
+const int SCAN_BLOCK = 256;
 
 Vec3 minimumImage(Vec3 d, const Vec3* box) {
     d -= box[2]*floor(d[2]/box[2][2]+0.5);
@@ -127,7 +131,10 @@ void CommonCalcSpherocylinderForceKernel::initialize(const System& system, const
     genericEnergy = listsOption(generic, "energy");
     singleGeometry = (cc.getUseMixedPrecision() && force.getKernelProperty("MixedGeometry") == "single");
     string skinText = force.getKernelProperty("NeighborListSkin");
-    skinFraction = (skinText.empty() ? 0.25 : atof(skinText.c_str()));
+    skinFraction = (skinText.empty() ? 0.5 : atof(skinText.c_str()));
+    string cellsText = force.getKernelProperty("NeighborListCells");
+    cellReach = (cellsText.empty() ? 1 : atoi(cellsText.c_str()));
+    rebuildEach = (force.getKernelProperty("NeighborListRebuild") == "each");
     bool doubleGeometry = (cc.getUseDoublePrecision() || (cc.getUseMixedPrecision() && !singleGeometry));
     extendedForces = (force.getKernelProperty("ForceAccumulation") != "fixed" && doubleGeometry);
     string axial = force.getKernelProperty("AxialForce");
@@ -168,12 +175,14 @@ void CommonCalcSpherocylinderForceKernel::initialize(const System& system, const
         rodOffset.initialize<mm_double4>(cc, n, "rodOffset");
         rodCentre.initialize<mm_double4>(cc, n, "rodCentre");
         buildPositions.initialize<mm_double4>(cc, 2*n, "rodBuildPositions");
+        rodMoved.initialize<double>(cc, n, "rodMoved");
     }
     else {
         rodOrigin.initialize<mm_float4>(cc, n, "rodOrigin");
         rodOffset.initialize<mm_float4>(cc, n, "rodOffset");
         rodCentre.initialize<mm_float4>(cc, n, "rodCentre");
         buildPositions.initialize<mm_float4>(cc, 2*n, "rodBuildPositions");
+        rodMoved.initialize<float>(cc, n, "rodMoved");
     }
     // w_a + w_b - 1 per cap, in long double; an affine average (within 4 ulp of 1) gets exactly 0, so that a cap
     // centre is x_a + w_b (x_b - x_a) and keeps its digits far from the origin.
@@ -368,22 +377,38 @@ void CommonCalcSpherocylinderForceKernel::plan(ContextImpl& context) {
     double spacing = (samples > 1 ? 2*halfLengthLimit/(samples-1) : 0.0);
     double radius = reach+spacing;
     prefilter2 = pow(radius*(1+5e-4)+1e-9, 2);
-    cellWidth = radius*(1+1e-3)+2e-9;
-    int newTable = 1024;
+    // Samples within `radius` are at most cellReach cells apart along each direction.
+    cellWidth = (radius*(1+1e-3)+2e-9)/cellReach;
+    int newTable = max(1024, SCAN_BLOCK);
     while (newTable < 2*numRods*samples)
         newTable *= 2;
-    if (samples != samplesPerRod || newTable != tableSize || !sampleNext.isInitialized()) {
+    if (samples != samplesPerRod || newTable != tableSize || !sampleRank.isInitialized()) {
         samplesPerRod = samples;
         tableSize = newTable;
-        if (cellHead.isInitialized()) {
-            cellHead.resize(tableSize);
-            sampleNext.resize(numRods*samplesPerRod);
-            sampleCell.resize(numRods*samplesPerRod);
+        if (cellCount.isInitialized()) {
+            cellCount.resize(tableSize);
+            cellStart.resize(tableSize);
+            sampleRank.resize(max(1, numRods*samplesPerRod));
+            sampleCell.resize(max(1, numRods*samplesPerRod));
+            samplePos.resize(max(1, numRods*samplesPerRod));
+            sortedCell.resize(max(1, numRods*samplesPerRod));
+            sortedPos.resize(max(1, numRods*samplesPerRod));
         }
         else {
-            cellHead.initialize<int>(cc, tableSize, "rodCellHead");
-            sampleNext.initialize<int>(cc, max(1, numRods*samplesPerRod), "rodSampleNext");
-            sampleCell.initialize<mm_int4>(cc, max(1, numRods*samplesPerRod), "rodSampleCell");
+            int numSamples = max(1, numRods*samplesPerRod);
+            cellCount.initialize<int>(cc, tableSize, "rodCellCount");
+            cellStart.initialize<int>(cc, tableSize, "rodCellStart");
+            sampleRank.initialize<int>(cc, numSamples, "rodSampleRank");
+            sampleCell.initialize<mm_int4>(cc, numSamples, "rodSampleCell");
+            sortedCell.initialize<mm_int4>(cc, numSamples, "rodSortedCell");
+            if (cc.getUseDoublePrecision() || cc.getUseMixedPrecision()) {
+                samplePos.initialize<mm_double4>(cc, numSamples, "rodSamplePositions");
+                sortedPos.initialize<mm_double4>(cc, numSamples, "rodSortedPositions");
+            }
+            else {
+                samplePos.initialize<mm_float4>(cc, numSamples, "rodSamplePositions");
+                sortedPos.initialize<mm_float4>(cc, numSamples, "rodSortedPositions");
+            }
         }
         needsCompile = true;
     }
@@ -406,6 +431,11 @@ void CommonCalcSpherocylinderForceKernel::compile() {
     defines["SKIN"] = literal(skin);
     defines["HALF_SKIN2"] = literal(0.25*skin*skin);
     defines["MAX_HALF_LENGTH"] = literal(halfLengthLimit);
+    defines["CELL_REACH"] = cc.intToString(cellReach);
+    defines["CHECK_BLOCK"] = cc.intToString(CHECK_BLOCK);
+    defines["SCAN_BLOCK"] = cc.intToString(SCAN_BLOCK);
+    if (rebuildEach)
+        defines["REBUILD_EACH"] = "1";
     if (periodic) {
         defines["USE_PERIODIC"] = "1";
         if (triclinic || genericTriclinic)
@@ -434,7 +464,11 @@ void CommonCalcSpherocylinderForceKernel::compile() {
     ComputeProgram program = cc.compileProgram(CommonSpherocylinderKernelSources::spherocylinder, defines);
     prepareKernel = program->createKernel("prepareRods");
     clearKernel = program->createKernel("clearCells");
+    if (!rebuildEach)
+        checkKernel = program->createKernel("checkDisplacements");
     assignKernel = program->createKernel("assignSamples");
+    scanKernel = program->createKernel("scanCells");
+    scatterKernel = program->createKernel("scatterSamples");
     findKernel = program->createKernel("findPairs");
     finishKernel = program->createKernel("finishBuild");
     forceKernel = program->createKernel("computeForces");
@@ -458,16 +492,20 @@ void CommonCalcSpherocylinderForceKernel::compile() {
 
     count = 0;
     for (ArrayInterface* a : std::initializer_list<ArrayInterface*>{&cc.getPosq(), &correction, &rodSources, &rodWeights, &rodWeightExcess, &rodOrigin, &rodOffset, &rodCentre, &rodAxis,
-                              &buildPositions, &flags})
+                              &buildPositions, &flags, &rodMoved})
         array(prepareKernel, *a);
     args.prepareRebuild = later(prepareKernel, 1);
     args.prepareBox = later(prepareKernel, 5);
 
-    clearKernel->addArg(cellHead);
+    clearKernel->addArg(cellCount);
     clearKernel->addArg(flags);
+    if (!rebuildEach) {
+        checkKernel->addArg(rodMoved);
+        checkKernel->addArg(flags);
+    }
 
     count = 0;
-    for (ArrayInterface* a : std::initializer_list<ArrayInterface*>{&rodCentre, &rodAxis, &buildPositions, &cellHead, &sampleNext, &sampleCell, &flags})
+    for (ArrayInterface* a : std::initializer_list<ArrayInterface*>{&rodCentre, &rodAxis, &buildPositions, &cellCount, &sampleRank, &sampleCell, &samplePos, &flags})
         array(assignKernel, *a);
     args.assignCells = later(assignKernel, 1);
     args.assignWidth = later(assignKernel, 1);
@@ -478,17 +516,24 @@ void CommonCalcSpherocylinderForceKernel::compile() {
     array(findKernel, rodAxis);
     if (!singleDiameter)
         array(findKernel, rodDiameter);
-    array(findKernel, cellHead);
-    array(findKernel, sampleNext);
-    array(findKernel, sampleCell);
+    array(findKernel, cellCount);
+    array(findKernel, cellStart);
+    array(findKernel, sortedCell);
+    array(findKernel, sortedPos);
     args.findPairs = array(findKernel, pairs);
     args.findMaxPairs = later(findKernel, 1);
     array(findKernel, flags);
     args.findCells = later(findKernel, 1);
     args.findWidth = later(findKernel, 1);
     args.findPrefilter = later(findKernel, 1);
+    args.findHalfShell = later(findKernel, 1);
     args.findBox = later(findKernel, 5);
 
+    for (ArrayInterface* a : std::initializer_list<ArrayInterface*>{&cellCount, &cellStart, &flags})
+        scanKernel->addArg(*a);
+    for (ArrayInterface* a : std::initializer_list<ArrayInterface*>{&sampleCell, &samplePos, &sampleRank, &cellStart, &sortedCell, &sortedPos, &flags})
+        scatterKernel->addArg(*a);
+    scatterKernel->addArg();  // the cells, set in updateCells()
     finishKernel->addArg(flags);
 
     for (ComputeKernel* kernel : {&forceKernel, &forceEnergyKernel, &energyKernel}) {
@@ -555,10 +600,20 @@ void CommonCalcSpherocylinderForceKernel::setBoxArgs(ComputeKernel& kernel, int 
 void CommonCalcSpherocylinderForceKernel::updateCells() {
     Vec3 box[3];
     cc.getPeriodicBoxVectors(box[0], box[1], box[2]);
-    for (int k = 0; k < 3; k++)
+    // With more than 2 cellReach cells along every periodic direction, no two cell offsets name the same cell
+    // and each pair of samples need be looked at from one side only (the half shell).
+    bool halfShell = true;
+    for (int k = 0; k < 3; k++) {
         numCells[k] = (periodic ? max(1, min(1 << 20, (int) floor(faceWidth(box, k)/cellWidth))) : 1);
-    mm_int4 cells(numCells[0], numCells[1], numCells[2], 0);
+        if (periodic && numCells[k] <= 2*cellReach)
+            halfShell = false;
+    }
+    findKernel->setArg(args.findHalfShell, halfShell ? 1 : 0);
+    // A periodic grid that fits the table is stored densely (w = 1: slot = cell index), else hashed.
+    bool dense = periodic && (long long) numCells[0]*numCells[1]*numCells[2] <= tableSize;
+    mm_int4 cells(numCells[0], numCells[1], numCells[2], dense ? 1 : 0);
     assignKernel->setArg(args.assignCells, cells);
+    scatterKernel->setArg(7, cells);
     findKernel->setArg(args.findCells, cells);
     if (cc.getUseDoublePrecision() || cc.getUseMixedPrecision()) {
         assignKernel->setArg(args.assignWidth, cellWidth);
@@ -612,8 +667,13 @@ double CommonCalcSpherocylinderForceKernel::execute(ContextImpl& context, bool i
     }
     prepareKernel->setArg(args.prepareRebuild, forceRebuild ? 1 : 0);
     prepareKernel->execute(numRods);
-    clearKernel->execute(tableSize);
+    if (!rebuildEach)
+        checkKernel->execute(CHECK_BLOCK, CHECK_BLOCK);
+    // The kernel loops over the table: a few thread blocks do, also when it returns at once (no rebuild).
+    clearKernel->execute(min(tableSize, cc.getNumThreadBlocks()*ComputeContext::ThreadBlockSize));
     assignKernel->execute(numRods*samplesPerRod);
+    scanKernel->execute(SCAN_BLOCK, SCAN_BLOCK);
+    scatterKernel->execute(numRods*samplesPerRod);
     findKernel->execute(numRods*samplesPerRod);
     finishKernel->execute(1);
     forceRebuild = false;

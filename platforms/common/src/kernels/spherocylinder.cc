@@ -8,6 +8,7 @@
  * Defines set by CommonCalcSpherocylinderForceKernel (the scene):
  *   NUM_RODS, SAMPLES_PER_ROD, TABLE_MASK, PADDED_NUM_ATOMS, SPRING_CONSTANT,
  *   PARALLEL_SIN2, SPHERE_LENGTH2, SKIN, HALF_SKIN2, MAX_HALF_LENGTH,
+ *   CELL_REACH, CHECK_BLOCK, REBUILD_EACH,
  *   USE_PERIODIC, TRICLINIC, USE_BAND (+ SIN2_THRESHOLD), USE_DAMPING (+ DAMPING),
  *   SINGLE_DIAMETER (+ DIAMETER), USE_SINGLE_GEOMETRY, EXTENDED_FORCES.
  * OpenMM defines USE_MIXED_PRECISION / USE_DOUBLE_PRECISION, real* and mixed*.
@@ -121,7 +122,8 @@ KERNEL void prepareRods(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* R
         GLOBAL const int4* RESTRICT rodSources, GLOBAL const geom4* RESTRICT rodWeights,
         GLOBAL const geom2* RESTRICT rodWeightExcess, GLOBAL mixed4* RESTRICT rodOrigin,
         GLOBAL mixed4* RESTRICT rodOffset, GLOBAL mixed4* RESTRICT rodCentre, GLOBAL geom4* RESTRICT rodAxis,
-        GLOBAL const mixed4* RESTRICT buildPositions, GLOBAL int* RESTRICT flags, int forceRebuild, BOX_ARGS) {
+        GLOBAL const mixed4* RESTRICT buildPositions, GLOBAL int* RESTRICT flags, GLOBAL mixed* RESTRICT rodMoved,
+        int forceRebuild, BOX_ARGS) {
     if (GLOBAL_ID == 0 && forceRebuild)
         flags[FLAG_REBUILD] = 1;
     for (int rod = GLOBAL_ID; rod < NUM_RODS; rod += GLOBAL_SIZE) {
@@ -166,40 +168,103 @@ KERNEL void prepareRods(GLOBAL const real4* RESTRICT posq, GLOBAL const real4* R
         mixed3 p = o+pOff, q = p+e;
         mixed4 p0 = buildPositions[2*rod], q0 = buildPositions[2*rod+1];
         mixed3 dp = p-make_mixed3(p0.x, p0.y, p0.z), dq = q-make_mixed3(q0.x, q0.y, q0.z);
-        if (dot(dp, dp) > HALF_SKIN2 || dot(dq, dq) > HALF_SKIN2)
+        mixed moved2 = max(dot(dp, dp), dot(dq, dq));
+#ifdef REBUILD_EACH
+        if (moved2 > HALF_SKIN2)
             flags[FLAG_REBUILD] = 1;
+#else
+        // Every point of a backbone moves at most as far as one of its caps (it interpolates them).
+        rodMoved[rod] = sqrt(moved2);
+#endif
     }
 }
+
+#ifndef REBUILD_EACH
+/**
+ * One thread block: flags a rebuild when the two largest displacements of
+ * rods since the last build add up to more than the skin. A pair of rods
+ * unlisted at the build was more than d_ij + SKIN apart; their closest
+ * distance has since shrunk by at most the sum of their displacements, so no
+ * contact can be missing while that sum, at most the two largest, is within
+ * the skin. (Every rod more than SKIN/2 from its place, the classic test, is
+ * the special case of two equal displacements.)
+ */
+KERNEL void checkDisplacements(GLOBAL const mixed* RESTRICT rodMoved, GLOBAL int* RESTRICT flags) {
+    LOCAL mixed first[CHECK_BLOCK];
+    LOCAL mixed second[CHECK_BLOCK];
+    mixed a = 0, b = 0;  // the largest and second largest of this thread's rods
+    for (int rod = LOCAL_ID; rod < NUM_RODS; rod += CHECK_BLOCK) {
+        mixed m = rodMoved[rod];
+        if (m > a) {
+            b = a;
+            a = m;
+        }
+        else if (m > b)
+            b = m;
+    }
+    first[LOCAL_ID] = a;
+    second[LOCAL_ID] = b;
+    SYNC_THREADS;
+    for (int step = CHECK_BLOCK/2; step > 0; step /= 2) {
+        if (LOCAL_ID < step) {
+            mixed a2 = first[LOCAL_ID+step], b2 = second[LOCAL_ID+step];
+            mixed a1 = first[LOCAL_ID], b1 = second[LOCAL_ID];
+            first[LOCAL_ID] = max(a1, a2);
+            second[LOCAL_ID] = max(min(a1, a2), max(b1, b2));
+        }
+        SYNC_THREADS;
+    }
+    if (LOCAL_ID == 0 && !(first[0]+second[0] <= (mixed) SKIN))
+        flags[FLAG_REBUILD] = 1;
+}
+#endif
 
 /*
  * The neighbour list. Every rod is sampled at SAMPLES_PER_ROD points spread
  * evenly along its backbone, at most `spacing` apart; the samples are put into
- * a grid of cells at least CELL_WIDTH = d_max + skin + spacing wide (a hash
- * table of linked lists). Two backbones within d_ij + skin have samples, the
- * ones nearest their closest points, in the same or adjacent cells; each pair
- * is recorded once, from that canonical pair of samples. The work per rebuild
- * is linear in the number of rods for a uniform packing.
+ * a grid of cells at least (d_max + skin + spacing) / CELL_REACH wide, stored
+ * in a table (densely when periodic and it fits, else hashed); the samples
+ * are sorted by table slot (a count, a prefix sum
+ * and a scatter), so that a cell's samples, cell and position, lie together. Two backbones
+ * within d_ij + skin have samples, the ones nearest their closest points,
+ * within CELL_REACH cells of each other along each direction; each pair is
+ * recorded once, from that canonical pair of samples. The work per rebuild is
+ * linear in the number of rods for a uniform packing.
  */
 
-DEVICE unsigned int hashCell(int x, int y, int z) {
+/**
+ * The table slot of a cell: with numCells.w set (a periodic grid that fits the
+ * table) the cell's index in the grid, x fastest, so that neighbouring cells
+ * and their samples lie near each other; otherwise a hash.
+ */
+DEVICE unsigned int hashCell(int x, int y, int z, int4 numCells) {
+    if (numCells.w != 0)
+        return (unsigned int) (x+numCells.x*(y+numCells.y*z));
     return (((unsigned int) x)*73856093u ^ ((unsigned int) y)*19349663u ^ ((unsigned int) z)*83492791u) & TABLE_MASK;
 }
 
-/** Integer cell coordinates of a point (wrapped into the box when periodic). */
-DEVICE int4 cellOf(mixed3 pos, int4 numCells, mixed cellWidth, BOX_ARGS) {
+/**
+ * Integer cell coordinates of a point (wrapped into the box when periodic);
+ * *wrapped is the point moved by the same lattice vector into the box (the
+ * point itself when not periodic).
+ */
+DEVICE int4 cellOf(mixed3 pos, int4 numCells, mixed cellWidth, mixed3* wrapped, BOX_ARGS) {
 #ifdef USE_PERIODIC
     mixed fc = pos.z*invBoxSize.z;
     mixed fb = (pos.y-fc*boxVecZ.y)*invBoxSize.y;
     mixed fa = (pos.x-fc*boxVecZ.x-fb*boxVecY.x)*invBoxSize.x;
-    fa -= floor(fa);
-    fb -= floor(fb);
-    fc -= floor(fc);
+    mixed na = floor(fa), nb = floor(fb), nc = floor(fc);
+    *wrapped = make_mixed3(pos.x-na*boxVecX.x-nb*boxVecY.x-nc*boxVecZ.x, pos.y-nb*boxVecY.y-nc*boxVecZ.y, pos.z-nc*boxVecZ.z);
+    fa -= na;
+    fb -= nb;
+    fc -= nc;
     int4 c = make_int4((int) (fa*numCells.x), (int) (fb*numCells.y), (int) (fc*numCells.z), 0);
     c.x = min(max(c.x, 0), numCells.x-1);
     c.y = min(max(c.y, 0), numCells.y-1);
     c.z = min(max(c.z, 0), numCells.z-1);
     return c;
 #else
+    *wrapped = pos;
     mixed limit = 1.0e9f;
     mixed x = floor(pos.x/cellWidth), y = floor(pos.y/cellWidth), z = floor(pos.z/cellWidth);
     return make_int4((int) min(max(x, -limit), limit), (int) min(max(y, -limit), limit), (int) min(max(z, -limit), limit), 0);
@@ -211,27 +276,30 @@ DEVICE mixed3 samplePosition(mixed4 centre, geom4 axis, int k) {
     return make_mixed3(centre.x + (mixed) (axis.x*s), centre.y + (mixed) (axis.y*s), centre.z + (mixed) (axis.z*s));
 }
 
-KERNEL void clearCells(GLOBAL int* RESTRICT cellHead, GLOBAL int* RESTRICT flags) {
+KERNEL void clearCells(GLOBAL int* RESTRICT cellCount, GLOBAL int* RESTRICT flags) {
     if (flags[FLAG_REBUILD] == 0)
         return;
     for (int i = GLOBAL_ID; i <= TABLE_MASK; i += GLOBAL_SIZE)
-        cellHead[i] = -1;
+        cellCount[i] = 0;
     if (GLOBAL_ID == 0)
         flags[FLAG_PAIR_COUNT] = 0;
 }
 
 KERNEL void assignSamples(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom4* RESTRICT rodAxis,
-        GLOBAL mixed4* RESTRICT buildPositions, GLOBAL int* RESTRICT cellHead, GLOBAL int* RESTRICT sampleNext,
-        GLOBAL int4* RESTRICT sampleCell, GLOBAL const int* RESTRICT flags, int4 numCells, mixed cellWidth, BOX_ARGS) {
+        GLOBAL mixed4* RESTRICT buildPositions, GLOBAL int* RESTRICT cellCount, GLOBAL int* RESTRICT sampleRank,
+        GLOBAL int4* RESTRICT sampleCell, GLOBAL mixed4* RESTRICT samplePos, GLOBAL const int* RESTRICT flags,
+        int4 numCells, mixed cellWidth, BOX_ARGS) {
     if (flags[FLAG_REBUILD] == 0)
         return;
     for (int sample = GLOBAL_ID; sample < NUM_RODS*SAMPLES_PER_ROD; sample += GLOBAL_SIZE) {
         int rod = sample/SAMPLES_PER_ROD, k = sample-rod*SAMPLES_PER_ROD;
         mixed3 pos = samplePosition(rodCentre[rod], rodAxis[rod], k);
-        int4 cell = cellOf(pos, numCells, cellWidth, boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
+        mixed3 wrapped;
+        int4 cell = cellOf(pos, numCells, cellWidth, &wrapped, boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
         cell.w = rod;
         sampleCell[sample] = cell;
-        sampleNext[sample] = ATOMIC_EXCH_INT(&cellHead[hashCell(cell.x, cell.y, cell.z)], sample);
+        samplePos[sample] = make_mixed4(wrapped.x, wrapped.y, wrapped.z, (mixed) k);
+        sampleRank[sample] = ATOMIC_INC_INT(&cellCount[hashCell(cell.x, cell.y, cell.z, numCells)]);
         if (k == 0) {
             // The cap centres at this build (as prepareRods compares them).
             mixed4 c = rodCentre[rod];
@@ -240,6 +308,50 @@ KERNEL void assignSamples(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const 
             buildPositions[2*rod] = make_mixed4(c.x-halfAxis.x, c.y-halfAxis.y, c.z-halfAxis.z, 0);
             buildPositions[2*rod+1] = make_mixed4(c.x+halfAxis.x, c.y+halfAxis.y, c.z+halfAxis.z, 0);
         }
+    }
+}
+
+/**
+ * One thread block: cellStart = the exclusive prefix sum of cellCount over the
+ * hash table, so that the samples of a table slot lie together from there.
+ */
+KERNEL void scanCells(GLOBAL const int* RESTRICT cellCount, GLOBAL int* RESTRICT cellStart, GLOBAL const int* RESTRICT flags) {
+    LOCAL int partial[SCAN_BLOCK];
+    if (flags[FLAG_REBUILD] == 0)
+        return;  // the same for every thread of the block
+    const int chunk = (TABLE_MASK+1)/SCAN_BLOCK;
+    int first = LOCAL_ID*chunk, sum = 0;
+    for (int i = first; i < first+chunk; i++)
+        sum += cellCount[i];
+    partial[LOCAL_ID] = sum;
+    SYNC_THREADS;
+    if (LOCAL_ID == 0) {
+        int running = 0;
+        for (int k = 0; k < SCAN_BLOCK; k++) {
+            int value = partial[k];
+            partial[k] = running;
+            running += value;
+        }
+    }
+    SYNC_THREADS;
+    int running = partial[LOCAL_ID];
+    for (int i = first; i < first+chunk; i++) {
+        cellStart[i] = running;
+        running += cellCount[i];
+    }
+}
+
+/** Put each sample's cell (w: its rod) and position (w: its index along the rod) at its place in slot order. */
+KERNEL void scatterSamples(GLOBAL const int4* RESTRICT sampleCell, GLOBAL const mixed4* RESTRICT samplePos,
+        GLOBAL const int* RESTRICT sampleRank, GLOBAL const int* RESTRICT cellStart, GLOBAL int4* RESTRICT sortedCell,
+        GLOBAL mixed4* RESTRICT sortedPos, GLOBAL const int* RESTRICT flags, int4 numCells) {
+    if (flags[FLAG_REBUILD] == 0)
+        return;
+    for (int sample = GLOBAL_ID; sample < NUM_RODS*SAMPLES_PER_ROD; sample += GLOBAL_SIZE) {
+        int4 cell = sampleCell[sample];
+        int index = cellStart[hashCell(cell.x, cell.y, cell.z, numCells)]+sampleRank[sample];
+        sortedCell[index] = cell;
+        sortedPos[index] = samplePos[sample];
     }
 }
 
@@ -282,53 +394,92 @@ DEVICE void closestPoint(geom b, geom c, geom e, geom hi, geom hj, geom sin2, ge
 #define CONTACT_DISTANCE(i, j) ((geom) 0.5f*(rodDiameter[i]+rodDiameter[j]))
 #endif
 
+/**
+ * Candidates are the samples in the cells within CELL_REACH cells of a
+ * sample's own (the cells are at least the search radius / CELL_REACH wide).
+ * With halfShell (every periodic direction has at least 2 CELL_REACH + 1
+ * cells, so that no two offsets name the same cell) each pair of samples is
+ * looked at once: from the sample whose cell comes first in the half of the
+ * offsets taken, or, in one cell, from the later in slot order. Otherwise all
+ * offsets are taken (each distinct cell once) and a pair is looked at from
+ * the sample of its lower rod. Either way the exact test and the canonical
+ * samples are evaluated for the pair ordered (lower rod, higher rod), so that
+ * every sample pair of two rods agrees on them.
+ */
 KERNEL void findPairs(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom4* RESTRICT rodAxis,
 #ifndef SINGLE_DIAMETER
         GLOBAL const geom* RESTRICT rodDiameter,
 #endif
-        GLOBAL const int* RESTRICT cellHead, GLOBAL const int* RESTRICT sampleNext, GLOBAL const int4* RESTRICT sampleCell,
-        GLOBAL int2* RESTRICT pairs, int maxPairs, GLOBAL int* RESTRICT flags, int4 numCells, mixed cellWidth, mixed prefilter2, BOX_ARGS) {
+        GLOBAL const int* RESTRICT cellCount, GLOBAL const int* RESTRICT cellStart, GLOBAL const int4* RESTRICT sortedCell,
+        GLOBAL const mixed4* RESTRICT sortedPos, GLOBAL int2* RESTRICT pairs, int maxPairs, GLOBAL int* RESTRICT flags,
+        int4 numCells, mixed cellWidth, mixed prefilter2, int halfShell, BOX_ARGS) {
     if (flags[FLAG_REBUILD] == 0)
         return;
-    for (int sample = GLOBAL_ID; sample < NUM_RODS*SAMPLES_PER_ROD; sample += GLOBAL_SIZE) {
-        int4 cell = sampleCell[sample];
-        int i = cell.w, ki = sample-i*SAMPLES_PER_ROD;
-        mixed4 ci = rodCentre[i];
-        geom4 ai = rodAxis[i];
-        mixed3 posI = samplePosition(ci, ai, ki);
+    for (int index = GLOBAL_ID; index < NUM_RODS*SAMPLES_PER_ROD; index += GLOBAL_SIZE) {
+        int4 cell = sortedCell[index];
+        int self = cell.w;
+        mixed4 selfPos4 = sortedPos[index];
+        int selfK = (int) selfPos4.w;
+        mixed3 posSelf = make_mixed3(selfPos4.x, selfPos4.y, selfPos4.z);
         int lower[3], upper[3];
 #ifdef USE_PERIODIC
-        // With fewer than three cells along a direction, -1 and +1 are the same neighbour.
-        lower[0] = (numCells.x >= 3 ? -1 : 0); upper[0] = (numCells.x >= 2 ? 1 : 0);
-        lower[1] = (numCells.y >= 3 ? -1 : 0); upper[1] = (numCells.y >= 2 ? 1 : 0);
-        lower[2] = (numCells.z >= 3 ? -1 : 0); upper[2] = (numCells.z >= 2 ? 1 : 0);
+        // With at most 2 CELL_REACH cells along a direction, every cell of it is taken once.
+        int counts[3] = {numCells.x, numCells.y, numCells.z};
+        for (int k = 0; k < 3; k++) {
+            lower[k] = (counts[k] > 2*CELL_REACH ? -CELL_REACH : 0);
+            upper[k] = (counts[k] > 2*CELL_REACH ? CELL_REACH : counts[k]-1);
+        }
 #else
         for (int k = 0; k < 3; k++) {
-            lower[k] = -1;
-            upper[k] = 1;
+            lower[k] = -CELL_REACH;
+            upper[k] = CELL_REACH;
         }
 #endif
+        if (halfShell)
+            lower[2] = 0;
         for (int dz = lower[2]; dz <= upper[2]; dz++)
-            for (int dy = lower[1]; dy <= upper[1]; dy++)
-                for (int dx = lower[0]; dx <= upper[0]; dx++) {
+            for (int dy = (halfShell && dz == 0 ? 0 : lower[1]); dy <= upper[1]; dy++)
+                for (int dx = (halfShell && dz == 0 && dy == 0 ? 0 : lower[0]); dx <= upper[0]; dx++) {
+                    bool ownCell = (dx == 0 && dy == 0 && dz == 0);
                     int x = cell.x+dx, y = cell.y+dy, z = cell.z+dz;
+                    // In the half shell, the image of a sample of cell (x, y, z) next to this one is its wrapped
+                    // position plus the lattice vector by which the offset left the box: self - that = posShifted.
+                    mixed3 posShifted = posSelf;
 #ifdef USE_PERIODIC
+                    int wx = (x < 0 ? -1 : (x >= numCells.x ? 1 : 0));
+                    int wy = (y < 0 ? -1 : (y >= numCells.y ? 1 : 0));
+                    int wz = (z < 0 ? -1 : (z >= numCells.z ? 1 : 0));
+                    posShifted.x -= wx*boxVecX.x+wy*boxVecY.x+wz*boxVecZ.x;
+                    posShifted.y -= wy*boxVecY.y+wz*boxVecZ.y;
+                    posShifted.z -= wz*boxVecZ.z;
                     x = (x+numCells.x)%numCells.x;
                     y = (y+numCells.y)%numCells.y;
                     z = (z+numCells.z)%numCells.z;
 #endif
-                    for (int other = cellHead[hashCell(x, y, z)]; other >= 0; other = sampleNext[other]) {
-                        int4 otherCell = sampleCell[other];
-                        int j = otherCell.w;
-                        if (j <= i || otherCell.x != x || otherCell.y != y || otherCell.z != z)
+                    unsigned int slot = hashCell(x, y, z, numCells);
+                    int begin = cellStart[slot], end = begin+cellCount[slot];
+                    // In the half shell, a pair of samples in one cell is looked at from the later one.
+                    if (halfShell && ownCell)
+                        end = index;
+                    for (int other = begin; other < end; other++) {
+                        int4 otherCell = sortedCell[other];
+                        int rodOther = otherCell.w;
+                        if (otherCell.x != x || otherCell.y != y || otherCell.z != z || rodOther == self)
                             continue;
-                        int kj = other-j*SAMPLES_PER_ROD;
-                        mixed4 cj = rodCentre[j];
-                        geom4 aj = rodAxis[j];
-                        mixed3 posJ = samplePosition(cj, aj, kj);
-                        mixed3 delta = minimumImage(posI-posJ, boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
+                        if (!halfShell && rodOther < self)
+                            continue;
+                        mixed4 otherPos4 = sortedPos[other];
+                        mixed3 delta = posShifted-make_mixed3(otherPos4.x, otherPos4.y, otherPos4.z);
+                        if (!halfShell)
+                            delta = minimumImage(delta, boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
                         if (dot(delta, delta) > prefilter2)
                             continue;
+                        int otherK = (int) otherPos4.w;
+                        // The pair as (i, j), i < j, with its samples ki and kj.
+                        int i = min(self, rodOther), j = max(self, rodOther);
+                        int ki = (i == self ? selfK : otherK), kj = (i == self ? otherK : selfK);
+                        mixed4 ci = rodCentre[i], cj = rodCentre[j];
+                        geom4 ai = rodAxis[i], aj = rodAxis[j];
                         // The exact test: the true closest approach, in the centres' minimum image.
                         mixed3 dm = minimumImage(make_mixed3(ci.x-cj.x, ci.y-cj.y, ci.z-cj.z), boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
                         geom3 D = make_geom3((geom) dm.x, (geom) dm.y, (geom) dm.z);
@@ -348,9 +499,9 @@ KERNEL void findPairs(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom
                             canonicalJ = min(SAMPLES_PER_ROD-1, max(0, (int) floor((t+aj.w)*(SAMPLES_PER_ROD-1)/(2*aj.w)+0.5f)));
                         if (canonicalI != ki || canonicalJ != kj)
                             continue;
-                        int index = ATOMIC_INC_INT(&flags[FLAG_PAIR_COUNT]);
-                        if (index < maxPairs)
-                            pairs[index] = make_int2(i, j);
+                        int pairIndex = ATOMIC_INC_INT(&flags[FLAG_PAIR_COUNT]);
+                        if (pairIndex < maxPairs)
+                            pairs[pairIndex] = make_int2(i, j);
                     }
                 }
     }
