@@ -37,7 +37,9 @@ has ``p = 0`` and is treated as below any target.
 """
 
 import numpy as np
+import openmm
 
+from openmm_sc.checkpoint import CheckpointRecorder
 from openmm_sc.minimize import minimize
 from openmm_sc.packing import RodSimulation, random_rods
 
@@ -59,7 +61,7 @@ def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, a
                    pressure=None, pressure_tolerance=0.05, max_pressure_rounds=40, method="rigid-lbfgs",
                    platform="Reference", precision=None, criteria=None, max_steps=2_000_000, max_time=None,
                    progress=False, fire_parameters=None, pressure_method=None, polish=True,
-                   ladder_pressures=None):
+                   ladder_pressures=None, checkpoint=None):
     """Make a force-balanced random packing.
 
     Parameters
@@ -101,6 +103,13 @@ def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, a
         Finish every minimisation that stops at a GPU platform's floor in
         double precision on the CPU (OpenCL and CUDA only; ``False``
         switches it off), see :func:`openmm_sc.minimize.minimize`.
+    checkpoint : object, optional
+        Mid-minimisation checkpoints (``pressure_method="enthalpy"`` only),
+        see :mod:`openmm_sc.checkpoint`: with ``interval`` (s), ``load()``
+        and ``save(state)``. The enthalpy minimisation saves its state every
+        ``interval`` seconds of wall time; if ``load()`` returns a state, it
+        starts from that configuration and box instead of the random start
+        (the L-BFGS memory starts empty). Without it nothing changes.
 
     Returns
     -------
@@ -118,7 +127,13 @@ def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, a
         bisection's rounds), ``pressure_stages`` (the enthalpy minimisations,
         0 without), ``ladder_start_pressure`` (the first stage's pressure;
         nan without a ladder) and ``stage_evaluations`` (the evaluations of
-        the enthalpy stages before the last).
+        the enthalpy stages before the last). With a ``checkpoint`` also
+        ``checkpoint_resumes`` (how many times the minimisation resumed from
+        a checkpoint, each time without its L-BFGS memory) and
+        ``checkpoint_evaluations`` (the evaluations of the earlier pieces, up
+        to the checkpoint resumed from; 0 without a resume); ``steps``,
+        ``evaluations`` and ``wall_time`` then include the earlier pieces' (up
+        to that checkpoint; work after an interrupted piece's last save is lost).
 
     Raises
     ------
@@ -128,34 +143,81 @@ def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, a
         When the pressure protocol does not reach its target.
     """
     pressure_method = _check_pressure_options(pressure, pressure_tolerance, method, pressure_method)
+    _check_checkpoint_options(checkpoint, pressure, method, pressure_method)
     start = random_rods(n, alpha, phi, seed, diameters, box_lengths, allow_small_box)
     sim = RodSimulation(start, platform=platform, precision=precision, fire_parameters=fire_parameters)
+    resumed = None if checkpoint is None else _resume(sim, checkpoint.load(), pressure)
     options = dict(method=method, criteria=criteria, max_steps=max_steps, max_time=max_time, progress=progress,
                    polish=polish)
     if ladder_pressures is not None and pressure_method != "ladder":
         raise ValueError(f"random_packing: ladder_pressures need pressure_method = 'ladder', not {pressure_method!r}")
     rungs = _ladder_rungs(pressure, ladder_pressures) if pressure_method == "ladder" else []
     if pressure_method in ("ladder", "enthalpy"):
-        history = _ladder(sim, rungs, options) + [_relax(sim, {**options, "pressure": float(pressure)})]
+        last = {**options, "pressure": float(pressure)}
+        if checkpoint is not None:
+            last["callback"] = CheckpointRecorder(checkpoint, pressure, resumed)
+        history = _ladder(sim, rungs, options) + [_relax(sim, last)]
     else:
         history = [_relax(sim, options)]
     stages = len(history) if pressure_method in ("ladder", "enthalpy") else 0
     if pressure is not None:
         history += _tune_pressure(sim, pressure, pressure_tolerance, max_pressure_rounds, options)
     final = history[-1]
-    result = final["result"].as_dict()
-    for key, kind in (("steps", int), ("evaluations", int), ("wall_time", float), ("polish_steps", int),
-                      ("polish_evaluations", int), ("polish_wall_time", float)):
-        result[key] = kind(sum(getattr(entry["result"], key) for entry in history))
-    result["polish_runs"] = sum(bool(entry["result"].polished) for entry in history)
-    result["pressure"] = final["pressure"]
-    metadata = {**result, "phi": final["phi"], "phi_start": float(phi),
+    metadata = {**_summed_result(history, resumed), "phi": final["phi"], "phi_start": float(phi),
                 "target_pressure": np.nan if pressure is None else float(pressure),
                 "pressure_method": pressure_method or "none", "pressure_rounds": len(history) - 1,
                 "pressure_stages": stages, "ladder_start_pressure": float(rungs[0]) if rungs else np.nan,
                 "stage_evaluations": int(sum(entry["result"].evaluations for entry in history[:max(stages - 1, 0)])),
                 "platform": platform, "precision": sim.precision}
+    if checkpoint is not None:
+        metadata.update(checkpoint_resumes=0 if resumed is None else resumed.resumes + 1,
+                        checkpoint_evaluations=0 if resumed is None else resumed.evaluations)
     return sim.packing(**metadata)
+
+
+def _summed_result(history, resumed=None):
+    """The last minimisation's result with the counts and times summed over ``history`` and the earlier pieces."""
+    final = history[-1]
+    result = final["result"].as_dict()
+    for key, kind in (("steps", int), ("evaluations", int), ("wall_time", float), ("polish_steps", int),
+                      ("polish_evaluations", int), ("polish_wall_time", float)):
+        result[key] = kind(sum(getattr(entry["result"], key) for entry in history))
+    if resumed is not None:
+        result["steps"] += int(resumed.steps)
+        result["evaluations"] += int(resumed.evaluations)
+        result["wall_time"] += float(resumed.wall_time)
+    result["polish_runs"] = sum(bool(entry["result"].polished) for entry in history)
+    result["pressure"] = final["pressure"]
+    return result
+
+
+def _check_checkpoint_options(checkpoint, pressure, method, pressure_method):
+    """ValueError unless a ``checkpoint`` comes with the one route it supports, the enthalpy at ``pressure``."""
+    if checkpoint is not None and pressure_method != "enthalpy":
+        raise ValueError(f"random_packing: checkpoint needs pressure_method = 'enthalpy' (a target pressure with "
+                         f"method = 'rigid-lbfgs'), not pressure_method = {pressure_method!r} "
+                         f"(pressure = {pressure!r}, method = {method!r})")
+
+
+def _resume(sim, state, pressure):
+    """Put ``sim`` at a checkpoint's configuration and box; the state (None: nothing to resume from)."""
+    if state is None:
+        return None
+    positions, box = np.asarray(state.positions, dtype=float), np.asarray(state.box, dtype=float)
+    particles = sim.system.getNumParticles()
+    if positions.shape != (particles, 3) or box.shape != (3, 3):
+        raise ValueError(f"random_packing: the checkpoint holds positions of shape {positions.shape} and a box of "
+                         f"shape {box.shape}; this packing has {particles} particles")
+    if not (np.all(np.isfinite(positions)) and np.all(np.isfinite(box))):
+        raise ValueError("random_packing: the checkpoint's positions or box are not finite")
+    if not np.isclose(state.pressure, pressure, rtol=1e-12, atol=0.0):
+        raise ValueError(f"random_packing: the checkpoint was saved at pressure = {state.pressure!r}, "
+                         f"not {pressure!r}")
+    sim.context.setPeriodicBoxVectors(*[openmm.Vec3(*row) for row in box])
+    sim.context.setPositions(positions)
+    sim.context.computeVirtualSites()
+    sim.context.setVelocities(np.zeros((particles, 3)))
+    return state
 
 
 def _check_pressure_options(pressure, tolerance, method, pressure_method):

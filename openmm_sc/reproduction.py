@@ -37,7 +37,7 @@ import numpy as np
 
 from openmm_sc.analysis import random_contact_phi
 from openmm_sc.rods import spherocylinder_volume
-from openmm_sc.sweep import StatePoint, TaskSettings, run_sweep
+from openmm_sc.sweep import StatePoint, TaskSettings, run_sweep, task_state
 
 PAPER_ALPHAS = (10.0, 15.0, 20.0, 40.0)
 PAPER_PRESSURES = (1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 1e-5)
@@ -289,14 +289,41 @@ def archive_store(store, archive):
 
 
 def restore_store(archive, store):
-    """Copy the archive's task files that ``store`` lacks into it (the run then skips them as finished).
+    """Copy the archive's task files that ``store`` lacks, or holds with less progress, into it.
+
+    The run then skips finished tasks and resumes unfinished ones, a packing
+    from the archived checkpoint (``/checkpoints/<name>``, see
+    :mod:`openmm_sc.checkpoint`). A store file is replaced only when it is
+    not complete and the archive's is further along (:func:`task_progress`:
+    more stages, or the same stages and a checkpoint of more evaluations).
 
     Returns
     -------
     list of Path
         The store files restored.
     """
-    return _copy_task_files(archive, store, shutil.copy2, lambda source, target: not target.exists())
+    def behind(source, target):
+        if not target.exists():
+            return True
+        held = task_progress(target)
+        return not held[0] and held < task_progress(source)
+
+    return _copy_task_files(archive, store, shutil.copy2, behind)
+
+
+def task_progress(path):
+    """How far a task file is: ``(complete, stages done, checkpoint evaluations)``, lowest for a damaged file.
+
+    The checkpoint's evaluations count only before the packing stage
+    (-1 without a checkpoint).
+    """
+    from openmm_sc.store import read_checkpoint
+
+    state, _, stages = task_state(path)
+    if state == "corrupt":
+        return (False, -1, -1)
+    stored = None if "packing" in stages else read_checkpoint(path, Path(path).stem)
+    return (state == "complete", len(stages), -1 if stored is None else stored[0].evaluations)
 
 
 def _copy_task_files(source_dir, target_dir, copy, wanted):

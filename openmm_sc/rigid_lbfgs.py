@@ -575,9 +575,12 @@ def minimize_rigid_lbfgs(context, criteria, max_iterations=1_000_000, max_time=N
         ``callback(iterations, evaluation, relative)`` after every convergence
         check that did not stop the run (``evaluation`` a dict with
         ``energy``, ``forces``, ``torques``, ``x``, ``box`` and, with
-        ``pressure``, ``pressure`` and ``volume``; ``relative`` the relative
-        residual on the latest ``f_c``); a true return value stops the run
-        with the stop reason it names (a str) or ``"callback"``.
+        ``pressure``, ``pressure`` and ``volume``, all of the iteration just
+        accepted, whatever trial the Context holds, and ``evaluations``, the
+        evaluations of this call so far; ``relative`` the relative residual
+        on the latest ``f_c``); a true return value stops the run with the
+        stop reason it names (a str) or ``"callback"``. What it raises
+        propagates (the Context is then left wherever the run was).
 
     Returns
     -------
@@ -614,7 +617,7 @@ def _minimize_rigid_lbfgs(context, criteria, max_iterations, max_time, pressure,
             reason = "not_finite"
         reason = reason or _limit_reached(state, max_iterations, max_time, clock)
         if reason is None and callback is not None:
-            answer = callback(state.iterations, evaluation, relative)
+            answer = callback(state.iterations, {**evaluation, "evaluations": state.evaluations}, relative)
             if answer:
                 reason = answer if isinstance(answer, str) else "callback"
         if bar is not None:

@@ -27,6 +27,13 @@ Layout of one file (all floating-point data float64)::
     /packings/<name>/analysis        :func:`write_analysis`
     /packings/<name>/analysis/stability   :func:`write_stability`
     /packings/<name>/moduli/bulk, /packings/<name>/moduli/shear   :func:`write_moduli`
+    /checkpoints/<name>              :func:`write_checkpoint`: the last saved state of the
+                                     packing's unfinished enthalpy minimisation
+        positions    (n_particles, 3)  every particle (real ones and cap centres) (d)
+        box          (3, 3)  rows are the box vectors (d)
+        attributes: evaluations, steps, wall_time (s), resumes, energy, pressure
+                    (the target), key (JSON: what it belongs to), saved (time),
+                    version; deleted by :func:`write_packing`
 
 Every group is written by :func:`write_group` (replace the group; datasets as
 float64, int64 or bool; attributes through :func:`attribute_value`; a
@@ -49,12 +56,14 @@ import json
 import os
 import shutil
 import tempfile
+import time
 from contextlib import contextmanager
 from pathlib import Path
 
 import h5py
 import numpy as np
 
+from openmm_sc.checkpoint import CheckpointState
 from openmm_sc.contacts import ContactTable
 from openmm_sc.packing import Packing
 
@@ -352,6 +361,9 @@ def _group_dict(group):
 def write_packing(path, name, packing):
     """Write a packing to ``/packings/<name>``, replacing any earlier one of that name.
 
+    The packing's checkpoint ``/checkpoints/<name>``, if any, is deleted in
+    the same atomic update: the packing supersedes it.
+
     Parameters
     ----------
     path, name : str or Path, str
@@ -362,7 +374,9 @@ def write_packing(path, name, packing):
     arrays = {key: np.asarray(getattr(packing, key), dtype=np.float64) for key in PACKING_DATASETS}
     attributes = {**packing.metadata, "n": packing.n, "alpha": packing.alpha, "phi": packing.phi,
                   "seed": -1 if packing.seed is None else int(packing.seed)}
-    write_results(path, f"packings/{name}", arrays, attributes)
+    with atomic_update(path) as h5:
+        write_group(h5, f"packings/{name}", arrays, attributes)
+        _delete_checkpoint(h5, name)
 
 
 def packing_names(path):
@@ -411,6 +425,65 @@ def read_packing(path, name=None):
     alpha = float(metadata.pop("alpha"))
     return Packing(data["centers"], data["axes"], data["lengths"], data["diameters"], data["box"], alpha,
                    None if seed == -1 else int(seed), metadata)
+
+
+# --- Checkpoints of unfinished minimisations --------------------------------------------------------------------
+
+CHECKPOINT_ATTRIBUTES = ("evaluations", "steps", "wall_time", "resumes", "energy", "pressure")
+
+
+def checkpoint_group(name):
+    """The group of a packing's checkpoint: ``checkpoints/<name>``."""
+    return f"checkpoints/{name}"
+
+
+def write_checkpoint(path, name, state, key=""):
+    """Write a :class:`~openmm_sc.checkpoint.CheckpointState` to ``/checkpoints/<name>`` (crash-safe), replacing it.
+
+    Parameters
+    ----------
+    path, name : str or Path, str
+        The HDF5 file and the packing.
+    state : CheckpointState
+        Positions (nm), box (nm) and the counts so far.
+    key : str
+        What the state belongs to (stored as the attribute ``key``).
+    """
+    attributes = {field: getattr(state, field) for field in CHECKPOINT_ATTRIBUTES}
+    attributes.update(key=str(key), saved=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+    write_results(path, checkpoint_group(name), {"positions": state.positions, "box": state.box}, attributes)
+
+
+def read_checkpoint(path, name):
+    """The checkpoint of a packing and its key, or None if the file holds none.
+
+    Returns
+    -------
+    (CheckpointState, str) or None
+    """
+    with h5py.File(path, "r") as h5:
+        if checkpoint_group(name) not in h5:
+            return None
+        group = h5[checkpoint_group(name)]
+        attributes = {key: plain_value(value) for key, value in group.attrs.items()}
+        positions, box = group["positions"][()], group["box"][()]
+    kinds = {"evaluations": int, "steps": int, "resumes": int, "wall_time": float, "energy": float, "pressure": float}
+    values = {field: kinds[field](attributes[field]) for field in CHECKPOINT_ATTRIBUTES}
+    return CheckpointState(positions, box, **values), str(attributes.get("key", ""))
+
+
+def _delete_checkpoint(h5, name):
+    if checkpoint_group(name) in h5:
+        del h5[checkpoint_group(name)]
+    if "checkpoints" in h5 and not len(h5["checkpoints"]):
+        del h5["checkpoints"]
+
+
+def delete_checkpoint(path, name):
+    """Remove ``/checkpoints/<name>`` (crash-safe; nothing happens without one)."""
+    if Path(path).exists() and read_checkpoint(path, name) is not None:
+        with atomic_update(path) as h5:
+            _delete_checkpoint(h5, name)
 
 
 # --- Analysis, stability, moduli --------------------------------------------------------------------------------

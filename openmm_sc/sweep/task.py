@@ -23,7 +23,14 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from openmm_sc.store import packing_attributes, packing_name, read_task_record, software_version, write_task_record
+from openmm_sc.store import (
+    checkpoint_group,
+    packing_attributes,
+    packing_name,
+    read_task_record,
+    software_version,
+    write_task_record,
+)
 
 STAGES = ("packing", "analysis", "moduli")
 
@@ -140,6 +147,12 @@ class TaskSettings:
         Finish minimisations that stop at a GPU platform's floor in double
         precision on the CPU (OpenCL and CUDA only), see
         :func:`openmm_sc.minimize.minimize`.
+    checkpoint_interval : float, optional
+        Seconds of wall time between checkpoints of a pressure task's
+        enthalpy minimisation (``/checkpoints/<name>`` of the task file, see
+        :mod:`openmm_sc.checkpoint`); an interrupted packing stage resumes
+        from the last one. None: no checkpoints. Not a conflict key: it
+        changes how often the state is saved, not the packing's parameters.
     """
 
     diameters: tuple = (1.0, 1.4)
@@ -162,6 +175,7 @@ class TaskSettings:
     moduli_steps: int = 8
     polish: bool = True
     strain_per_pressure: float | None = None
+    checkpoint_interval: float | None = 600.0
 
     def strain_step_at(self, point):
         """The moduli's strain step for this state point (dimensionless): see ``strain_per_pressure``."""
@@ -205,6 +219,9 @@ class TaskReport:
         Anything worth telling (a corrupt file moved aside ...).
     converged : bool or None
         Whether the packing's minimisation converged (None if unknown).
+    checkpoint_resumes : int
+        How many times this run's packing minimisation had resumed from a
+        checkpoint (0: it ran from the random start, or no packing was made).
     """
 
     name: str
@@ -216,6 +233,7 @@ class TaskReport:
     wall_time: float = 0.0
     notes: list = field(default_factory=list)
     converged: bool | None = None
+    checkpoint_resumes: int = 0
 
 
 def task_path(store, point):
@@ -272,7 +290,7 @@ def task_state(path, point=None, settings=None):
     if not path.exists():
         return "missing", "", set()
     try:
-        attrs, stages = _stored_stages(path)
+        attrs, stages, checkpointed = _stored_stages(path)
     except ValueError as error:
         return "corrupt", str(error), set()
     if point is not None and settings is not None:
@@ -287,7 +305,10 @@ def task_state(path, point=None, settings=None):
         return "failed", str(attrs.get("task_error", "")), stages
     if attrs["task_status"] == "complete" and needed <= stages:
         return "complete", "", stages
-    return "unfinished", "stages missing: " + ", ".join(sorted(needed - stages)), stages
+    detail = "stages missing: " + ", ".join(sorted(needed - stages))
+    if "packing" not in stages and checkpointed:
+        detail += " (the packing resumes from a checkpoint)"
+    return "unfinished", detail, stages
 
 
 def _stage_group(name, stage):
@@ -295,10 +316,13 @@ def _stage_group(name, stage):
 
 
 def _stored_stages(path):
-    """The task record and the stages it marks done; ValueError if the file is damaged or not a task file."""
+    """The task record, the stages it marks done and whether it holds a packing checkpoint.
+
+    ValueError if the file is damaged or not a task file.
+    """
     groups = {stage: _stage_group(path.stem, stage) for stage in STAGES}
     try:
-        attrs, present = read_task_record(path, groups.values())
+        attrs, present = read_task_record(path, [*groups.values(), checkpoint_group(path.stem)])
     except Exception as error:  # h5py raises OSError, KeyError, RuntimeError ... for damaged files
         raise ValueError(f"{type(error).__name__}: {error}") from error
     if "task_status" not in attrs:
@@ -311,7 +335,7 @@ def _stored_stages(path):
         json.loads(attrs.get("task_parameters", "{}"))
     except ValueError as error:
         raise ValueError(f"task_parameters is not JSON: {error}") from error
-    return attrs, stages
+    return attrs, stages, checkpoint_group(path.stem) in present
 
 
 def _stage_conflicts(stored, requested, stages):
@@ -348,17 +372,38 @@ def _start(path, point, settings, fresh):
 SWEEP_PRESSURE_METHOD = {"rigid-lbfgs": "enthalpy"}
 
 
-def _make_packing(point, settings):
+def _pressure_method(point, settings):
+    return SWEEP_PRESSURE_METHOD.get(settings.method) if point.pressure is not None else None
+
+
+def packing_checkpoint(path, point, settings):
+    """The :class:`~openmm_sc.checkpoint.FileCheckpoint` of a task's packing stage, or None.
+
+    Only a pressure task made by the enthalpy route (rigid L-BFGS) has one,
+    and only with ``settings.checkpoint_interval`` set. Its key is the
+    packing's parameters (:data:`_PACKING_KEYS` of :func:`task_parameters`, as
+    JSON), so a checkpoint left by a task of other parameters is not resumed.
+    """
+    from openmm_sc.checkpoint import FileCheckpoint
+
+    if settings.checkpoint_interval is None or _pressure_method(point, settings) != "enthalpy":
+        return None
+    parameters = task_parameters(point, settings)
+    key = json.dumps({name: parameters[name] for name in _PACKING_KEYS}, sort_keys=True)
+    return FileCheckpoint(path, point.name, settings.checkpoint_interval, key)
+
+
+def _make_packing(point, settings, checkpoint=None):
     from openmm_sc.protocol import random_packing
 
-    pressure_method = SWEEP_PRESSURE_METHOD.get(settings.method) if point.pressure is not None else None
+    pressure_method = _pressure_method(point, settings)
     return random_packing(point.n, point.alpha, point.start_phi, point.seed, diameters=tuple(settings.diameters),
                           box_lengths=settings.box_lengths, allow_small_box=settings.allow_small_box,
                           pressure=point.pressure, pressure_tolerance=settings.pressure_tolerance,
                           max_pressure_rounds=settings.max_pressure_rounds, method=settings.method,
                           platform=settings.platform, precision=settings.precision, criteria=settings.criteria(),
                           max_steps=settings.max_steps, max_time=settings.max_time, polish=settings.polish,
-                          pressure_method=pressure_method)
+                          pressure_method=pressure_method, checkpoint=checkpoint)
 
 
 def _moduli_options(settings, point):
@@ -401,7 +446,7 @@ def run_task(store, point, settings=None, overwrite=False, retry_failed=True):
         done = _prepare(path, point, settings, overwrite, retry_failed, report)
         if done is not None:
             _start(path, point, settings, fresh=not path.exists())
-            report.stages_run = _run_stages(path, point, settings, done)
+            report.stages_run = _run_stages(path, point, settings, done, report)
             report.converged = bool(packing_attributes(path, point.name).get("converged", False))
             write_task_record(path, task_status="complete", finished=_now(), task_wall_time=time.perf_counter() - start)
             report.status = "complete"
@@ -452,7 +497,28 @@ def _record_failure(path, report, error):
         report.notes.append(f"could not record the failure in {path.name}: {type(second).__name__}: {second}")
 
 
-def _run_stages(path, point, settings, done):
+def _checkpointed_packing(path, point, settings, report):
+    """Make the packing, resuming from the task file's checkpoint if it holds one; the notes say what happened."""
+    checkpoint = packing_checkpoint(path, point, settings)
+    try:
+        return _make_packing(point, settings, checkpoint)
+    finally:
+        if checkpoint is not None:
+            _note_checkpoint(checkpoint, report)
+
+
+def _note_checkpoint(checkpoint, report):
+    if checkpoint.discarded:
+        report.notes.append(checkpoint.discarded)
+    if checkpoint.loaded is not None:
+        report.checkpoint_resumes = checkpoint.loaded.resumes + 1
+        report.notes.append(f"packing resumed from a checkpoint at {checkpoint.loaded.evaluations} evaluations "
+                            f"(resume {report.checkpoint_resumes}; the L-BFGS memory restarted)")
+    if checkpoint.saves:
+        report.notes.append(f"saved {checkpoint.saves} packing checkpoints")
+
+
+def _run_stages(path, point, settings, done, report):
     from openmm_sc.analysis import analyze_packing
     from openmm_sc.store import read_packing, write_analysis, write_moduli, write_packing
 
@@ -460,7 +526,7 @@ def _run_stages(path, point, settings, done):
     if "packing" in done:
         packing = read_packing(path, name)
     else:
-        packing = _make_packing(point, settings)
+        packing = _checkpointed_packing(path, point, settings, report)
         write_packing(path, name, packing)
         write_task_record(path, delete=("stage_analysis", "stage_moduli"), stage_packing=True)
         done = {"packing"}

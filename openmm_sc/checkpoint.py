@@ -1,0 +1,199 @@
+"""Mid-minimisation checkpoints of a packing: save the configuration now and then, resume from it later.
+
+A packing's enthalpy minimisation can outlast the process that runs it (hours
+at alpha = 40, N = 8144, p <= 1e-4). :func:`openmm_sc.protocol.random_packing`
+given a ``checkpoint`` object saves, every ``checkpoint.interval`` seconds of
+wall time, the configuration the minimiser has reached (every particle's
+position and the box at the evaluation of the iteration just accepted) with
+the bookkeeping so far, and starts the minimisation from a saved
+configuration instead of the random start when there is one.
+
+A checkpoint object has
+
+- ``interval``: seconds of wall time between saves (0: at every iteration);
+- ``load()``: the saved :class:`CheckpointState`, or None;
+- ``save(state)``: keep a :class:`CheckpointState` (replacing the previous one).
+
+:class:`MemoryCheckpoint` keeps it in memory (tests, a caller of its own);
+:class:`FileCheckpoint` in an HDF5 file, the group ``/checkpoints/<name>`` of
+:mod:`openmm_sc.store` (the sweep's task file). A resume loses the L-BFGS
+curvature memory (it restarts from steepest descent at the saved
+configuration), so a resumed minimisation does not retrace the path an
+uninterrupted one would take; the packing's metadata record how often it
+resumed (``checkpoint_resumes``). Work done after the last save of an
+interrupted run is lost and not counted.
+"""
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class CheckpointState:
+    """A saved state of a packing's enthalpy minimisation.
+
+    Attributes
+    ----------
+    positions : numpy.ndarray, shape (n_particles, 3)
+        Every particle's position (real particles and cap centres, nm = d) at
+        the evaluation of the last accepted iteration.
+    box : numpy.ndarray, shape (3, 3)
+        Box vectors as rows (nm) at that evaluation.
+    evaluations : int
+        Energy-and-force evaluations so far, over every piece of the minimisation.
+    steps : int
+        Quasi-Newton iterations so far, over every piece.
+    wall_time : float
+        Seconds spent so far, over every piece (up to this save).
+    resumes : int
+        How many times the minimisation had resumed from a checkpoint before
+        this state was reached (0 in the first piece).
+    energy : float
+        Potential energy ``E`` at this configuration (kJ/mol = k_n d^2 units).
+    pressure : float
+        The target pressure ``P`` of the minimisation (k_n/d).
+    """
+
+    positions: np.ndarray
+    box: np.ndarray
+    evaluations: int
+    steps: int
+    wall_time: float
+    resumes: int
+    energy: float
+    pressure: float
+
+
+def checked_interval(interval, caller):
+    """``interval`` as a float; ValueError unless it is finite and not negative (seconds)."""
+    value = float(interval)
+    if not (np.isfinite(value) and value >= 0):
+        raise ValueError(f"{caller}: interval = {interval!r} must be a finite number of seconds, at least 0")
+    return value
+
+
+class MemoryCheckpoint:
+    """A checkpoint kept in memory: the latest saved state and how many saves there were.
+
+    Parameters
+    ----------
+    interval : float
+        Seconds of wall time between saves.
+    state : CheckpointState, optional
+        A state to resume from.
+    """
+
+    def __init__(self, interval=0.0, state=None):
+        self.interval, self.state, self.saves = checked_interval(interval, "MemoryCheckpoint"), state, 0
+
+    def load(self):
+        """The saved state, or None."""
+        return self.state
+
+    def save(self, state):
+        """Keep ``state``."""
+        self.state, self.saves = state, self.saves + 1
+
+
+class FileCheckpoint:
+    """A checkpoint in an HDF5 file: the group ``/checkpoints/<name>`` (see :mod:`openmm_sc.store`).
+
+    Every save replaces the group atomically (a run killed mid-save leaves the
+    previous file intact). :func:`openmm_sc.store.write_packing` deletes it
+    once the packing is written.
+
+    Parameters
+    ----------
+    path : str or Path
+        The HDF5 file (a sweep's task file).
+    name : str
+        The packing's name.
+    interval : float
+        Seconds of wall time between saves.
+    key : str
+        What the state belongs to (the sweep: the packing's parameters as
+        JSON); a stored state with another key is not loaded.
+    """
+
+    def __init__(self, path, name, interval=600.0, key=""):
+        self.path, self.name, self.key = path, name, str(key)
+        self.interval = checked_interval(interval, "FileCheckpoint")
+        self.saves, self.discarded, self.loaded = 0, "", None
+
+    def load(self):
+        """The stored state, or None (none stored, or stored under another key: ``discarded`` then says so).
+
+        The state returned is also kept as ``loaded``.
+        """
+        from openmm_sc.store import read_checkpoint
+
+        stored = None if not Path(self.path).exists() else read_checkpoint(self.path, self.name)
+        if stored is None:
+            return None
+        state, key = stored
+        if key != self.key:
+            self.discarded = f"checkpoint of other parameters ignored (stored {key}, requested {self.key})"
+            return None
+        self.loaded = state
+        return state
+
+    def save(self, state):
+        """Replace the stored state with ``state`` (crash-safe)."""
+        from openmm_sc.store import write_checkpoint
+
+        write_checkpoint(self.path, self.name, state, key=self.key)
+        self.saves += 1
+
+
+class CheckpointRecorder:
+    """The minimiser's callback that saves a :class:`CheckpointState` every ``checkpoint.interval`` seconds.
+
+    Passed as ``callback`` to :func:`openmm_sc.rigid_lbfgs.minimize_rigid_lbfgs`
+    (through :func:`openmm_sc.minimize.minimize`); it never stops the run.
+    It saves the evaluation the callback is handed (the accepted iteration's;
+    the Context itself may hold a rejected line-search trial). Counts restart
+    when the minimiser is called again (a GPU run's rounds and polish), and
+    are carried over.
+
+    Parameters
+    ----------
+    checkpoint : object
+        With ``interval`` and ``save(state)``.
+    pressure : float
+        The target pressure (k_n/d).
+    previous : CheckpointState, optional
+        The state this piece resumed from (its counts are added).
+    """
+
+    def __init__(self, checkpoint, pressure, previous=None):
+        self.checkpoint, self.pressure = checkpoint, float(pressure)
+        self.base_evaluations = 0 if previous is None else int(previous.evaluations)
+        self.base_steps = 0 if previous is None else int(previous.steps)
+        self.base_wall_time = 0.0 if previous is None else float(previous.wall_time)
+        self.resumes = 0 if previous is None else int(previous.resumes) + 1
+        self.start = self.last_save = time.perf_counter()
+        self._done = (0, 0)  # iterations and evaluations of earlier minimiser calls of this piece
+        self._last = (0, 0)
+
+    def __call__(self, iterations, evaluation, relative):
+        """Record the check of ``iterations``; save when ``interval`` seconds passed since the last save."""
+        evaluations = int(evaluation.get("evaluations", 0))
+        if iterations < self._last[0]:  # a new call of the minimiser
+            self._done = (self._done[0] + self._last[0], self._done[1] + self._last[1])
+        self._last = (int(iterations), evaluations)
+        now = time.perf_counter()
+        if now - self.last_save >= self.checkpoint.interval:
+            self.checkpoint.save(self.state(evaluation, now))
+            self.last_save = time.perf_counter()
+        return None
+
+    def state(self, evaluation, now):
+        """The :class:`CheckpointState` of ``evaluation`` (the counts over every piece so far)."""
+        return CheckpointState(np.array(evaluation["x"], dtype=float), np.array(evaluation["box"], dtype=float),
+                               self.base_evaluations + self._done[1] + self._last[1],
+                               self.base_steps + self._done[0] + self._last[0],
+                               self.base_wall_time + now - self.start, self.resumes, float(evaluation["energy"]),
+                               self.pressure)
