@@ -22,7 +22,11 @@ The store lives in ``runs/`` (not committed: the files hold the contact
 tables, about 1 MB a packing). ``archive`` copies its task files without
 the contact tables into ``data/reproduction`` (committed, about 180 kB a
 packing at alpha = 10), and ``run`` first restores from there the files the
-store lacks, so a fresh checkout resumes where the last archived run stopped.
+store lacks (or holds with less progress), so a fresh checkout resumes where the last archived run stopped.
+A packing stage in progress saves a checkpoint into its task file every
+``--checkpoint-interval`` seconds (600 by default); ``archive`` carries it, so a
+packing cut off with its session resumes from its last archived checkpoint
+instead of from the random start.
 
 ``--tiny`` runs alpha = 1 with N = 64 at p = 1e-2 and 3e-3, two seeds (the tests' configuration);
 its report goes to ``<store>/report`` unless told otherwise, never to
@@ -53,7 +57,7 @@ def config_from(args):
     """The configuration of the parsed options."""
     config = tiny_config() if args.tiny else ReproductionConfig()
     settings = config.settings
-    changes = {key: getattr(args, key) for key in ("method", "platform", "precision", "max_time")
+    changes = {key: getattr(args, key) for key in ("method", "platform", "precision", "max_time", "checkpoint_interval")
                if getattr(args, key) is not None}
     if changes:
         settings = replace(settings, **changes)
@@ -81,6 +85,8 @@ def _parser():
     parser.add_argument("--platform", help="OpenMM platform (default Reference)")
     parser.add_argument("--precision", choices=["single", "mixed", "double"], help="GPU precision")
     parser.add_argument("--max-time", type=float, help="wall-time limit per minimisation (s)")
+    parser.add_argument("--checkpoint-interval", type=float, help="seconds between checkpoints of a packing's "
+                        "enthalpy minimisation (default 600)")
     parser.add_argument("--seeds", type=int, help="packings per state point (default 3)")
     parser.add_argument("--alphas", type=float, nargs="+", help="aspect ratios instead of the configuration's")
     parser.add_argument("--pressures", type=float, nargs="+", help="target pressures instead of the configuration's")

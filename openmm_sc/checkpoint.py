@@ -3,8 +3,8 @@
 A packing's enthalpy minimisation can outlast the process that runs it (hours
 at alpha = 40, N = 8144, p <= 1e-4). :func:`openmm_sc.protocol.random_packing`
 given a ``checkpoint`` object saves, every ``checkpoint.interval`` seconds of
-wall time, the configuration the minimiser has reached (every particle's
-position and the box at the evaluation of the iteration just accepted) with
+wall time, the configuration the minimiser has reached (every rod's two
+real particles and the box at the evaluation of the iteration just accepted) with
 the bookkeeping so far, and starts the minimisation from a saved
 configuration instead of the random start when there is one.
 
@@ -37,9 +37,10 @@ class CheckpointState:
 
     Attributes
     ----------
-    positions : numpy.ndarray, shape (n_particles, 3)
-        Every particle's position (real particles and cap centres, nm = d) at
-        the evaluation of the last accepted iteration.
+    real_particles : numpy.ndarray, shape (N, 2, 3)
+        The positions of every rod's two real particles (nm = d; a sphere's
+        one particle twice) at the evaluation of the last accepted iteration;
+        the cap centres follow from them (:func:`place_state`).
     box : numpy.ndarray, shape (3, 3)
         Box vectors as rows (nm) at that evaluation.
     evaluations : int
@@ -57,7 +58,7 @@ class CheckpointState:
         The target pressure ``P`` of the minimisation (k_n/d).
     """
 
-    positions: np.ndarray
+    real_particles: np.ndarray
     box: np.ndarray
     evaluations: int
     steps: int
@@ -164,12 +165,14 @@ class CheckpointRecorder:
         With ``interval`` and ``save(state)``.
     pressure : float
         The target pressure (k_n/d).
+    topology : RodTopology
+        The rods (:func:`openmm_sc.rods.rod_topology`): which particles are real.
     previous : CheckpointState, optional
         The state this piece resumed from (its counts are added).
     """
 
-    def __init__(self, checkpoint, pressure, previous=None):
-        self.checkpoint, self.pressure = checkpoint, float(pressure)
+    def __init__(self, checkpoint, pressure, topology, previous=None):
+        self.checkpoint, self.pressure, self.topology = checkpoint, float(pressure), topology
         self.base_evaluations = 0 if previous is None else int(previous.evaluations)
         self.base_steps = 0 if previous is None else int(previous.steps)
         self.base_wall_time = 0.0 if previous is None else float(previous.wall_time)
@@ -192,8 +195,44 @@ class CheckpointRecorder:
 
     def state(self, evaluation, now):
         """The :class:`CheckpointState` of ``evaluation`` (the counts over every piece so far)."""
-        return CheckpointState(np.array(evaluation["x"], dtype=float), np.array(evaluation["box"], dtype=float),
+        x, top = np.asarray(evaluation["x"], dtype=float), self.topology
+        return CheckpointState(np.stack([x[top.real1], x[top.real2]], axis=1), np.array(evaluation["box"], dtype=float),
                                self.base_evaluations + self._done[1] + self._last[1],
                                self.base_steps + self._done[0] + self._last[0],
                                self.base_wall_time + now - self.start, self.resumes, float(evaluation["energy"]),
                                self.pressure)
+
+
+def place_state(context, topology, state):
+    """Put a Context at a checkpoint's configuration: its box, its real particles, the cap centres placed from them.
+
+    Velocities are zeroed.
+
+    Parameters
+    ----------
+    context : openmm.Context
+        A Context of the rods the state was saved from.
+    topology : RodTopology
+        Its rods.
+    state : CheckpointState
+        The saved state.
+
+    Raises
+    ------
+    ValueError
+        When the state does not fit these rods or is not finite.
+    """
+    import openmm
+
+    real, box = np.asarray(state.real_particles, dtype=float), np.asarray(state.box, dtype=float)
+    if real.shape != (topology.n_rods, 2, 3) or box.shape != (3, 3):
+        raise ValueError(f"place_state: the checkpoint holds real particles of shape {real.shape} and a box of shape "
+                         f"{box.shape}; these rods need ({topology.n_rods}, 2, 3) and (3, 3)")
+    if not (np.all(np.isfinite(real)) and np.all(np.isfinite(box))):
+        raise ValueError("place_state: the checkpoint's positions or box are not finite")
+    x = np.array(context.getState(getPositions=True).getPositions(asNumpy=True).value_in_unit(openmm.unit.nanometer))
+    x[topology.real1], x[topology.real2] = real[:, 0], real[:, 1]
+    context.setPeriodicBoxVectors(*[openmm.Vec3(*row) for row in box])
+    context.setPositions(x)
+    context.computeVirtualSites()
+    context.setVelocities(np.zeros((len(x), 3)))

@@ -37,9 +37,8 @@ has ``p = 0`` and is treated as below any target.
 """
 
 import numpy as np
-import openmm
 
-from openmm_sc.checkpoint import CheckpointRecorder
+from openmm_sc.checkpoint import CheckpointRecorder, place_state
 from openmm_sc.minimize import minimize
 from openmm_sc.packing import RodSimulation, random_rods
 
@@ -155,7 +154,7 @@ def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, a
     if pressure_method in ("ladder", "enthalpy"):
         last = {**options, "pressure": float(pressure)}
         if checkpoint is not None:
-            last["callback"] = CheckpointRecorder(checkpoint, pressure, resumed)
+            last["callback"] = CheckpointRecorder(checkpoint, pressure, sim.topology, resumed)
         history = _ladder(sim, rungs, options) + [_relax(sim, last)]
     else:
         history = [_relax(sim, options)]
@@ -203,20 +202,10 @@ def _resume(sim, state, pressure):
     """Put ``sim`` at a checkpoint's configuration and box; the state (None: nothing to resume from)."""
     if state is None:
         return None
-    positions, box = np.asarray(state.positions, dtype=float), np.asarray(state.box, dtype=float)
-    particles = sim.system.getNumParticles()
-    if positions.shape != (particles, 3) or box.shape != (3, 3):
-        raise ValueError(f"random_packing: the checkpoint holds positions of shape {positions.shape} and a box of "
-                         f"shape {box.shape}; this packing has {particles} particles")
-    if not (np.all(np.isfinite(positions)) and np.all(np.isfinite(box))):
-        raise ValueError("random_packing: the checkpoint's positions or box are not finite")
     if not np.isclose(state.pressure, pressure, rtol=1e-12, atol=0.0):
         raise ValueError(f"random_packing: the checkpoint was saved at pressure = {state.pressure!r}, "
                          f"not {pressure!r}")
-    sim.context.setPeriodicBoxVectors(*[openmm.Vec3(*row) for row in box])
-    sim.context.setPositions(positions)
-    sim.context.computeVirtualSites()
-    sim.context.setVelocities(np.zeros((particles, 3)))
+    place_state(sim.context, sim.topology, state)
     return state
 
 

@@ -29,7 +29,7 @@ Layout of one file (all floating-point data float64)::
     /packings/<name>/moduli/bulk, /packings/<name>/moduli/shear   :func:`write_moduli`
     /checkpoints/<name>              :func:`write_checkpoint`: the last saved state of the
                                      packing's unfinished enthalpy minimisation
-        positions    (n_particles, 3)  every particle (real ones and cap centres) (d)
+        real_particles (N, 2, 3)  every rod's two real particles (d)
         box          (3, 3)  rows are the box vectors (d)
         attributes: evaluations, steps, wall_time (s), resumes, energy, pressure
                     (the target), key (JSON: what it belongs to), saved (time),
@@ -445,13 +445,13 @@ def write_checkpoint(path, name, state, key=""):
     path, name : str or Path, str
         The HDF5 file and the packing.
     state : CheckpointState
-        Positions (nm), box (nm) and the counts so far.
+        Real particles (nm), box (nm) and the counts so far.
     key : str
         What the state belongs to (stored as the attribute ``key``).
     """
     attributes = {field: getattr(state, field) for field in CHECKPOINT_ATTRIBUTES}
     attributes.update(key=str(key), saved=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
-    write_results(path, checkpoint_group(name), {"positions": state.positions, "box": state.box}, attributes)
+    write_results(path, checkpoint_group(name), {"real_particles": state.real_particles, "box": state.box}, attributes)
 
 
 def read_checkpoint(path, name):
@@ -466,10 +466,10 @@ def read_checkpoint(path, name):
             return None
         group = h5[checkpoint_group(name)]
         attributes = {key: plain_value(value) for key, value in group.attrs.items()}
-        positions, box = group["positions"][()], group["box"][()]
+        real, box = group["real_particles"][()], group["box"][()]
     kinds = {"evaluations": int, "steps": int, "resumes": int, "wall_time": float, "energy": float, "pressure": float}
     values = {field: kinds[field](attributes[field]) for field in CHECKPOINT_ATTRIBUTES}
-    return CheckpointState(positions, box, **values), str(attributes.get("key", ""))
+    return CheckpointState(real, box, **values), str(attributes.get("key", ""))
 
 
 def _delete_checkpoint(h5, name):

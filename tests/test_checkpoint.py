@@ -7,7 +7,7 @@ import numpy as np
 import openmm
 import pytest
 
-from openmm_sc.checkpoint import CheckpointState, FileCheckpoint, MemoryCheckpoint
+from openmm_sc.checkpoint import CheckpointState, FileCheckpoint, MemoryCheckpoint, place_state
 from openmm_sc.minimize import minimize
 from openmm_sc.packing import RodSimulation, random_rods
 from openmm_sc.protocol import random_packing
@@ -76,9 +76,7 @@ def test_interrupted_packing_resumes_to_the_target_pressure_and_counts_every_pie
 def test_the_saved_configuration_is_the_evaluation_the_callback_saw():
     state = _interrupted(57)
     sim = RodSimulation(random_rods(64, 1.0, 0.5, 1, allow_small_box=True))
-    sim.context.setPeriodicBoxVectors(*[openmm.Vec3(*row) for row in state.box])
-    sim.context.setPositions(state.positions)
-    sim.context.computeVirtualSites()
+    place_state(sim.context, sim.topology, state)
     energy = sim.context.getState(getEnergy=True).getPotentialEnergy().value_in_unit(openmm.unit.kilojoule_per_mole)
     assert energy == pytest.approx(state.energy, rel=1e-10, abs=0)
     assert not np.allclose(state.box, random_rods(64, 1.0, 0.5, 1, allow_small_box=True).box)
@@ -88,7 +86,7 @@ def test_a_resumed_minimisation_starts_at_the_saved_configuration_and_box():
     state = _interrupted(400)
     first = _interrupted(1, state)  # the first check of the resumed piece, before any step
     assert np.array_equal(first.box, state.box) and first.resumes == 1
-    assert np.allclose(first.positions, state.positions, rtol=0, atol=1e-12)
+    assert np.allclose(first.real_particles, state.real_particles, rtol=0, atol=1e-12)
     assert first.energy == pytest.approx(state.energy, rel=1e-10, abs=0)
     assert first.evaluations == state.evaluations + 1 and first.steps == state.steps
 
@@ -123,8 +121,8 @@ def test_a_checkpoint_of_another_pressure_or_system_is_refused():
     state = _interrupted(5)
     with pytest.raises(ValueError, match="saved at pressure"):
         random_packing(**{**SYSTEM, "pressure": 2e-2}, checkpoint=MemoryCheckpoint(1e9, state))
-    wrong = CheckpointState(state.positions[:-4], state.box, 1, 1, 0.0, 0, 0.0, 1e-2)
-    with pytest.raises(ValueError, match="particles"):
+    wrong = CheckpointState(state.real_particles[:-1], state.box, 1, 1, 0.0, 0, 0.0, 1e-2)
+    with pytest.raises(ValueError, match=r"place_state: .* shape \(63, 2, 3\).*need \(64, 2, 3\)"):
         random_packing(**SYSTEM, checkpoint=MemoryCheckpoint(1e9, wrong))
 
 
@@ -134,10 +132,10 @@ def test_store_round_trip_packing_deletes_it_and_compact_copy_keeps_it(tmp_path,
     write_checkpoint(path, "a", state, key="k")
     stored, key = read_checkpoint(path, "a")
     assert key == "k" and stored.evaluations == state.evaluations and stored.resumes == 0
-    assert np.array_equal(stored.positions, state.positions) and np.array_equal(stored.box, state.box)
+    assert np.array_equal(stored.real_particles, state.real_particles) and np.array_equal(stored.box, state.box)
     compact_copy(path, tmp_path / "b.h5")
     copied, _ = read_checkpoint(tmp_path / "b.h5", "a")
-    assert np.array_equal(copied.positions, state.positions) and copied.wall_time == state.wall_time
+    assert np.array_equal(copied.real_particles, state.real_particles) and copied.wall_time == state.wall_time
     write_packing(path, "a", uninterrupted)
     assert read_checkpoint(path, "a") is None and read_packing(path, "a").n == 64
     write_checkpoint(path, "a", state)
@@ -186,7 +184,7 @@ def test_restore_replaces_a_store_file_that_is_behind_the_archive(tmp_path, monk
     saved = _killed_task(store, monkeypatch, limit=300)
     archive_store(store, archive)
     # The store's file falls back to an earlier checkpoint (say, a store left from an older session).
-    older = CheckpointState(saved.positions, saved.box, 10, 5, 1.0, 0, saved.energy, saved.pressure)
+    older = CheckpointState(saved.real_particles, saved.box, 10, 5, 1.0, 0, saved.energy, saved.pressure)
     key = read_checkpoint(task_path(store, POINT), POINT.name)[1]
     write_checkpoint(task_path(store, POINT), POINT.name, older, key=key)
     assert [path.name for path in restore_store(archive, store)] == [task_path(store, POINT).name]
@@ -204,7 +202,7 @@ def test_a_write_killed_mid_checkpoint_leaves_the_task_file_intact(tmp_path, mon
     write_group = store_module.write_group
 
     def dies_while_writing(h5, group_path, datasets=None, attributes=None):
-        write_group(h5, group_path, {"positions": datasets["positions"][:5]}, None)  # half a group ...
+        write_group(h5, group_path, {"real_particles": datasets["real_particles"][:5]}, None)  # half a group ...
         raise Killed  # ... and the process dies
 
     monkeypatch.setattr(store_module, "write_group", dies_while_writing)

@@ -28,6 +28,9 @@ def add_arguments(parser):
     parser.add_argument("--threads", action="store_true", help="LocalCluster workers as threads, not processes")
     add_packing_arguments(parser)
     parser.add_argument("--max-time", type=float, help="wall-time limit per minimisation (s)")
+    parser.add_argument("--checkpoint-interval", type=float, default=TaskSettings.checkpoint_interval,
+                        help="seconds between checkpoints of a pressure task's enthalpy minimisation, from which an "
+                        "interrupted packing resumes (default %(default)s; 0: every iteration)")
     parser.add_argument("--overwrite", action="store_true", help="redo finished packings and conflicting files")
     parser.add_argument("--no-retry", action="store_true", help="do not retry tasks that failed before")
     add_progress_argument(parser)
@@ -40,7 +43,7 @@ def settings_from(args):
                         precision=args.precision, criterion=args.criterion, force_tolerance=args.force_tolerance,
                         torque_tolerance=args.torque_tolerance, max_steps=args.max_steps, max_time=args.max_time,
                         moduli=args.moduli, strain_step=args.strain_step, moduli_steps=args.moduli_steps,
-                        polish=args.polish)
+                        polish=args.polish, checkpoint_interval=args.checkpoint_interval)
 
 
 def run(args):
