@@ -108,7 +108,10 @@ def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, a
         and ``save(state)``. The enthalpy minimisation saves its state every
         ``interval`` seconds of wall time; if ``load()`` returns a state, it
         starts from that configuration and box instead of the random start
-        (the L-BFGS memory starts empty). Without it nothing changes.
+        (the L-BFGS memory starts empty). The bisection rounds that may follow
+        the enthalpy minimisation save nothing (a run killed there resumes
+        the enthalpy minimisation from its last checkpoint). Without it
+        nothing changes.
 
     Returns
     -------

@@ -24,7 +24,11 @@ worst a stray ``<name>.h5.*.partial``, which the rerun of that task removes. A r
 skips complete tasks, resumes an unfinished one from its last finished stage
 (a packing already written is not made again), retries failed ones (unless
 told not to), and moves a corrupt file aside to ``<name>.h5.corrupt`` before
-redoing it. A stored packing made with other parameters is never overwritten
+redoing it. Within the packing stage, a pressure task's enthalpy
+minimisation saves a checkpoint (``/checkpoints/<name>``) every
+``TaskSettings.checkpoint_interval`` seconds, and a rerun of a task killed
+mid-packing starts the minimisation from it (:mod:`openmm_sc.checkpoint`; the
+report's notes say so). A stored packing made with other parameters is never overwritten
 silently: the task fails with a message unless ``overwrite=True``. A task that
 raises records the error in its file and returns; the sweep goes on.
 
