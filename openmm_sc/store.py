@@ -358,11 +358,13 @@ def _group_dict(group):
 # --- Packings ---------------------------------------------------------------------------------------------------
 
 
-def write_packing(path, name, packing):
+def write_packing(path, name, packing, task_record=None, delete_record=()):
     """Write a packing to ``/packings/<name>``, replacing any earlier one of that name.
 
     The packing's checkpoint ``/checkpoints/<name>``, if any, is deleted in
-    the same atomic update: the packing supersedes it.
+    the same atomic update (the packing supersedes it), and so is the task
+    record updated when asked: a kill leaves either the old file or the new
+    one with all three changes.
 
     Parameters
     ----------
@@ -370,6 +372,10 @@ def write_packing(path, name, packing):
         The HDF5 file and the packing.
     packing : Packing
         Its rods, box and metadata (written as attributes).
+    task_record : dict, optional
+        Root attributes to set with it, as :func:`write_task_record` does.
+    delete_record : iterable of str
+        Root attributes to remove first.
     """
     arrays = {key: np.asarray(getattr(packing, key), dtype=np.float64) for key in PACKING_DATASETS}
     attributes = {**packing.metadata, "n": packing.n, "alpha": packing.alpha, "phi": packing.phi,
@@ -377,6 +383,7 @@ def write_packing(path, name, packing):
     with atomic_update(path) as h5:
         write_group(h5, f"packings/{name}", arrays, attributes)
         _delete_checkpoint(h5, name)
+        _set_record(h5, delete_record, task_record or {})
 
 
 def packing_names(path):
@@ -633,11 +640,15 @@ def write_task_record(path, delete=(), **attributes):
         Attributes to set, through :func:`attribute_value`.
     """
     with atomic_update(path) as h5:
-        for key in delete:
-            if key in h5.attrs:
-                del h5.attrs[key]
-        for key, value in attributes.items():
-            h5.attrs[key] = attribute_value(value)
+        _set_record(h5, delete, attributes)
+
+
+def _set_record(h5, delete, attributes):
+    for key in delete:
+        if key in h5.attrs:
+            del h5.attrs[key]
+    for key, value in attributes.items():
+        h5.attrs[key] = attribute_value(value)
 
 
 def read_task_record(path, groups=()):

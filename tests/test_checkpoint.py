@@ -240,3 +240,26 @@ def test_no_checkpoint_interval_means_no_checkpoint_and_the_same_packing(tmp_pat
     assert "checkpoint_resumes" not in packing.metadata
     assert np.array_equal(packing.centers, uninterrupted.centers)
     shutil.rmtree(tmp_path)
+
+
+def test_a_kill_while_the_packing_is_written_keeps_the_checkpoint(tmp_path, monkeypatch):
+    import openmm_sc.store as store_module
+
+    store = tmp_path / "store"
+    saved = _killed_task(store, monkeypatch, limit=100)
+    set_record = store_module._set_record
+
+    def dies_at_the_stage_mark(h5, delete, attributes):
+        if "stage_packing" in attributes:
+            raise Killed
+        set_record(h5, delete, attributes)
+
+    monkeypatch.setattr(store_module, "_set_record", dies_at_the_stage_mark)
+    with pytest.raises(Killed):
+        run_task(store, POINT, SETTINGS)
+    monkeypatch.setattr(store_module, "_set_record", set_record)
+    path = task_path(store, POINT)
+    assert task_state(path, POINT, SETTINGS)[2] == set()  # neither the packing nor its mark was written ...
+    assert read_checkpoint(path, POINT.name)[0].evaluations > saved.evaluations  # ... and the checkpoint is kept
+    report = run_task(store, POINT, SETTINGS)
+    assert report.status == "complete" and report.checkpoint_resumes == 2

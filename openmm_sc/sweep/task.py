@@ -527,8 +527,9 @@ def _run_stages(path, point, settings, done, report):
         packing = read_packing(path, name)
     else:
         packing = _checkpointed_packing(path, point, settings, report)
-        write_packing(path, name, packing)
-        write_task_record(path, delete=("stage_analysis", "stage_moduli"), stage_packing=True)
+        # One atomic update: the packing, its stage mark and the checkpoint's deletion (never one without the others).
+        write_packing(path, name, packing, task_record={"stage_packing": True},
+                      delete_record=("stage_analysis", "stage_moduli"))
         done = {"packing"}
         ran.append("packing")
     if "analysis" not in done:
