@@ -215,6 +215,137 @@ private:
     vector<vector<int> > rows[3];
 };
 
+/**
+ * A grid over the rod centres for the refresh of a few rods: cells fixed to the box (periodic, reduced form) or to
+ * the bounding box of the rods (open boundaries; a centre beyond it counts in the border cell), at least `cellWidth`
+ * wide, each centre in exactly one cell, the rods stored in cell order (so a row of cells along the first box vector
+ * is one run of rods). markCellsNear() marks a superset of the cells within a distance of a backbone: the backbone is
+ * covered by balls around points along it, spaced by at most half a cell, each with the distance plus half the
+ * spacing as radius; a ball spans f_k +- R/W_k in fractional coordinate k (W_k: the distance between the box's lattice
+ * planes of that direction), and every cell in that range of each direction is marked.
+ */
+class CentreGrid {
+public:
+    /**
+     * @param box        the box (nm; reduced form), or NULL for open boundaries
+     * @param centres    the rod centres (nm)
+     * @param cellWidth  the least width of a cell (nm)
+     */
+    CentreGrid(const Vec3* box, const vector<Vec3>& centres, double cellWidth) : periodic(box != NULL) {
+        int numRods = centres.size();
+        if (periodic) {
+            for (int k = 0; k < 3; k++)
+                boxVectors[k] = box[k];
+            double volume = box[0][0]*box[1][1]*box[2][2];
+            Vec3 faces[3] = {box[1].cross(box[2]), box[2].cross(box[0]), box[0].cross(box[1])};
+            for (int k = 0; k < 3; k++)
+                planeSpacing[k] = volume/sqrt(faces[k].dot(faces[k]));
+        }
+        else {
+            Vec3 upper;
+            for (int i = 0; i < numRods; i++)
+                for (int k = 0; k < 3; k++) {
+                    lower[k] = (i == 0 ? centres[i][k] : min(lower[k], centres[i][k]));
+                    upper[k] = (i == 0 ? centres[i][k] : max(upper[k], centres[i][k]));
+                }
+            for (int k = 0; k < 3; k++)
+                planeSpacing[k] = max(upper[k]-lower[k], cellWidth);
+        }
+        for (int k = 0; k < 3; k++)
+            numCells[k] = max(1, min(1000, (int) floor(planeSpacing[k]/cellWidth)));
+        // At most about one cell per rod: wider cells stay correct.
+        double total = (double) numCells[0]*numCells[1]*numCells[2], allowed = numRods+27.0;
+        if (total > allowed) {
+            double shrink = cbrt(total/allowed);
+            for (int k = 0; k < 3; k++)
+                numCells[k] = max(1, (int) floor(numCells[k]/shrink));
+        }
+        minCellWidth = min(planeSpacing[0]/numCells[0], min(planeSpacing[1]/numCells[1], planeSpacing[2]/numCells[2]));
+        vector<int> cellOf(numRods);
+        cellStart.assign(getNumCells()+1, 0);
+        for (int i = 0; i < numRods; i++) {
+            Vec3 f = fractions(centres[i]);
+            int c[3];
+            for (int k = 0; k < 3; k++)
+                c[k] = min(numCells[k]-1, max(0, (int) floor(f[k]*numCells[k])));
+            cellOf[i] = c[0]+numCells[0]*(c[1]+numCells[1]*c[2]);
+            cellStart[cellOf[i]+1]++;
+        }
+        for (int c = 0; c < getNumCells(); c++)
+            cellStart[c+1] += cellStart[c];
+        vector<int> next(cellStart.begin(), cellStart.end()-1);
+        members.resize(numRods);
+        for (int i = 0; i < numRods; i++)
+            members[next[cellOf[i]]++] = i;
+    }
+
+    int getNumCells() const {
+        return numCells[0]*numCells[1]*numCells[2];
+    }
+
+    /** The rods in cell order; those of cell c are getMembers()[getCellStart(c) .. getCellStart(c+1)). */
+    const vector<int>& getMembers() const {
+        return members;
+    }
+    int getCellStart(int cell) const {
+        return cellStart[cell];
+    }
+
+    /** Set mark[c] = 1 for (a superset of) the cells with a point within r of the backbone p-q (mark has getNumCells() entries). */
+    void markCellsNear(const Vec3& p, const Vec3& q, double r, vector<char>& mark) const {
+        Vec3 axis = q-p;
+        double length = sqrt(axis.dot(axis));
+        int numSegments = max(1, (int) ceil(length/(0.5*minCellWidth)));
+        double ball = (r+0.5*length/numSegments)*(1.0+1e-9)+1e-12*planeSpacing[0];
+        int range[3][2];
+        for (int s = 0; s <= numSegments; s++) {
+            Vec3 f = fractions(p+axis*((double) s/numSegments));
+            for (int k = 0; k < 3; k++) {
+                double half = ball/planeSpacing[k];
+                range[k][0] = (int) floor((f[k]-half)*numCells[k]);
+                range[k][1] = (int) floor((f[k]+half)*numCells[k]);
+                if (periodic) {
+                    // f is in [0, 1), so a range narrower than the row wraps at most once each way.
+                    if (range[k][1]-range[k][0]+1 >= numCells[k]) {
+                        range[k][0] = 0;
+                        range[k][1] = numCells[k]-1;
+                    }
+                }
+                else {
+                    range[k][0] = min(numCells[k]-1, max(0, range[k][0]));
+                    range[k][1] = min(numCells[k]-1, max(0, range[k][1]));
+                }
+            }
+            for (int cz = range[2][0]; cz <= range[2][1]; cz++) {
+                int z = (cz < 0 ? cz+numCells[2] : (cz >= numCells[2] ? cz-numCells[2] : cz));
+                for (int cy = range[1][0]; cy <= range[1][1]; cy++) {
+                    int y = (cy < 0 ? cy+numCells[1] : (cy >= numCells[1] ? cy-numCells[1] : cy));
+                    char* row = &mark[numCells[0]*(y+numCells[1]*z)];
+                    for (int cx = range[0][0]; cx <= range[0][1]; cx++)
+                        row[cx < 0 ? cx+numCells[0] : (cx >= numCells[0] ? cx-numCells[0] : cx)] = 1;
+                }
+            }
+        }
+    }
+
+private:
+    /** Fractional coordinates wrapped into [0, 1) (periodic), or relative to the lower corner over the extent. */
+    Vec3 fractions(const Vec3& r) const {
+        if (!periodic)
+            return Vec3((r[0]-lower[0])/planeSpacing[0], (r[1]-lower[1])/planeSpacing[1], (r[2]-lower[2])/planeSpacing[2]);
+        double fc = r[2]/boxVectors[2][2];
+        double fb = (r[1]-fc*boxVectors[2][1])/boxVectors[1][1];
+        double fa = (r[0]-fc*boxVectors[2][0]-fb*boxVectors[1][0])/boxVectors[0][0];
+        return Vec3(fa-floor(fa), fb-floor(fb), fc-floor(fc));
+    }
+
+    bool periodic;
+    Vec3 boxVectors[3], lower;
+    double planeSpacing[3], minCellWidth;
+    int numCells[3];
+    vector<int> cellStart, members;
+};
+
 } // namespace OpenMMSC
 
 SpherocylinderContactFinder::SpherocylinderContactFinder(const SpherocylinderForce& force) :
@@ -385,32 +516,53 @@ void SpherocylinderContactFinder::refreshMovedRods(const Vec3* box) const {
             largestMoved = max(largestMoved, moved[i]);
         largestRadius = max(largestRadius, 0.5*diameter[i]);
     }
-    // All rods as plain arrays in index order, for the same conservative filter as the full build, with a reach that
-    // covers lambda (r_f + r_j + skin) + m_j for every j.
-    SweepArrays all;
-    vector<int> byIndex(numRods);
+    // All rods as plain arrays in the cell order of a grid over their centres, for the same conservative filter as the
+    // full build, with a reach that covers lambda (r_f + r_j + skin) + m_j for every j. Rod j can pass only if its
+    // centre lies within h_j + r_j + reach of rod f's backbone, so f sweeps only the runs of cells near its backbone.
+    double grow = max(scale, 1.0), largestHalfLength = 0.0, largestReach = 0.0;
     for (int i = 0; i < numRods; i++)
-        byIndex[i] = i;
-    fillSweepArrays(byIndex, all);
-    double grow = max(scale, 1.0);
+        largestHalfLength = max(largestHalfLength, halfLength[i]);
+    for (int f : movedRods)
+        largestReach = max(largestReach, grow*(0.5*diameter[f]+skin)+(grow-1.0)*largestRadius+largestMoved);
+    CentreGrid cells(box, centre, 0.5*(largestHalfLength+largestReach+largestRadius));
+    SweepArrays all;
+    fillSweepArrays(cells.getMembers(), all);
+    int numCells = cells.getNumCells();
     int numMoved = movedRods.size();
     int numChunks = min(numMoved, 4*numThreads());
     vector<vector<pair<int, int> > > chunkPairs(numChunks);
     forEachChunk(numChunks, [&](int chunk) {
         vector<double> candidate(numRods);
+        vector<char> near(numCells);
         vector<pair<int, int> >& found = chunkPairs[chunk];
         found.clear();
         int first = (int) ((long long) numMoved*chunk/numChunks), last = (int) ((long long) numMoved*(chunk+1)/numChunks);
         for (int k = first; k < last; k++) {
             int f = movedRods[k];
             double reach = grow*(0.5*diameter[f]+skin)+(grow-1.0)*largestRadius+largestMoved;
-            filterAgainst(all, f, reach, box, &candidate[0]);
-            for (int j = 0; j < numRods; j++) {
-                if (candidate[j] == 0.0 || j == f || (refreshed[j] && j < f))
+            fill(near.begin(), near.end(), 0);
+            cells.markCellsNear(capStart[f], capEnd[f], largestHalfLength+largestRadius+reach, near);
+            Vec3 axis = (halfLength[f] > 0 ? (capEnd[f]-capStart[f])/(2*halfLength[f]) : Vec3(1, 0, 0));
+            for (int c = 0; c < numCells; c++) {
+                if (!near[c])
                     continue;
-                double limit = scale*(0.5*(diameter[f]+diameter[j])+skin)+(refreshed[j] ? 0.0 : moved[j]);
-                if (backboneDistance(f, j, box) < limit)
-                    found.push_back(make_pair(min(f, j), max(f, j)));
+                // A run of marked cells is one run of rods.
+                int runEnd = c+1;
+                while (runEnd < numCells && near[runEnd])
+                    runEnd++;
+                int from = cells.getCellStart(c), to = cells.getCellStart(runEnd);
+                c = runEnd-1;
+                if (from == to)
+                    continue;
+                filterRun(all, centre[f], axis, halfLength[f], reach, from, to, box, &candidate[0]);
+                for (int b = from; b < to; b++) {
+                    int j = all.index[b];
+                    if (candidate[b] == 0.0 || j == f || (refreshed[j] && j < f))
+                        continue;
+                    double limit = scale*(0.5*(diameter[f]+diameter[j])+skin)+(refreshed[j] ? 0.0 : moved[j]);
+                    if (backboneDistance(f, j, box) < limit)
+                        found.push_back(make_pair(min(f, j), max(f, j)));
+                }
             }
         }
     });
@@ -576,18 +728,18 @@ void SpherocylinderContactFinder::filterCandidates(int a, const SweepArrays& nea
     sweepFilter<PERIODIC>(p, from, to, r.x[a], r.y[a], r.z[a], r.ux[a], r.uy[a], r.uz[a], r.halfLength[a], r.radius[a]+skin, boxData, candidate);
 }
 
-void SpherocylinderContactFinder::filterAgainst(const SweepArrays& all, int f, double reach, const Vec3* box, double* candidate) const {
+void SpherocylinderContactFinder::filterRun(const SweepArrays& all, const Vec3& centreF, const Vec3& axisF, double halfLengthF, double reach,
+                                            int from, int to, const Vec3* box, double* candidate) const {
     SweepPointers p = {&all.x[0], &all.y[0], &all.z[0], &all.ux[0], &all.uy[0], &all.uz[0], &all.halfLength[0], &all.radius[0]};
     double boxData[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
-    int numRods = all.x.size();
     if (box != NULL) {
         for (int k = 0; k < 3; k++)
             for (int m = 0; m < 3; m++)
                 boxData[3*k+m] = box[k][m];
-        sweepFilter<true>(p, 0, numRods, all.x[f], all.y[f], all.z[f], all.ux[f], all.uy[f], all.uz[f], all.halfLength[f], reach, boxData, candidate);
+        sweepFilter<true>(p, from, to, centreF[0], centreF[1], centreF[2], axisF[0], axisF[1], axisF[2], halfLengthF, reach, boxData, candidate);
     }
     else
-        sweepFilter<false>(p, 0, numRods, all.x[f], all.y[f], all.z[f], all.ux[f], all.uy[f], all.uz[f], all.halfLength[f], reach, boxData, candidate);
+        sweepFilter<false>(p, from, to, centreF[0], centreF[1], centreF[2], axisF[0], axisF[1], axisF[2], halfLengthF, reach, boxData, candidate);
 }
 
 void SpherocylinderContactFinder::fillSweepArrays(const vector<int>& order, SweepArrays& r) const {

@@ -173,7 +173,8 @@ private:
     struct SweepArrays;
     template <bool PERIODIC>
     void filterCandidates(int a, const SweepArrays& near, int from, int to, const OpenMM::Vec3* box, double* candidate) const;
-    void filterAgainst(const SweepArrays& all, int f, double reach, const OpenMM::Vec3* box, double* candidate) const;
+    void filterRun(const SweepArrays& all, const OpenMM::Vec3& centreF, const OpenMM::Vec3& axisF, double halfLengthF, double reach,
+                   int from, int to, const OpenMM::Vec3* box, double* candidate) const;
     void fillSweepArrays(const std::vector<int>& order, SweepArrays& r) const;
     void gatherRods(const CentreCells& cells, const std::vector<int>& cellList, SweepArrays& near) const;
     void testCandidate(int i, int j, const OpenMM::Vec3* box, std::vector<std::pair<int, int> >& found) const;
