@@ -40,9 +40,9 @@ Rods randomRods(int numRods, double length, double edge, mt19937& rng) {
     return rods;
 }
 
-SpherocylinderForce makeForce(const Rods& rods) {
+SpherocylinderForce makeForce(const Rods& rods, bool periodic = true) {
     SpherocylinderForce force;
-    force.setUsesPeriodicBoundaryConditions(true);
+    force.setUsesPeriodicBoundaryConditions(periodic);
     for (int k = 0; k < (int) rods.diameters.size(); k++)
         force.addRod(2*k, 2*k+1, rods.diameters[k]);
     return force;
@@ -74,21 +74,23 @@ void moveRod(Rods& rods, int k, Vec3 shift, double angle, mt19937& rng) {
 /**
  * Small moves of every rod, large moves (translations and turns beyond the skin) of a few, now and then an isotropic
  * rescaling of the box with the centres (rods keep their lengths), as an enthalpy minimisation makes them, and every
- * 50 moves a large move of all rods (a full build).
+ * 50 moves a large move of all rods (a full build). Periodic: a triclinic box; otherwise open boundaries, where the
+ * rods drift beyond the bounding box the refresh's centre grid was laid over at the start.
  */
-void testListFollowsMoves(double alpha, int numRods, double edge, int numMoves, unsigned seed) {
+void testListFollowsMoves(double alpha, int numRods, double edge, int numMoves, unsigned seed, bool periodic = true) {
     mt19937 rng(seed);
     uniform_real_distribution<double> uniform(-1.0, 1.0);
     Rods rods = randomRods(numRods, alpha, edge, rng);
     Vec3 box[3] = {Vec3(edge, 0, 0), Vec3(0.1*edge, edge, 0), Vec3(-0.2*edge, 0.15*edge, edge)};
-    SpherocylinderForce force = makeForce(rods);
+    SpherocylinderForce force = makeForce(rods, periodic);
     SpherocylinderContactFinder kept(force), fresh(force);
     fresh.setSkin(0.0);
     double skin = SpherocylinderContactFinder::SKIN_FACTOR*1.4;
+    Vec3 drift = (periodic ? Vec3() : Vec3(0.05, -0.03, 0.02)*skin);
     long long compared = 0;
     for (int move = 0; move < numMoves; move++) {
         for (int k = 0; k < numRods; k++)
-            moveRod(rods, k, Vec3(uniform(rng), uniform(rng), uniform(rng))*(0.06*skin), 0.06*skin/alpha*uniform(rng), rng);
+            moveRod(rods, k, Vec3(uniform(rng), uniform(rng), uniform(rng))*(0.06*skin)+(k%5 == 0 ? drift : Vec3()), 0.06*skin/alpha*uniform(rng), rng);
         if (move%50 == 49)
             for (int k = 0; k < numRods; k++)
                 moveRod(rods, k, Vec3(uniform(rng), uniform(rng), uniform(rng))*(0.6*skin), 0.6*skin/alpha*uniform(rng), rng);
@@ -119,7 +121,7 @@ void testListFollowsMoves(double alpha, int numRods, double edge, int numMoves, 
     ASSERT(compared > 10*numMoves);
     ASSERT(kept.getNumListRefreshes() > numMoves/10);
     ASSERT(kept.getNumListBuilds() > 1 && kept.getNumListBuilds() < numMoves/10);
-    cout << "alpha " << alpha << ": " << numMoves << " moves, " << compared << " contacts compared, "
+    cout << (periodic ? "periodic" : "open") << ", alpha " << alpha << ", N " << numRods << ", edge " << edge << ": " << numMoves << " moves, " << compared << " contacts compared, "
          << kept.getNumListBuilds() << " builds, " << kept.getNumListRefreshes() << " refreshes" << endl;
 }
 
@@ -178,6 +180,11 @@ int main() {
         testRefreshCountsTheSlowRodsDisplacement();
         testListFollowsMoves(10.0, 400, 30.0, 300, 1);
         testListFollowsMoves(40.0, 300, 100.0, 200, 2);
+        // Long rods in the smallest box the minimum image allows (its narrowest width, 83.7, just above 2 (l + d_max) = 82.8): the refresh's
+        // centre grid has a few cells a side and the marked runs wrap across the faces.
+        testListFollowsMoves(40.0, 150, 86.0, 150, 3);
+        testListFollowsMoves(10.0, 300, 30.0, 200, 4, false);
+        testListFollowsMoves(40.0, 200, 100.0, 150, 5, false);
     }
     catch (const exception& e) {
         cout << "exception: " << e.what() << endl;
