@@ -89,8 +89,8 @@ public:
     }
     /**
      * The number of times the list was refreshed for the few rods that moved: when only rods that
-     * moved at least half the remaining skin make it stale, their pairs are searched again against
-     * all rods and the rest of the list is kept (see refreshMovedRods()).
+     * moved at least half the remaining skin make it stale, their pairs are searched again (among the rods whose
+     * centres lie in the cells of a centre grid near each moved rod) and the rest of the list is kept.
      */
     long long getNumListRefreshes() const {
         return numListRefreshes;
