@@ -89,8 +89,8 @@ public:
     }
     /**
      * The number of times the list was refreshed for the few rods that moved: when only rods that
-     * moved at least half the remaining skin make it stale, their pairs are searched again against
-     * all rods and the rest of the list is kept (see refreshMovedRods()).
+     * moved at least half the remaining skin make it stale, their pairs are searched again (among the rods whose
+     * centres lie in the cells of a centre grid near each moved rod) and the rest of the list is kept.
      */
     long long getNumListRefreshes() const {
         return numListRefreshes;
@@ -173,7 +173,8 @@ private:
     struct SweepArrays;
     template <bool PERIODIC>
     void filterCandidates(int a, const SweepArrays& near, int from, int to, const OpenMM::Vec3* box, double* candidate) const;
-    void filterAgainst(const SweepArrays& all, int f, double reach, const OpenMM::Vec3* box, double* candidate) const;
+    void filterRun(const SweepArrays& all, const OpenMM::Vec3& centreF, const OpenMM::Vec3& axisF, double halfLengthF, double reach,
+                   int from, int to, const OpenMM::Vec3* box, double* candidate) const;
     void fillSweepArrays(const std::vector<int>& order, SweepArrays& r) const;
     void gatherRods(const CentreCells& cells, const std::vector<int>& cellList, SweepArrays& near) const;
     void testCandidate(int i, int j, const OpenMM::Vec3* box, std::vector<std::pair<int, int> >& found) const;
