@@ -43,7 +43,8 @@ def main():
                 row["build"] = label
                 report["rows"].append(row)
                 print(label, case, row["platform"], f"ratio {row['ratio_to_force_energy']:.2f}",
-                      f"CPU ratio {row['cpu_ratio_to_force_energy']:.2f}", f"load {row['load_average'][0]:.1f}", flush=True)
+                      f"CPU ratio {row['cpu_ratio_to_force_energy']:.2f}", f"load {row['load_average'][0]:.1f}",
+                      flush=True)
             Path(args.output).write_text(json.dumps(report, indent=2))
     report["load_average_end"] = os.getloadavg()
     Path(args.output).write_text(json.dumps(report, indent=2))
