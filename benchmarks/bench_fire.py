@@ -99,11 +99,13 @@ def fastest(function, calls, repeats):
     return wall, cpu
 
 
-def rod_context(packing, platform, properties, integrator):
+def rod_context(packing, platform, properties, integrator, kernel_properties=None):
     system = openmm.System()
     force, positions = openmm_sc.add_rods(system, packing.centers, packing.axes, packing.lengths,
                                           packing.diameters)
     force.setUsesPeriodicBoundaryConditions(True)
+    for name, value in (kernel_properties or {}).items():
+        force.setKernelProperty(name, value)
     system.setDefaultPeriodicBoxVectors(*[openmm.Vec3(*row) for row in packing.box])
     context = openmm.Context(system, integrator, openmm.Platform.getPlatformByName(platform), properties)
     context.setPositions(positions)
@@ -113,7 +115,7 @@ def rod_context(packing, platform, properties, integrator):
 def measure(packing, platform, properties, args):
     """Force evaluation, force-and-energy evaluation and FIRE step (s) after 300 relaxing steps."""
     fire = FIREIntegrator()
-    context = rod_context(packing, platform, properties, fire)
+    context = rod_context(packing, platform, properties, fire, args.kernel_properties)
     fire.step(args.relax_steps)
     force, force_cpu = fastest(lambda: context.getState(getForces=True), args.calls, args.repeats)
     both, both_cpu = fastest(lambda: context.getState(getForces=True, getEnergy=True), args.calls, args.repeats)
@@ -160,7 +162,7 @@ def measure_integrator(packing, platform, properties, args, kind):
     (10 a batch) are timed interleaved (:func:`interleaved`), 2 ``repeats`` rounds.
     """
     fire = INTEGRATORS[kind]()
-    context = rod_context(packing, platform, properties, fire)
+    context = rod_context(packing, platform, properties, fire, args.kernel_properties)
     fire.step(args.relax_steps)
     state = context.getState(getPositions=True)
     verlet = openmm.VerletIntegrator(1e-9)
@@ -347,14 +349,17 @@ def main(argv=None):
                              "CustomIntegrator alone, the original table)")
     parser.add_argument("--cases", nargs="*", default=None, metavar="N:ALPHA:PHI",
                         help="measure these cases instead of the default ones (e.g. 4000:40:0.075)")
+    parser.add_argument("--kernel-properties", dest="kernel_properties", default="", metavar="NAME=VALUE,...",
+                        help="SpherocylinderForce kernel properties for every Context (e.g. NeighborListSkin=1.0)")
     args = parser.parse_args(argv)
+    args.kernel_properties = dict(item.split("=", 1) for item in args.kernel_properties.split(",") if item)
     cases = DEFAULT_CASES + (GROWTH_CASES if args.growth else []) if "fire" in args.sections else []
     if args.cases is not None and "fire" in args.sections:
         cases = [(int(n), float(alpha), float(phi)) for n, alpha, phi in (case.split(":") for case in args.cases)]
     output = Path(args.output)
     report = json.loads(output.read_text()) if output.exists() else {}
     report.update({"machine": machine(), "relax_steps": args.relax_steps, "calls": args.calls,
-                   "repeats": args.repeats})
+                   "repeats": args.repeats, "kernel_properties": args.kernel_properties})
     if cases:
         report["rows"] = []
     for n, alpha, phi in cases:

@@ -395,6 +395,37 @@ DEVICE void closestPoint(geom b, geom c, geom e, geom hi, geom hj, geom sin2, ge
 #endif
 
 /**
+ * How far a rod's closest point to another can lie from its nearest sample
+ * along the axis: half the spacing of its samples (half the rod's length
+ * with one sample), with a relative margin for rounding.
+ */
+DEVICE geom sampleHalfSpacing(geom halfLength) {
+    return (SAMPLES_PER_ROD > 1 ? halfLength/(geom) (SAMPLES_PER_ROD > 1 ? SAMPLES_PER_ROD-1 : 1) : halfLength)*(geom) (1+1e-4f);
+}
+
+/**
+ * A necessary condition, from the two samples and the two axes only, for a
+ * pair of rods to be recorded from this pair of samples (before the exact
+ * test). If it is, the closest points P = p_a + u_a alpha and Q = p_b + u_b beta
+ * lie within halfSpacingA and halfSpacingB of the samples p_a, p_b along the
+ * axes and w = P - Q has |w| <= reach, so delta = p_a - p_b = w - u_a alpha +
+ * u_b beta has |delta.(u_a x u_b)| <= reach |u_a x u_b| (alpha and beta drop
+ * out) and |delta.u_a| <= reach + |alpha| + |b| |beta|, and likewise along u_b.
+ * The bounds get a margin of 5e-4 reach + 1e-6 for rounding; they are the same
+ * with a and b swapped, so the pair's two orders agree.
+ */
+DEVICE bool canBeCanonical(geom3 delta, geom3 ua, geom3 ub, geom halfSpacingA, geom halfSpacingB, geom reach) {
+    geom slack = reach*(geom) 5e-4f+(geom) 1e-6f;
+    geom r = reach+slack;
+    geom b = fabs(dot(ua, ub));
+    if (fabs(dot(delta, ua)) > r+halfSpacingA+b*halfSpacingB || fabs(dot(delta, ub)) > r+halfSpacingB+b*halfSpacingA)
+        return false;
+    geom3 n = cross(ua, ub);
+    geom normal = dot(delta, n);
+    return !(normal*normal > r*r*dot(n, n));
+}
+
+/**
  * Candidates are the samples in the cells within CELL_REACH cells of a
  * sample's own (the cells are at least the search radius / CELL_REACH wide).
  * With halfShell (every periodic direction has at least 2 CELL_REACH + 1
@@ -421,6 +452,10 @@ KERNEL void findPairs(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom
         mixed4 selfPos4 = sortedPos[index];
         int selfK = (int) selfPos4.w;
         mixed3 posSelf = make_mixed3(selfPos4.x, selfPos4.y, selfPos4.z);
+        mixed4 selfCentre = rodCentre[self];
+        geom4 selfAxis = rodAxis[self];
+        geom3 uSelf = make_geom3(selfAxis.x, selfAxis.y, selfAxis.z);
+        geom selfHalfSpacing = sampleHalfSpacing(selfAxis.w);
         int lower[3], upper[3];
 #ifdef USE_PERIODIC
         // With at most 2 CELL_REACH cells along a direction, every cell of it is taken once.
@@ -437,34 +472,64 @@ KERNEL void findPairs(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom
 #endif
         if (halfShell)
             lower[2] = 0;
+        // rowMode (the half shell of a dense grid): the cells x-CELL_REACH ... x+CELL_REACH of a row of the grid
+        // are neighbours in the table, so their samples are one run of the sorted samples (split where the row
+        // crosses the box face), and a pair within one cell is looked at from the earlier sample.
+        bool rowMode = (halfShell && numCells.w != 0);
         for (int dz = lower[2]; dz <= upper[2]; dz++)
-            for (int dy = (halfShell && dz == 0 ? 0 : lower[1]); dy <= upper[1]; dy++)
-                for (int dx = (halfShell && dz == 0 && dy == 0 ? 0 : lower[0]); dx <= upper[0]; dx++) {
-                    bool ownCell = (dx == 0 && dy == 0 && dz == 0);
-                    int x = cell.x+dx, y = cell.y+dy, z = cell.z+dz;
-                    // In the half shell, the image of a sample of cell (x, y, z) next to this one is its wrapped
-                    // position plus the lattice vector by which the offset left the box: self - that = posShifted.
-                    mixed3 posShifted = posSelf;
+            for (int dy = (halfShell && dz == 0 ? 0 : lower[1]); dy <= upper[1]; dy++) {
+                bool ownRow = (dy == 0 && dz == 0);
+                int y = cell.y+dy, z = cell.z+dz;
+                // In the half shell, the image of a sample of cell (x, y, z) next to this one is its wrapped
+                // position plus the lattice vector by which the offset left the box: self - that = posShifted.
+                mixed3 rowShifted = posSelf;
 #ifdef USE_PERIODIC
-                    int wx = (x < 0 ? -1 : (x >= numCells.x ? 1 : 0));
-                    int wy = (y < 0 ? -1 : (y >= numCells.y ? 1 : 0));
-                    int wz = (z < 0 ? -1 : (z >= numCells.z ? 1 : 0));
-                    posShifted.x -= wx*boxVecX.x+wy*boxVecY.x+wz*boxVecZ.x;
-                    posShifted.y -= wy*boxVecY.y+wz*boxVecZ.y;
-                    posShifted.z -= wz*boxVecZ.z;
-                    x = (x+numCells.x)%numCells.x;
-                    y = (y+numCells.y)%numCells.y;
-                    z = (z+numCells.z)%numCells.z;
+                int wy = (y < 0 ? -1 : (y >= numCells.y ? 1 : 0));
+                int wz = (z < 0 ? -1 : (z >= numCells.z ? 1 : 0));
+                rowShifted.x -= wy*boxVecY.x+wz*boxVecZ.x;
+                rowShifted.y -= wy*boxVecY.y+wz*boxVecZ.y;
+                rowShifted.z -= wz*boxVecZ.z;
+                y -= wy*numCells.y;
+                z -= wz*numCells.z;
 #endif
+                int dxLow = (halfShell && ownRow ? 0 : lower[0]);
+                int pieces = (rowMode ? 3 : upper[0]-dxLow+1);
+                for (int piece = 0; piece < pieces; piece++) {
+                    // Cells x0 ... x1 (unwrapped), all across the same face (wx) of the box.
+                    int x0, x1, wx = 0;
+                    if (rowMode) {
+                        int xa = cell.x+dxLow, xb = cell.x+upper[0];
+                        x0 = (piece == 0 ? xa : (piece == 1 ? max(xa, 0) : max(xa, numCells.x)));
+                        x1 = (piece == 0 ? min(xb, -1) : (piece == 1 ? min(xb, numCells.x-1) : xb));
+                        wx = piece-1;
+                        if (x0 > x1)
+                            continue;
+                    }
+                    else {
+                        x0 = x1 = cell.x+dxLow+piece;
+#ifdef USE_PERIODIC
+                        wx = (x0 < 0 ? -1 : (x0 >= numCells.x ? 1 : 0));
+#endif
+                    }
+                    mixed3 posShifted = rowShifted;
+#ifdef USE_PERIODIC
+                    posShifted.x -= wx*boxVecX.x;
+#endif
+                    int x = x0-wx*numCells.x;
                     unsigned int slot = hashCell(x, y, z, numCells);
                     int begin = cellStart[slot], end = begin+cellCount[slot];
-                    // In the half shell, a pair of samples in one cell is looked at from the later one.
-                    if (halfShell && ownCell)
-                        end = index;
+                    if (rowMode) {
+                        unsigned int lastSlot = hashCell(x1-wx*numCells.x, y, z, numCells);
+                        end = cellStart[lastSlot]+cellCount[lastSlot];
+                        if (ownRow && x0 == cell.x)
+                            begin = index+1;  // the own cell's later samples, then the next cells
+                    }
+                    else if (halfShell && ownRow && piece == 0)
+                        end = index;  // in the half shell, a pair of samples in one cell is looked at from the later one
                     for (int other = begin; other < end; other++) {
                         int4 otherCell = sortedCell[other];
                         int rodOther = otherCell.w;
-                        if (otherCell.x != x || otherCell.y != y || otherCell.z != z || rodOther == self)
+                        if (rodOther == self || (!rowMode && (otherCell.x != x || otherCell.y != y || otherCell.z != z)))
                             continue;
                         if (!halfShell && rodOther < self)
                             continue;
@@ -474,12 +539,22 @@ KERNEL void findPairs(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom
                             delta = minimumImage(delta, boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
                         if (dot(delta, delta) > prefilter2)
                             continue;
-                        int otherK = (int) otherPos4.w;
-                        // The pair as (i, j), i < j, with its samples ki and kj.
+                        // The pair as (i, j), i < j.
                         int i = min(self, rodOther), j = max(self, rodOther);
+                        geom4 otherAxis = rodAxis[rodOther];
+                        geom reach = CONTACT_DISTANCE(i, j)+(geom) SKIN;
+                        // (Only in the half shell: there the box is more than 2 radii wide, so delta is the
+                        // separation of the samples in the image of the pair's closest approach.)
+                        if (halfShell && !canBeCanonical(make_geom3((geom) delta.x, (geom) delta.y, (geom) delta.z), uSelf,
+                                make_geom3(otherAxis.x, otherAxis.y, otherAxis.z), selfHalfSpacing,
+                                sampleHalfSpacing(otherAxis.w), reach))
+                            continue;
+                        int otherK = (int) otherPos4.w;
+                        // The samples ki and kj of the pair (i, j).
                         int ki = (i == self ? selfK : otherK), kj = (i == self ? otherK : selfK);
-                        mixed4 ci = rodCentre[i], cj = rodCentre[j];
-                        geom4 ai = rodAxis[i], aj = rodAxis[j];
+                        mixed4 otherCentre = rodCentre[rodOther];
+                        mixed4 ci = (i == self ? selfCentre : otherCentre), cj = (i == self ? otherCentre : selfCentre);
+                        geom4 ai = (i == self ? selfAxis : otherAxis), aj = (i == self ? otherAxis : selfAxis);
                         // The exact test: the true closest approach, in the centres' minimum image.
                         mixed3 dm = minimumImage(make_mixed3(ci.x-cj.x, ci.y-cj.y, ci.z-cj.z), boxSize, invBoxSize, boxVecX, boxVecY, boxVecZ);
                         geom3 D = make_geom3((geom) dm.x, (geom) dm.y, (geom) dm.z);
@@ -488,7 +563,6 @@ KERNEL void findPairs(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom
                         geom s, t;
                         closestPoint(b, c, e, ai.w, aj.w, sine2(ui, uj, b), &s, &t);
                         geom3 r = D+ui*s-uj*t;
-                        geom reach = CONTACT_DISTANCE(i, j)+(geom) SKIN;
                         if (dot(r, r) > reach*reach)
                             continue;
                         // Record the pair only from the samples nearest its closest point.
@@ -504,6 +578,7 @@ KERNEL void findPairs(GLOBAL const mixed4* RESTRICT rodCentre, GLOBAL const geom
                             pairs[pairIndex] = make_int2(i, j);
                     }
                 }
+            }
     }
 }
 
