@@ -29,14 +29,17 @@ import numpy as np
 import openmm
 
 import openmm_sc
-from openmm_sc.fire import FIREIntegrator
+from openmm_sc.fire import CompiledFIREIntegrator, FIREIntegrator
 from openmm_sc.packing import random_rods
 
 # The bench_fire cases (bench_fire.DEFAULT_CASES), the two large ones first.
 CASES = [(4000, 40.0, 0.075), (4000, 10.0, 0.3), (1000, 10.0, 0.3), (1000, 40.0, 0.035)]
 
 
-def build(packing, platform, properties, with_force=True, kernel_properties=None):
+INTEGRATORS = {"custom": FIREIntegrator, "compiled": CompiledFIREIntegrator}
+
+
+def build(packing, platform, properties, with_force=True, kernel_properties=None, integrator="custom"):
     system = openmm.System()
     force, positions = openmm_sc.add_rods(system, packing.centers, packing.axes, packing.lengths, packing.diameters)
     force.setUsesPeriodicBoundaryConditions(True)
@@ -48,7 +51,7 @@ def build(packing, platform, properties, with_force=True, kernel_properties=None
             if isinstance(system.getForce(i), openmm_sc.SpherocylinderForce) or \
                     system.getForce(i).__class__.__name__ == "SpherocylinderForce":
                 system.removeForce(i)
-    fire = FIREIntegrator()
+    fire = INTEGRATORS[integrator]()
     context = openmm.Context(system, fire, openmm.Platform.getPlatformByName(platform), properties)
     context.setPositions(positions)
     return system, force, fire, context
@@ -69,15 +72,19 @@ def fastest(function, calls, repeats):
 
 def profile(n, alpha, phi, platform, properties, args, kernel_properties=None):
     packing = random_rods(n, alpha, phi, seed=1, allow_small_box=True)
-    system, force, fire, context = build(packing, platform, properties, kernel_properties=kernel_properties)
+    system, force, fire, context = build(packing, platform, properties, kernel_properties=kernel_properties,
+                                         integrator=args.integrator)
     fire.step(args.relax_steps)
     row = {"n": n, "alpha": alpha, "phi": phi, "platform": platform, "label": args.label,
+           "integrator": args.integrator,
            "kernel_properties": kernel_properties or {}, "load_before": os.getloadavg()}
     row["force_energy_s"], row["cpu_force_energy_s"] = fastest(
         lambda: context.getState(getForces=True, getEnergy=True), args.calls, args.repeats)
     state = context.getState(getPositions=True)
     x0 = np.array(state.getPositions(asNumpy=True).value_in_unit(openmm.unit.nanometer))
-    shifted = x0 + np.array([0.7, 0.5, 0.3])  # more than half of any skin used here, a rigid shift
+    # A rigid shift by more than half the skin (0.91 d_max here, times the skin fraction where that is > 1).
+    skin = float((kernel_properties or {}).get("NeighborListSkin", 0) or 0)
+    shifted = x0 + np.array([0.7, 0.5, 0.3]) * max(1.0, skin)
     flip = [0]
 
     def rebuild():
@@ -114,7 +121,7 @@ def profile(n, alpha, phi, platform, properties, args, kernel_properties=None):
         row["load_after"] = os.getloadavg()
         return row
     context = fire = None  # free the first Context before the second
-    _, _, fire2, context2 = build(packing, platform, properties, with_force=False)
+    _, _, fire2, context2 = build(packing, platform, properties, with_force=False, integrator=args.integrator)
     context2.setPositions(x0)
     fire2.step(10)
     start, cpu = time.perf_counter(), time.process_time()
@@ -155,6 +162,8 @@ def main(argv=None):
     parser.add_argument("--properties", nargs="*", default=[""],
                         help='kernel-property sets, each "Name=value,Name=value" ("" = defaults)')
     parser.add_argument("--label", default="", help="a name for these rows (e.g. before / after)")
+    parser.add_argument("--integrator", default="custom", choices=sorted(INTEGRATORS),
+                        help="the FIRE integrator: FIREIntegrator (custom) or CompiledFIREIntegrator (compiled)")
     parser.add_argument("--no-integrator-only", dest="integrator_only", action="store_false")
     parser.add_argument("--relax-steps", dest="relax_steps", type=int, default=300)
     parser.add_argument("--steps", type=int, default=100)

@@ -146,3 +146,74 @@ def test_neighbour_list_cells_property_is_validated():
         assert force.getKernelProperty("NeighborListCells") == value
     with pytest.raises(openmm.OpenMMException, match='NeighborListCells = "4" is invalid'):
         force.setKernelProperty("NeighborListCells", "4")
+
+
+def _listed_pairs_expected(system, force, positions, skin_fraction):
+    """(count, smallest |distance - reach|) of the rod pairs whose backbones come within d_ij + skin_fraction d_max.
+
+    PairGeometry's closest point in the centres' minimum image, in numpy, for every pair.
+    """
+    box = np.array([list(v.value_in_unit(openmm.unit.nanometer)) for v in system.getDefaultPeriodicBoxVectors()])
+    rods = [force.getRodParameters(i) for i in range(force.getNumRods())]
+    p = np.array([positions[r[0]] for r in rods])
+    q = np.array([positions[r[1]] for r in rods])
+    diameter = np.array([r[2] for r in rods])
+    skin = skin_fraction * diameter.max()
+
+    def image(d):
+        for k in (2, 1, 0):
+            d = d - np.outer(np.floor(d[:, k] / box[k, k] + 0.5), box[k])
+        return d
+
+    axis = image(q - p)
+    half = 0.5 * np.linalg.norm(axis, axis=1)
+    u = axis / (2 * half[:, None])
+    centre = p + 0.5 * axis
+    i, j = np.triu_indices(len(rods), 1)
+    d = image(centre[i] - centre[j])
+    b = (u[i] * u[j]).sum(1)
+    c = (u[i] * d).sum(1)
+    e = (u[j] * d).sum(1)
+    sin2 = (np.cross(u[i], u[j]) ** 2).sum(1)
+    hi, hj = half[i], half[j]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(sin2 > 1e-14, np.clip((b * e - c) / sin2, -hi, hi), 0.0)
+    t = s * b + e
+    out = (t < -hj) | (t > hj)
+    t = np.clip(t, -hj, hj)
+    s = np.where(out, np.clip(t * b - c, -hi, hi), s)
+    r = d + u[i] * s[:, None] - u[j] * t[:, None]
+    distance = np.sqrt((r ** 2).sum(1))
+    reach = 0.5 * (diameter[i] + diameter[j]) + skin
+    margin = np.abs(distance - reach)
+    return int((distance <= reach).sum()), float(margin.min())
+
+
+@pytest.mark.parametrize(("platform", "precision"), MIXED_AND_DOUBLE)
+@pytest.mark.parametrize(("n", "alpha", "phi", "tilt", "skin"), [(600, 40.0, 0.02, 0.0, 0.5), (600, 40.0, 0.02, 0.0, 1.5),
+                                                                 (500, 40.0, 0.012, 0.3, 1.0), (400, 10.0, 0.2, 0.0, 0.5),
+                                                                 (400, 10.0, 0.15, 0.2, 2.0),
+                                                                 (600, 40.0, 0.02, 0.0, None)])
+def test_the_list_holds_every_pair_within_reach_for_long_rods(platform, precision, n, alpha, phi, tilt, skin):
+    """The device list's pair count equals the pairs within d_ij + skin, counted by brute force.
+
+    The list records a pair once, from the samples nearest its closest point, after a cheap test on the two
+    axes and the samples' separation (canBeCanonical) and, in a dense grid's half shell, from runs of
+    neighbouring cells: a pair missed or recorded twice changes the count. Long rods (alpha = 40, 11 to 21
+    samples a rod), bidisperse diameters, cubic and triclinic boxes, every NeighborListCells. skin None: the
+    default, 0.0375 l_max = 1.5 d_max at l/d = 40 (AUTO_SKIN_PER_LENGTH).
+    """
+    for cells in ("1", "2", "3"):
+        properties = {"NeighborListCells": cells}
+        if skin is not None:
+            properties["NeighborListSkin"] = str(skin)
+        system, force, positions = _packing_system(n, alpha, phi, 3, properties, tilt)
+        if skin is None:
+            skin = max(0.5, 0.0375 * alpha)  # l_max / d_max = alpha for random_rods
+        expected, margin = _listed_pairs_expected(system, force, positions, skin)
+        assert margin > 1e-6  # no pair at the edge of the reach, where rounding could decide
+        assert expected > n // 4
+        context = _context(system, platform, precision)
+        context.setPositions(positions)
+        context.getState(getEnergy=True)
+        assert force.getNeighborListStatistics(context)[2] == expected, (cells, skin)

@@ -23,6 +23,12 @@ namespace {
 /** Slots of the flags array (the same numbers as in spherocylinder.cc). */
 const int FLAG_REBUILD = 0, FLAG_PAIR_COUNT = 1, FLAG_LENGTH_EXCEEDED = 2, FLAG_REBUILT = 3, FLAG_NOT_FINITE = 4, FLAG_BAD_ROD = 5;
 const int NUM_FLAGS = 8;
+/**
+ * The default skin (NeighborListSkin unset): AUTO_SKIN_PER_LENGTH times the longest rod length (nm), at least
+ * AUTO_SKIN_MIN times the largest diameter. A rod turning by an angle moves its caps in proportion to its
+ * length, so long rods need a wider skin for the same rebuild rate (l/d = 40: 1.5 d_max; up to l/d = 13.3: 0.5 d_max).
+ */
+const double AUTO_SKIN_PER_LENGTH = 0.0375, AUTO_SKIN_MIN = 0.5;
 /** Threads of the one block that finds the two largest rod displacements (a power of two). */
 const int CHECK_BLOCK = 64;
 /** Threads of the one block that sums the cell counts of the hash table (a power of two, at most the table's 1024). */
@@ -131,7 +137,8 @@ void CommonCalcSpherocylinderForceKernel::initialize(const System& system, const
     genericEnergy = listsOption(generic, "energy");
     singleGeometry = (cc.getUseMixedPrecision() && force.getKernelProperty("MixedGeometry") == "single");
     string skinText = force.getKernelProperty("NeighborListSkin");
-    skinFraction = (skinText.empty() ? 0.5 : atof(skinText.c_str()));
+    autoSkin = skinText.empty();
+    skinFraction = (autoSkin ? AUTO_SKIN_MIN : atof(skinText.c_str()));
     string cellsText = force.getKernelProperty("NeighborListCells");
     cellReach = (cellsText.empty() ? 1 : atoi(cellsText.c_str()));
     rebuildEach = (force.getKernelProperty("NeighborListRebuild") == "each");
@@ -371,7 +378,7 @@ void CommonCalcSpherocylinderForceKernel::plan(ContextImpl& context) {
     }
     // Room for rods that stretch a little (constraint tolerance) before the plan is redone.
     halfLengthLimit = 0.5*maxLength*(1+1e-3)+1e-9;
-    skin = skinFraction*maxDiameter;
+    skin = (autoSkin ? max(AUTO_SKIN_MIN*maxDiameter, AUTO_SKIN_PER_LENGTH*maxLength) : skinFraction*maxDiameter);
     double reach = maxDiameter+skin;
     int samples = (halfLengthLimit > 0 ? (int) ceil(2*halfLengthLimit/(2*reach))+1 : 1);
     double spacing = (samples > 1 ? 2*halfLengthLimit/(samples-1) : 0.0);

@@ -80,6 +80,7 @@ private:
     bool hasPlanned, needsCompile, periodic, triclinic, damping, singleDiameter, useBand, singleGeometry, extendedForces, removeAxial;
     bool genericTriclinic, genericDamping, genericDiameter, genericEnergy, flagsPending, forceRebuild, hasVirial;
     bool rebuildEach;  // NeighborListRebuild = "each": the classic test, every cap within half the skin
+    bool autoSkin;     // NeighborListSkin unset: the skin follows the rods' length (plan)
     int cellReach;     // NeighborListCells: the cells are the search radius / cellReach wide
     int numRods, samplesPerRod, tableSize, maxPairs, numBuilds, numGrowths, numPairs;
     double springConstant, dampingCoefficient, sin2Threshold, skinFraction, skin, maxLength, maxDiameter, halfLengthLimit;
