@@ -82,9 +82,10 @@ def profile(n, alpha, phi, platform, properties, args, kernel_properties=None):
         lambda: context.getState(getForces=True, getEnergy=True), args.calls, args.repeats)
     state = context.getState(getPositions=True)
     x0 = np.array(state.getPositions(asNumpy=True).value_in_unit(openmm.unit.nanometer))
-    # A rigid shift by more than half the skin (0.91 d_max here, times the skin fraction where that is > 1).
+    # A rigid shift by more than half the skin: 2.7 nm (twice that is more than the default skin of any rods
+    # here, at most 0.0375 l_max = 2.1 nm), or 0.91 nm times an explicit skin fraction where that is more.
     skin = float((kernel_properties or {}).get("NeighborListSkin", 0) or 0)
-    shifted = x0 + np.array([0.7, 0.5, 0.3]) * max(1.0, skin)
+    shifted = x0 + np.array([0.7, 0.5, 0.3]) * max(3.0, skin)
     flip = [0]
 
     def rebuild():
@@ -137,15 +138,18 @@ def _ms(value):
 
 
 def table(rows):
-    lines = ["| label | N | alpha | phi | kernel properties | F+E eval (ms) | list rebuild (ms) | rebuilds/step | "
-             "rebuild share/step (ms) | integrator alone (ms) | FIRE step (ms) | step/(F+E) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| label | integrator | N | alpha | phi | kernel properties | F+E eval (ms) | list rebuild (ms) | rebuilds/step | "
+             "rebuild share/step (ms) | integrator alone (ms) | FIRE step (ms) | step/(F+E) | CPU: F+E, rebuild, step (ms) | "
+             "CPU step/(F+E) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         props = ",".join(f"{k}={v}" for k, v in r["kernel_properties"].items()) or "defaults"
-        lines.append(f"| {r['label']} | {r['n']} | {r['alpha']:g} | {r['phi']:g} | {props} | "
+        lines.append(f"| {r['label']} | {r.get('integrator', 'custom')} | {r['n']} | {r['alpha']:g} | {r['phi']:g} | {props} | "
                      f"{_ms(r['force_energy_s'])} | {_ms(r['rebuild_s'])} | {r['rebuilds_per_step']:.3f} | "
                      f"{_ms(r['rebuild_share_per_step_s'])} | {_ms(r['integrator_only_step_s'])} | "
-                     f"{_ms(r['fire_step_s'])} | {r['fire_step_s'] / r['force_energy_s']:.2f} |")
+                     f"{_ms(r['fire_step_s'])} | {r['fire_step_s'] / r['force_energy_s']:.2f} | "
+                     f"{_ms(r['cpu_force_energy_s'])}, {_ms(r['cpu_rebuild_s'])}, {_ms(r['cpu_fire_step_s'])} | "
+                     f"{r['cpu_fire_step_s'] / r['cpu_force_energy_s']:.2f} |")
     return "\n".join(lines)
 
 

@@ -120,7 +120,10 @@ public:
      * OpenMM's platforms, so they live on the force (as in other plugins) and
      * take effect when a Context is created or reinitialized. Names and values:
      * - "NeighborListSkin": the Verlet skin in units of the largest diameter,
-     *   a positive number (default "0.5");
+     *   a positive number; unset (the default), the skin is
+     *   max(0.5 d_max, 0.0375 l_max) with l_max the longest rod length: 0.5 d_max
+     *   up to l/d = 13.3, 1.5 d_max at l/d = 40 (a turning rod's caps move in
+     *   proportion to its length);
      * - "NeighborListCells": "1" (default), "2" or "3", cells of the list's
      *   grid per search radius: finer cells look at fewer candidate pairs
      *   of backbone samples per rebuild, in more cells (on PoCL, a CPU, 1 is
