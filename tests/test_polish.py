@@ -177,11 +177,23 @@ def test_polish_off_and_non_gpu_platforms_are_left_alone(start, reference_as_gpu
         minimize(sim.context, stall_steps=0)
 
 
-def test_fire_stalls_and_is_polished(start, reference_as_gpu):
+class NoProgress(StallWatch):
+    """A stall watch that never sees progress: FIRE stalls after ``steps`` steps, wherever it is."""
+
+    def stalled(self, value, step, energy=float("nan")):
+        return self.steps is not None and step - self.best_step >= self.steps
+
+
+def test_fire_stalls_and_is_polished(start, reference_as_gpu, monkeypatch):
+    # Where double-precision FIRE on Reference reaches its floor depends on the rounding of every force sum (on this
+    # start it now passes 1e-10 without stalling), so the floor is declared instead: the watch sees no progress and
+    # FIRE stops at its first check, far above the criterion; the polish finishes.
+    monkeypatch.setattr(service, "StallWatch", NoProgress)
     sim = RodSimulation(start)
     criteria = ConvergenceCriteria("residual", 1e-10, 1e-10)
     result = minimize(sim.context, method="fire", criteria=criteria, max_steps=200_000, check_interval=100,
                       stall_steps=100)
+    assert result.gpu_stop_reason == "stalled" and result.steps - result.polish_steps == 100
     assert result.gpu_stop_reason == "stalled" and result.converged and result.method == "fire"
     assert result.polish_method == "rigid-lbfgs"
     assert result.polished and result.steps > result.polish_steps > 0
