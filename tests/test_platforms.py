@@ -284,17 +284,18 @@ def test_tiny_overlap_far_from_origin(platform, precision):
 def fire_start():
     """A start near a jammed minimum: a relaxed Reference packing with its centres moved by 1e-3.
 
-    Short compressed rods (alpha = 0.5, phi = 0.75, 60 rods, seed 3; about 300 contacts) relax on
-    Reference in about 17,000 FIRE steps. From a far random start FIRE's path is chaotic, so two
-    platforms may end in different minima or need very different step counts; from a start near a
-    minimum both must reach that minimum.
+    Short compressed rods (alpha = 0.5, phi = 0.75, 60 rods, seed 3; about 300 contacts) relaxed on
+    Reference by rigid L-BFGS (about 1,700 iterations). From a far random start FIRE's path is chaotic:
+    two platforms may end in different minima or need very different step counts, and on Reference
+    alone a change in the rounding of the force sums took this start from 23,000 FIRE steps to more
+    than 400,000. From a start near a minimum every platform's FIRE must reach that minimum.
     """
     from openmm_sc.minimize import ConvergenceCriteria, minimize
     from openmm_sc.packing import RodSimulation, random_rods
 
     sim = RodSimulation(random_rods(60, 0.5, 0.75, seed=3, allow_small_box=True))
-    result = minimize(sim.context, criteria=ConvergenceCriteria(force_tolerance=1e-9, torque_tolerance=1e-9),
-                      max_steps=100_000, check_interval=1000)
+    result = minimize(sim.context, method="rigid-lbfgs",
+                      criteria=ConvergenceCriteria(force_tolerance=1e-9, torque_tolerance=1e-9), max_steps=100_000)
     assert result.converged
     packing = sim.packing()
     packing.centers = packing.centers + np.random.default_rng(11).normal(scale=1e-3, size=packing.centers.shape)
