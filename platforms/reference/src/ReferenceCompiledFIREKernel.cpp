@@ -47,6 +47,82 @@ void ReferenceIntegrateCompiledFIREStepKernel::initialize(const System& system, 
     }
     if (!allSitesAreAverages)
         averageSites.clear();
+    // The constraints ReferenceConstraints applies (it skips those between two massless particles, the only
+    // ones OpenMM allows with a massless particle); closed form if no particle is in two of them.
+    bonds.clear();
+    closedFormConstraints = true;
+    vector<int> constraintCount(numParticles, 0);
+    for (int i = 0; i < system.getNumConstraints(); i++) {
+        int particle1, particle2;
+        double distance;
+        system.getConstraintParameters(i, particle1, particle2, distance);
+        if (masses[particle1] == 0.0 && masses[particle2] == 0.0)
+            continue;
+        constraintCount[particle1]++;
+        constraintCount[particle2]++;
+        if (constraintCount[particle1] > 1 || constraintCount[particle2] > 1)
+            closedFormConstraints = false;
+        const double w1 = inverseMasses[particle1], w2 = inverseMasses[particle2];
+        bonds.push_back({particle1, particle2, distance*distance, w1, w2, 0.5/(w1 + w2)});
+    }
+    if (!closedFormConstraints)
+        bonds.clear();
+}
+
+void ReferenceIntegrateCompiledFIREStepKernel::constrainVelocities(ContextImpl& context, vector<Vec3>& x, vector<Vec3>& v,
+                                                                   double tolerance) {
+    if (!closedFormConstraints) {
+        platformData(context).constraints->applyToVelocities(x, v, inverseMasses, tolerance);
+        return;
+    }
+    // v_12 <- v_12 - (v_12.r) r/|r|^2 for each bond, shared by the inverse masses: CCMA's first iteration with
+    // its arithmetic, after which CCMA's residual is rounding (it may take a second, rounding-sized pass).
+    for (const Bond& bond : bonds) {
+        const Vec3 r = x[bond.particle1] - x[bond.particle2];
+        const Vec3 relative = v[bond.particle1] - v[bond.particle2];
+        const double delta = -2*bond.reducedMass*relative.dot(r)/r.dot(r);
+        const Vec3 dr = r*delta;
+        v[bond.particle1] += dr*bond.inverseMass1;
+        v[bond.particle2] -= dr*bond.inverseMass2;
+    }
+}
+
+void ReferenceIntegrateCompiledFIREStepKernel::constrainPositions(ContextImpl& context, vector<Vec3>& reference,
+                                                                  vector<Vec3>& x, double tolerance) {
+    if (!closedFormConstraints) {
+        platformData(context).constraints->apply(reference, x, inverseMasses, tolerance);
+        return;
+    }
+    // x_1 += w_1 g s, x_2 -= w_2 g s with s the reference bond vector, so that d = x_1 - x_2 becomes d + h s,
+    // h = (w_1 + w_2) g, and |d + h s|^2 = L^2: s.s h^2 + 2 (d.s) h + (d.d - L^2) = 0, whose root continuous
+    // with h = 0 is h = -c/(b + sign(b) sqrt(b^2 - s.s c)), b = d.s, c = d.d - L^2. SHAKE's (CCMA's) Newton
+    // iteration h <- h - f(h)/f'(h) from h = 0 converges to this root; CCMA stops within its tolerance of it.
+    for (const Bond& bond : bonds) {
+        const int i = bond.particle1, j = bond.particle2;
+        const Vec3 s = reference[i] - reference[j];
+        const Vec3 d = x[i] - x[j];
+        const double ss = s.dot(s), b = d.dot(s), c = d.dot(d) - bond.distance2;
+        const double discriminant = b*b - ss*c;
+        if (discriminant >= 0 && b != 0) {
+            const double h = -c/(b + std::copysign(std::sqrt(discriminant), b));
+            const Vec3 dr = s*(2*bond.reducedMass*h);
+            x[i] += dr*bond.inverseMass1;
+            x[j] -= dr*bond.inverseMass2;
+            continue;
+        }
+        // No root along s (a drift far off the bond length) or s perpendicular to d: CCMA's own iteration for
+        // this bond, with its tolerance and its 150 iterations, as ReferenceCCMAAlgorithm would do.
+        const double lower = 1 - 2*tolerance + tolerance*tolerance, upper = 1 + 2*tolerance + tolerance*tolerance;
+        for (int iteration = 0; iteration < 150; iteration++) {
+            const Vec3 rp = x[i] - x[j];
+            const double rp2 = rp.dot(rp);
+            if (rp2 >= lower*bond.distance2 && rp2 <= upper*bond.distance2)
+                break;
+            const Vec3 dr = s*(bond.reducedMass*(bond.distance2 - rp2)/rp.dot(s));
+            x[i] += dr*bond.inverseMass1;
+            x[j] -= dr*bond.inverseMass2;
+        }
+    }
 }
 
 void ReferenceIntegrateCompiledFIREStepKernel::placeVirtualSites(ContextImpl& context, vector<Vec3>& x) const {
@@ -64,7 +140,6 @@ void ReferenceIntegrateCompiledFIREStepKernel::execute(ContextImpl& context, con
     vector<Vec3>& x = *data.positions;
     vector<Vec3>& v = *data.velocities;
     const vector<Vec3>& f = *data.forces;
-    ReferenceConstraints& constraints = *data.constraints;
     const double tolerance = integrator.getConstraintTolerance();
     double kick;
     if (CompiledFIREStepRule::beginStep(control, integrator, energy, kick)) {
@@ -77,13 +152,13 @@ void ReferenceIntegrateCompiledFIREStepKernel::execute(ContextImpl& context, con
     else {
         // RATTLE on the drift velocity, then the force projected on the constraint manifold.
         if (kick > 0)
-            constraints.applyToVelocities(x, v, inverseMasses, tolerance);
+            constrainVelocities(context, x, v, tolerance);
         for (int i : massive) {
             saved[i] = v[i];
             for (int j = 0; j < 3; j++)
                 v[i][j] = f[i][j]/masses[i];                                             // v = f/m
         }
-        constraints.applyToVelocities(x, v, inverseMasses, tolerance);
+        constrainVelocities(context, x, v, tolerance);
         // The sums over the DOFs of (saved + kick*v), the half-kicked velocity, and m*v, the projected force.
         double power = 0.0, vNorm = 0.0, fNorm = 0.0;
         for (int i : massive) {
@@ -110,7 +185,7 @@ void ReferenceIntegrateCompiledFIREStepKernel::execute(ContextImpl& context, con
                     x[i][j] = x[i][j] - mixing.stepBackSize*(saved[i][j] + kick*v[i][j]);
                 v[i] = Vec3();
             }
-            constraints.apply(stepBackReference, x, inverseMasses, tolerance);
+            constrainPositions(context, stepBackReference, x, tolerance);
         }
         if (mixing.drift) {
             // Mixing (or the reset's v = 0) and the first half kick:
@@ -128,7 +203,7 @@ void ReferenceIntegrateCompiledFIREStepKernel::execute(ContextImpl& context, con
                     x[i][j] = x[i][j] + dt*kicked;
                 }
             }
-            constraints.apply(saved, x, inverseMasses, tolerance);
+            constrainPositions(context, saved, x, tolerance);
             for (int i : massive)
                 for (int j = 0; j < 3; j++)
                     v[i][j] = (x[i][j] - saved[i][j])/dt;

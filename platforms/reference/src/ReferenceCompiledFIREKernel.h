@@ -9,12 +9,23 @@ namespace OpenMMSC {
 
 /**
  * CompiledFIREIntegrator on the Reference platform and on the CPU platform (whose
- * Context data is the Reference platform's): double precision, the Context's
- * ReferenceConstraints for RATTLE and its ReferenceVirtualSites for the cap
- * centres. Each step does the arithmetic of FIREIntegrator's CustomIntegrator
- * program, operation by operation and in the same order, over the massive
- * particles only, with one stored per-particle vector (the positions before the
- * drift, then this step's velocity before the forces are projected).
+ * Context data is the Reference platform's): double precision, RATTLE and the
+ * cap centres' placement done here. Each step does the arithmetic of
+ * FIREIntegrator's CustomIntegrator program, operation by operation and in the
+ * same order, over the massive particles only, with one stored per-particle
+ * vector (the positions before the drift, then this step's velocity before the
+ * forces are projected).
+ *
+ * RATTLE: when every constraint (of those OpenMM applies: not between two
+ * massless particles) is isolated, no particle in two of them, as for rods, each
+ * is solved in closed form: the velocity projection exactly (CCMA's first
+ * iteration, which for one bond is exact), the position projection by the root
+ * of |d + h s|^2 = L^2 continuous with h = 0 (s the reference bond vector, d the
+ * unconstrained one), the point to which CCMA's (SHAKE's) iteration converges,
+ * so the positions differ from CCMA's by less than the constraint tolerance.
+ * Any other constraint topology uses the Context's ReferenceConstraints (CCMA,
+ * SETTLE). The sites are placed here when all are TwoParticleAverageSites of
+ * real particles, otherwise by the Context's ReferenceVirtualSites.
  */
 class ReferenceIntegrateCompiledFIREStepKernel : public IntegrateCompiledFIREStepKernel {
 public:
@@ -31,6 +42,20 @@ public:
         control = newControl;
     }
 private:
+    /** RATTLE on the positions x (reference positions: the bond directions); closed form or the Context's CCMA. */
+    void constrainPositions(OpenMM::ContextImpl& context, std::vector<OpenMM::Vec3>& reference,
+                            std::vector<OpenMM::Vec3>& x, double tolerance);
+    /** RATTLE on the velocities v at the positions x; closed form or the Context's CCMA. */
+    void constrainVelocities(OpenMM::ContextImpl& context, std::vector<OpenMM::Vec3>& x,
+                             std::vector<OpenMM::Vec3>& v, double tolerance);
+    /** One isolated distance constraint: the particles, L^2, their inverse masses and CCMA's 0.5/(w1 + w2). */
+    struct Bond {
+        int particle1, particle2;
+        double distance2, inverseMass1, inverseMass2, reducedMass;
+    };
+    /** The constraints when all are isolated (closed form); otherwise empty and closedFormConstraints false. */
+    std::vector<Bond> bonds;
+    bool closedFormConstraints;
     /** Place the virtual sites at the end of a step, as OpenMM's CustomIntegrator does. */
     void placeVirtualSites(OpenMM::ContextImpl& context, std::vector<OpenMM::Vec3>& positions) const;
     /** A TwoParticleAverageSite of two particles that are not sites themselves: x = x1 w1 + x2 w2. */
