@@ -228,9 +228,11 @@ class CompiledFIREIntegrator(swig_plugin.CompiledFIREIntegrator):
     ``a``, ``n_positive``, ``resets``, ``uphill`` and the parameters), but a step
     is one force-and-energy evaluation plus a few passes over the massive
     particles in C++, with no program to interpret. The platform needs the
-    kernel (``has_compiled_fire``): Reference and CPU (bit for bit
-    FIREIntegrator's trajectory), OpenCL and CUDA (device passes; equal at
-    the float level).
+    kernel (``has_compiled_fire``): Reference and CPU (FIREIntegrator's
+    trajectory to rounding and the constraint tolerance: rods' isolated
+    constraints are solved in closed form there, where FIREIntegrator
+    iterates CCMA to the tolerance; other constraint topologies use CCMA and
+    are bit for bit), OpenCL and CUDA (device passes; equal at the float level).
 
     Parameters
     ----------
@@ -313,7 +315,7 @@ def fire_integrator(platform, kind="auto", variant="fire", **parameters):
     kind : {"auto", "compiled", "custom"}
         :class:`CompiledFIREIntegrator`, :class:`FIREIntegrator`, or (``"auto"``)
         the compiled one on Reference and CPU, where it gives FIREIntegrator's
-        trajectory bit for bit (measured), else the custom one. (OpenCL and CUDA
+        trajectory to rounding and CCMA's tolerance (tested), else the custom one. (OpenCL and CUDA
         have the kernel too, equal to the rule at the float level; ask for
         ``"compiled"`` there.)
     variant, **parameters

@@ -33,7 +33,15 @@ class IntegrateCompiledFIREStepKernel;
  * 4. the first half kick v += dt f/(2m), the drift x += dt v, RATTLE on the
  *    positions, v <- (x - x_before)/dt.
  *
- * The trajectory equals FIREIntegrator's to rounding (tests/test_compiled_fire.py).
+ * The trajectory equals FIREIntegrator's to rounding and the constraint
+ * tolerance (tests/test_compiled_fire.py), not bit for bit: on Reference and
+ * CPU, when every constraint is an isolated two-particle distance constraint
+ * (no particle in two, as for rods), the kernel solves each RATTLE projection
+ * in closed form (the velocity exactly, the positions by the root of
+ * |d + h s|^2 = L^2 continuous with 0), where FIREIntegrator's CCMA iterates
+ * to the tolerance (1e-12, relative to the bond length); with any other
+ * constraint topology the kernel uses the Context's CCMA and the two agree
+ * bit for bit (tests/test_compiled_fire_constraints.py).
  * Massless particles (virtual sites) are placed by OpenMM after each step and
  * are otherwise left alone. Times are in ps, energies in kJ/mol.
  */
