@@ -9,7 +9,9 @@ FIRE steps (not counted), then counts ``steps`` FIRE steps and ``steps`` force-a
     PYTHONPATH=/path/to/an/older/copy python benchmarks/fire_constraints_callgrind.py --label before ...
 
 ``--output`` merges the label's counts into the JSON (other labels are kept). The ``_inner`` subcommand is
-what runs under valgrind.
+what runs under valgrind. ``--wall`` instead times, in this process, batches of 10 steps and 10 evaluations
+alternately (``--rounds`` of each, fastest batch kept), wall and CPU time (``time.process_time``, all threads),
+on the platforms given (``CPU`` runs with ``--threads``), to confirm the counts on a loaded machine.
 """
 
 import argparse
@@ -57,6 +59,39 @@ def inner(n, alpha, phi, platform_name, steps):
     control("-i", "off")
 
 
+def wall(n, alpha, phi, platform_name, threads, rounds):
+    import time
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_fire import rod_context
+
+    from openmm_sc.fire import CompiledFIREIntegrator
+    from openmm_sc.packing import random_rods
+
+    packing = random_rods(n, alpha, phi, seed=1, allow_small_box=True)
+    fire = CompiledFIREIntegrator()
+    context = rod_context(packing, platform_name, {"Threads": str(threads)} if platform_name == "CPU" else {}, fire)
+    fire.step(300)
+    best = {"step": [float("inf")] * 2, "evaluation": [float("inf")] * 2}
+
+    def evaluations():
+        for _ in range(10):
+            context.getState(getForces=True, getEnergy=True)
+
+    for _ in range(rounds):
+        for name, batch in (("step", lambda: fire.step(10)), ("evaluation", evaluations)):
+            start, start_cpu = time.perf_counter(), time.process_time()
+            batch()
+            elapsed, elapsed_cpu = time.perf_counter() - start, time.process_time() - start_cpu
+            best[name] = [min(best[name][0], elapsed / 10), min(best[name][1], elapsed_cpu / 10)]
+    return {"n": n, "alpha": alpha, "phi": phi, "platform": platform_name,
+            "threads": threads if platform_name == "CPU" else None, "rounds": rounds,
+            "step_s": best["step"][0], "evaluation_s": best["evaluation"][0],
+            "step_over_evaluation": best["step"][0] / best["evaluation"][0],
+            "step_cpu_s": best["step"][1], "evaluation_cpu_s": best["evaluation"][1],
+            "cpu_step_over_evaluation": best["step"][1] / best["evaluation"][1]}
+
+
 def annotate(path):
     """Total instructions of a callgrind dump and the inclusive counts of FUNCTIONS."""
     text = subprocess.run(["callgrind_annotate", "--inclusive=yes", "--threshold=100", str(path)],
@@ -98,6 +133,9 @@ def main():
     parser.add_argument("--steps", type=int, default=100)
     parser.add_argument("--output", type=Path)
     parser.add_argument("--cases", help="n:alpha:phi,... (default: 4000:40:0.075,4000:10:0.3)")
+    parser.add_argument("--wall", action="store_true", help="time batches instead of counting instructions")
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--rounds", type=int, default=10)
     args = parser.parse_args()
     import openmm_sc
 
@@ -107,13 +145,14 @@ def main():
                  else CASES)
         for n, alpha, phi in cases:
             n = int(n)
-            result = measure(n, alpha, phi, platform_name, args.steps)
+            result = (wall(n, alpha, phi, platform_name, args.threads, args.rounds) if args.wall
+                      else measure(n, alpha, phi, platform_name, args.steps))
             print(json.dumps(result), flush=True)
             results.append(result)
     if args.output:
         data = json.loads(args.output.read_text()) if args.output.exists() else {}
         data.setdefault("description", __doc__.splitlines()[0])
-        data.setdefault("runs", {})[args.label] = {
+        data.setdefault("wall_runs" if args.wall else "runs", {})[args.label] = {
             "openmm_sc": str(Path(openmm_sc.__file__).parent), "machine": platform.processor() or platform.machine(),
             "results": results}
         args.output.write_text(json.dumps(data, indent=1) + "\n")
