@@ -67,73 +67,6 @@ void ReferenceIntegrateCompiledFIREStepKernel::initialize(const System& system, 
     }
     if (!closedFormConstraints)
         bonds.clear();
-    // The fused passes need each bond's two particles next to each other among the massive ones (as a rod's
-    // are), so that the runs, in index order, visit the massive particles in index order.
-    units.clear();
-    if (closedFormConstraints) {
-        vector<int> bondOf(numParticles, -1);
-        for (int b = 0; b < (int) bonds.size(); b++)
-            bondOf[bonds[b].particle1] = bondOf[bonds[b].particle2] = b;
-        for (int k = 0; k < (int) massive.size(); k++) {
-            const int i = massive[k], b = bondOf[i];
-            if (b < 0)
-                units.push_back({i, -1, -1});
-            else {
-                const int other = (bonds[b].particle1 == i ? bonds[b].particle2 : bonds[b].particle1);
-                if (k + 1 == (int) massive.size() || massive[k + 1] != other) {
-                    units.clear();
-                    break;
-                }
-                units.push_back({i, other, b});
-                k++;
-            }
-        }
-    }
-}
-
-// v_12 <- v_12 - (v_12.r) r/|r|^2 for one bond, shared by the inverse masses: CCMA's first iteration with its
-// arithmetic, exact for an isolated bond (CCMA's residual after it is rounding; it may take a second,
-// rounding-sized pass).
-static inline void projectBondVelocity(const ReferenceIntegrateCompiledFIREStepKernel::Bond& bond, const vector<Vec3>& x,
-                                       vector<Vec3>& v) {
-    const Vec3 r = x[bond.particle1] - x[bond.particle2];
-    const Vec3 relative = v[bond.particle1] - v[bond.particle2];
-    const double delta = -2*bond.reducedMass*relative.dot(r)/r.dot(r);
-    const Vec3 dr = r*delta;
-    v[bond.particle1] += dr*bond.inverseMass1;
-    v[bond.particle2] -= dr*bond.inverseMass2;
-}
-
-// x_1 += w_1 g s, x_2 -= w_2 g s with s the reference bond vector, so that d = x_1 - x_2 becomes d + h s,
-// h = (w_1 + w_2) g, and |d + h s|^2 = L^2: s.s h^2 + 2 (d.s) h + (d.d - L^2) = 0, whose root continuous
-// with h = 0 is h = -c/(b + sign(b) sqrt(b^2 - s.s c)), b = d.s, c = d.d - L^2. SHAKE's (CCMA's) Newton
-// iteration h <- h - f(h)/f'(h) from h = 0 converges to this root; CCMA stops within its tolerance of it.
-static inline void constrainBondPosition(const ReferenceIntegrateCompiledFIREStepKernel::Bond& bond,
-                                         const vector<Vec3>& reference, vector<Vec3>& x, double tolerance) {
-    const int i = bond.particle1, j = bond.particle2;
-    const Vec3 s = reference[i] - reference[j];
-    const Vec3 d = x[i] - x[j];
-    const double ss = s.dot(s), b = d.dot(s), c = d.dot(d) - bond.distance2;
-    const double discriminant = b*b - ss*c;
-    if (discriminant >= 0 && b != 0) {
-        const double h = -c/(b + std::copysign(std::sqrt(discriminant), b));
-        const Vec3 dr = s*(2*bond.reducedMass*h);
-        x[i] += dr*bond.inverseMass1;
-        x[j] -= dr*bond.inverseMass2;
-        return;
-    }
-    // No root along s (a drift far off the bond length) or s perpendicular to d: CCMA's own iteration for
-    // this bond, with its tolerance and its 150 iterations, as ReferenceCCMAAlgorithm would do.
-    const double lower = 1 - 2*tolerance + tolerance*tolerance, upper = 1 + 2*tolerance + tolerance*tolerance;
-    for (int iteration = 0; iteration < 150; iteration++) {
-        const Vec3 rp = x[i] - x[j];
-        const double rp2 = rp.dot(rp);
-        if (rp2 >= lower*bond.distance2 && rp2 <= upper*bond.distance2)
-            break;
-        const Vec3 dr = s*(bond.reducedMass*(bond.distance2 - rp2)/rp.dot(s));
-        x[i] += dr*bond.inverseMass1;
-        x[j] -= dr*bond.inverseMass2;
-    }
 }
 
 void ReferenceIntegrateCompiledFIREStepKernel::constrainVelocities(ContextImpl& context, vector<Vec3>& x, vector<Vec3>& v,
@@ -142,8 +75,16 @@ void ReferenceIntegrateCompiledFIREStepKernel::constrainVelocities(ContextImpl& 
         platformData(context).constraints->applyToVelocities(x, v, inverseMasses, tolerance);
         return;
     }
-    for (const Bond& bond : bonds)
-        projectBondVelocity(bond, x, v);
+    // v_12 <- v_12 - (v_12.r) r/|r|^2 for each bond, shared by the inverse masses: CCMA's first iteration with
+    // its arithmetic, after which CCMA's residual is rounding (it may take a second, rounding-sized pass).
+    for (const Bond& bond : bonds) {
+        const Vec3 r = x[bond.particle1] - x[bond.particle2];
+        const Vec3 relative = v[bond.particle1] - v[bond.particle2];
+        const double delta = -2*bond.reducedMass*relative.dot(r)/r.dot(r);
+        const Vec3 dr = r*delta;
+        v[bond.particle1] += dr*bond.inverseMass1;
+        v[bond.particle2] -= dr*bond.inverseMass2;
+    }
 }
 
 void ReferenceIntegrateCompiledFIREStepKernel::constrainPositions(ContextImpl& context, vector<Vec3>& reference,
@@ -152,8 +93,36 @@ void ReferenceIntegrateCompiledFIREStepKernel::constrainPositions(ContextImpl& c
         platformData(context).constraints->apply(reference, x, inverseMasses, tolerance);
         return;
     }
-    for (const Bond& bond : bonds)
-        constrainBondPosition(bond, reference, x, tolerance);
+    // x_1 += w_1 g s, x_2 -= w_2 g s with s the reference bond vector, so that d = x_1 - x_2 becomes d + h s,
+    // h = (w_1 + w_2) g, and |d + h s|^2 = L^2: s.s h^2 + 2 (d.s) h + (d.d - L^2) = 0, whose root continuous
+    // with h = 0 is h = -c/(b + sign(b) sqrt(b^2 - s.s c)), b = d.s, c = d.d - L^2. SHAKE's (CCMA's) Newton
+    // iteration h <- h - f(h)/f'(h) from h = 0 converges to this root; CCMA stops within its tolerance of it.
+    for (const Bond& bond : bonds) {
+        const int i = bond.particle1, j = bond.particle2;
+        const Vec3 s = reference[i] - reference[j];
+        const Vec3 d = x[i] - x[j];
+        const double ss = s.dot(s), b = d.dot(s), c = d.dot(d) - bond.distance2;
+        const double discriminant = b*b - ss*c;
+        if (discriminant >= 0 && b != 0) {
+            const double h = -c/(b + std::copysign(std::sqrt(discriminant), b));
+            const Vec3 dr = s*(2*bond.reducedMass*h);
+            x[i] += dr*bond.inverseMass1;
+            x[j] -= dr*bond.inverseMass2;
+            continue;
+        }
+        // No root along s (a drift far off the bond length) or s perpendicular to d: CCMA's own iteration for
+        // this bond, with its tolerance and its 150 iterations, as ReferenceCCMAAlgorithm would do.
+        const double lower = 1 - 2*tolerance + tolerance*tolerance, upper = 1 + 2*tolerance + tolerance*tolerance;
+        for (int iteration = 0; iteration < 150; iteration++) {
+            const Vec3 rp = x[i] - x[j];
+            const double rp2 = rp.dot(rp);
+            if (rp2 >= lower*bond.distance2 && rp2 <= upper*bond.distance2)
+                break;
+            const Vec3 dr = s*(bond.reducedMass*(bond.distance2 - rp2)/rp.dot(s));
+            x[i] += dr*bond.inverseMass1;
+            x[j] -= dr*bond.inverseMass2;
+        }
+    }
 }
 
 void ReferenceIntegrateCompiledFIREStepKernel::placeVirtualSites(ContextImpl& context, vector<Vec3>& x) const {
@@ -181,15 +150,18 @@ void ReferenceIntegrateCompiledFIREStepKernel::execute(ContextImpl& context, con
         }
     }
     else {
-        // The per-particle operations, shared by the pass-per-operation order and the fused one below.
-        double power = 0.0, vNorm = 0.0, fNorm = 0.0;
-        auto projectForce = [&](int i) {
+        // RATTLE on the drift velocity, then the force projected on the constraint manifold.
+        if (kick > 0)
+            constrainVelocities(context, x, v, tolerance);
+        for (int i : massive) {
             saved[i] = v[i];
             for (int j = 0; j < 3; j++)
                 v[i][j] = f[i][j]/masses[i];                                             // v = f/m
-        };
+        }
+        constrainVelocities(context, x, v, tolerance);
         // The sums over the DOFs of (saved + kick*v), the half-kicked velocity, and m*v, the projected force.
-        auto addSums = [&](int i) {
+        double power = 0.0, vNorm = 0.0, fNorm = 0.0;
+        for (int i : massive) {
             const double m = masses[i];
             double p[3], vv[3], ff[3];
             for (int j = 0; j < 3; j++) {
@@ -202,35 +174,6 @@ void ReferenceIntegrateCompiledFIREStepKernel::execute(ContextImpl& context, con
             power += p[0]+p[1]+p[2];
             vNorm += vv[0]+vv[1]+vv[2];
             fNorm += ff[0]+ff[1]+ff[2];
-        };
-        if (!units.empty()) {
-            // Closed-form RATTLE with the massive particles in runs (a bond, or a free particle) in index order:
-            // each run's operations in one pass, the same arithmetic and the sums in the same order as below.
-            for (const Unit& unit : units) {
-                if (unit.bond < 0) {
-                    projectForce(unit.first);
-                    addSums(unit.first);
-                    continue;
-                }
-                const Bond& bond = bonds[unit.bond];
-                if (kick > 0)
-                    projectBondVelocity(bond, x, v);
-                projectForce(unit.first);
-                projectForce(unit.second);
-                projectBondVelocity(bond, x, v);
-                addSums(unit.first);
-                addSums(unit.second);
-            }
-        }
-        else {
-            // RATTLE on the drift velocity, then the force projected on the constraint manifold.
-            if (kick > 0)
-                constrainVelocities(context, x, v, tolerance);
-            for (int i : massive)
-                projectForce(i);
-            constrainVelocities(context, x, v, tolerance);
-            for (int i : massive)
-                addSums(i);
         }
         CompiledFIREStepRule::Mixing mixing = CompiledFIREStepRule::control(control, integrator, power, std::sqrt(vNorm),
                                                                             std::sqrt(fNorm), energy);
@@ -250,7 +193,7 @@ void ReferenceIntegrateCompiledFIREStepKernel::execute(ContextImpl& context, con
             const double dt = mixing.stepSize;
             const double halfStep = 0.5*dt;
             const double keep = mixing.keep, steer = mixing.steer;
-            auto mixAndDrift = [&](int i) {
+            for (int i : massive) {
                 const double m = masses[i];
                 const double steerMass = steer*m;
                 for (int j = 0; j < 3; j++) {
@@ -259,31 +202,11 @@ void ReferenceIntegrateCompiledFIREStepKernel::execute(ContextImpl& context, con
                     saved[i][j] = x[i][j];
                     x[i][j] = x[i][j] + dt*kicked;
                 }
-            };
-            auto driftVelocity = [&](int i) {
+            }
+            constrainPositions(context, saved, x, tolerance);
+            for (int i : massive)
                 for (int j = 0; j < 3; j++)
                     v[i][j] = (x[i][j] - saved[i][j])/dt;
-            };
-            if (!units.empty()) {
-                for (const Unit& unit : units) {
-                    mixAndDrift(unit.first);
-                    if (unit.bond < 0) {
-                        driftVelocity(unit.first);
-                        continue;
-                    }
-                    mixAndDrift(unit.second);
-                    constrainBondPosition(bonds[unit.bond], saved, x, tolerance);
-                    driftVelocity(unit.first);
-                    driftVelocity(unit.second);
-                }
-            }
-            else {
-                for (int i : massive)
-                    mixAndDrift(i);
-                constrainPositions(context, saved, x, tolerance);
-                for (int i : massive)
-                    driftVelocity(i);
-            }
         }
     }
     placeVirtualSites(context, x);

@@ -41,11 +41,6 @@ public:
     void setStepControl(const CompiledFIREIntegrator::StepControl& newControl) {
         control = newControl;
     }
-    /** One isolated distance constraint: the particles, L^2, their inverse masses and CCMA's 0.5/(w1 + w2). */
-    struct Bond {
-        int particle1, particle2;
-        double distance2, inverseMass1, inverseMass2, reducedMass;
-    };
 private:
     /** RATTLE on the positions x (reference positions: the bond directions); closed form or the Context's CCMA. */
     void constrainPositions(OpenMM::ContextImpl& context, std::vector<OpenMM::Vec3>& reference,
@@ -53,16 +48,14 @@ private:
     /** RATTLE on the velocities v at the positions x; closed form or the Context's CCMA. */
     void constrainVelocities(OpenMM::ContextImpl& context, std::vector<OpenMM::Vec3>& x,
                              std::vector<OpenMM::Vec3>& v, double tolerance);
+    /** One isolated distance constraint: the particles, L^2, their inverse masses and CCMA's 0.5/(w1 + w2). */
+    struct Bond {
+        int particle1, particle2;
+        double distance2, inverseMass1, inverseMass2, reducedMass;
+    };
     /** The constraints when all are isolated (closed form); otherwise empty and closedFormConstraints false. */
     std::vector<Bond> bonds;
     bool closedFormConstraints;
-    /** With closed-form constraints, the massive particles in runs, in index order: a bond's two particles,
-        consecutive among the massive ones (first, second, bond), or a free one (first, -1, -1); the step's
-        passes are then fused per run. Empty when the bonds' particles are not so arranged. */
-    struct Unit {
-        int first, second, bond;
-    };
-    std::vector<Unit> units;
     /** Place the virtual sites at the end of a step, as OpenMM's CustomIntegrator does. */
     void placeVirtualSites(OpenMM::ContextImpl& context, std::vector<OpenMM::Vec3>& positions) const;
     /** A TwoParticleAverageSite of two particles that are not sites themselves: x = x1 w1 + x2 w2. */
