@@ -29,7 +29,6 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from bench_fire import DEFAULT_CASES, compiled_table  # noqa: E402
-from profile_fire_opencl import CASES as PROFILE_CASES  # noqa: E402
 from profile_fire_opencl import table as profile_table  # noqa: E402
 
 

@@ -138,13 +138,14 @@ def _ms(value):
 
 
 def table(rows):
-    lines = ["| label | integrator | N | alpha | phi | kernel properties | F+E eval (ms) | list rebuild (ms) | rebuilds/step | "
-             "rebuild share/step (ms) | integrator alone (ms) | FIRE step (ms) | step/(F+E) | CPU: F+E, rebuild, step (ms) | "
-             "CPU step/(F+E) |",
+    lines = ["| label | integrator | N | alpha | phi | kernel properties | F+E eval (ms) | list rebuild (ms) | "
+             "rebuilds/step | rebuild share/step (ms) | integrator alone (ms) | FIRE step (ms) | step/(F+E) | "
+             "CPU: F+E, rebuild, step (ms) | CPU step/(F+E) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         props = ",".join(f"{k}={v}" for k, v in r["kernel_properties"].items()) or "defaults"
-        lines.append(f"| {r['label']} | {r.get('integrator', 'custom')} | {r['n']} | {r['alpha']:g} | {r['phi']:g} | {props} | "
+        lines.append(f"| {r['label']} | {r.get('integrator', 'custom')} | {r['n']} | {r['alpha']:g} | {r['phi']:g} | "
+                     f"{props} | "
                      f"{_ms(r['force_energy_s'])} | {_ms(r['rebuild_s'])} | {r['rebuilds_per_step']:.3f} | "
                      f"{_ms(r['rebuild_share_per_step_s'])} | {_ms(r['integrator_only_step_s'])} | "
                      f"{_ms(r['fire_step_s'])} | {r['fire_step_s'] / r['force_energy_s']:.2f} | "

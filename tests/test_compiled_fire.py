@@ -3,6 +3,7 @@
 import numpy as np
 import openmm
 import pytest
+from fire_trajectory import rod_context, trajectory
 
 import openmm_sc as sc
 from openmm_sc import swig_plugin
@@ -11,32 +12,6 @@ from openmm_sc.minimize import minimize
 from openmm_sc.packing import RodSimulation, random_rods
 
 PLATFORMS = [("Reference", {}), ("CPU", {"Threads": "2"})]
-
-
-def rod_context(integrator, packing, platform="Reference", properties=None):
-    system = openmm.System()
-    force, positions = sc.add_rods(system, packing.centers, packing.axes, packing.lengths, packing.diameters)
-    force.setUsesPeriodicBoundaryConditions(True)
-    system.setDefaultPeriodicBoxVectors(*[openmm.Vec3(*row) for row in packing.box])
-    context = openmm.Context(system, integrator, openmm.Platform.getPlatformByName(platform), properties or {})
-    context.setPositions(positions)
-    return context
-
-
-def trajectory(integrator, packing, steps, every, platform="Reference", properties=None):
-    """Positions, velocities and energy every ``every`` steps; step control after each; uphill undos."""
-    context = rod_context(integrator, packing, platform, properties)
-    frames, controls, uphill = [], [], 0
-    for step in range(1, steps + 1):
-        integrator.step(1)
-        uphill += int(integrator.getGlobalVariableByName("uphill"))
-        controls.append((integrator.getStepSize()._value, integrator.getGlobalVariableByName("a"),
-                         integrator.getGlobalVariableByName("n_positive"), integrator.resets))
-        if step % every == 0:
-            state = context.getState(getPositions=True, getVelocities=True, getEnergy=True)
-            frames.append((state.getPositions(asNumpy=True)._value, state.getVelocities(asNumpy=True)._value,
-                           state.getPotentialEnergy()._value, state.getKineticEnergy()._value))
-    return frames, controls, uphill
 
 
 @pytest.mark.parametrize(("platform", "properties"), PLATFORMS)

@@ -73,7 +73,8 @@ def run(integrator, steps, platform, properties, chain=False, tolerance=None):
     context.setVelocities(velocities)
     integrator.step(steps)
     state = context.getState(getPositions=True, getVelocities=True)
-    return system, (positions, velocities), state.getPositions(asNumpy=True)._value, state.getVelocities(asNumpy=True)._value
+    final = state.getPositions(asNumpy=True)._value, state.getVelocities(asNumpy=True)._value
+    return system, (positions, velocities), *final
 
 
 def bond_errors(system, x):

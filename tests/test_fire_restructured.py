@@ -3,37 +3,11 @@
 import numpy as np
 import openmm
 import pytest
+from fire_trajectory import trajectory
 from reference_fire import ReferenceFIREIntegrator
 
-import openmm_sc as sc
 from openmm_sc.fire import FIREIntegrator
 from openmm_sc.packing import random_rods
-
-
-def rod_context(integrator, packing):
-    system = openmm.System()
-    force, positions = sc.add_rods(system, packing.centers, packing.axes, packing.lengths, packing.diameters)
-    force.setUsesPeriodicBoundaryConditions(True)
-    system.setDefaultPeriodicBoxVectors(*[openmm.Vec3(*row) for row in packing.box])
-    context = openmm.Context(system, integrator, openmm.Platform.getPlatformByName("Reference"))
-    context.setPositions(positions)
-    return context
-
-
-def trajectory(integrator, packing, steps, every):
-    """Positions, velocities and energy every ``every`` steps; step control after each; uphill undos."""
-    context = rod_context(integrator, packing)
-    frames, controls, uphill = [], [], 0
-    for step in range(1, steps + 1):
-        integrator.step(1)
-        uphill += int(integrator.getGlobalVariableByName("uphill"))
-        controls.append((integrator.getStepSize()._value, integrator.getGlobalVariableByName("a"),
-                         integrator.getGlobalVariableByName("n_positive"), integrator.resets))
-        if step % every == 0:
-            state = context.getState(getPositions=True, getVelocities=True, getEnergy=True)
-            frames.append((state.getPositions(asNumpy=True)._value, state.getVelocities(asNumpy=True)._value,
-                           state.getPotentialEnergy()._value))
-    return frames, controls, uphill
 
 
 @pytest.mark.parametrize("variant", ["fire", "fire2"])
@@ -45,7 +19,7 @@ def test_restructured_fire_follows_the_previous_rule_for_1000_steps(variant):
     assert old_controls[-1][3] > 0 and old_uphill > 0, "the test should exercise resets and the uphill guard"
     assert new_uphill == old_uphill
     scale = np.abs(old[0][0]).max()
-    for (x, v, e), (x_old, v_old, e_old) in zip(new, old, strict=True):
+    for (x, v, e, _), (x_old, v_old, e_old, _) in zip(new, old, strict=True):
         # Rounding, and RATTLE's iterative solver (tolerance 1e-12), are the only differences.
         assert np.abs(x - x_old).max() <= 1e-9 * scale
         assert np.abs(v - v_old).max() <= 1e-9 * max(1.0, np.abs(v_old).max())

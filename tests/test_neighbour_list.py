@@ -190,10 +190,9 @@ def _listed_pairs_expected(system, force, positions, skin_fraction):
 
 
 @pytest.mark.parametrize(("platform", "precision"), MIXED_AND_DOUBLE)
-@pytest.mark.parametrize(("n", "alpha", "phi", "tilt", "skin"), [(600, 40.0, 0.02, 0.0, 0.5), (600, 40.0, 0.02, 0.0, 1.5),
-                                                                 (500, 40.0, 0.012, 0.3, 1.0), (400, 10.0, 0.2, 0.0, 0.5),
-                                                                 (400, 10.0, 0.15, 0.2, 2.0),
-                                                                 (600, 40.0, 0.02, 0.0, None)])
+@pytest.mark.parametrize(("n", "alpha", "phi", "tilt", "skin"),
+                         [(600, 40.0, 0.02, 0.0, 0.5), (600, 40.0, 0.02, 0.0, 1.5), (500, 40.0, 0.012, 0.3, 1.0),
+                          (400, 10.0, 0.2, 0.0, 0.5), (400, 10.0, 0.15, 0.2, 2.0), (600, 40.0, 0.02, 0.0, None)])
 def test_the_list_holds_every_pair_within_reach_for_long_rods(platform, precision, n, alpha, phi, tilt, skin):
     """The device list's pair count equals the pairs within d_ij + skin, counted by brute force.
 
