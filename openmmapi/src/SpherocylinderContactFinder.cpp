@@ -77,12 +77,55 @@ int endFlag(double sClosest, double halfLength) {
 namespace OpenMMSC {
 
 /**
+ * Rods sorted by the cell of their centre on a grid of numCells[0] x numCells[1] x numCells[2] cells: the members of
+ * cell c are getMembers()[getCellStart(c) .. getCellStart(c+1)), in index order.
+ */
+class CellMembers {
+public:
+    int getNumCells() const {
+        return numCells[0]*numCells[1]*numCells[2];
+    }
+
+    const vector<int>& getMembers() const {
+        return members;
+    }
+
+    int getCellStart(int cell) const {
+        return cellStart[cell];
+    }
+
+protected:
+    /** Sort the rods by cell (a counting sort) from their fractional coordinates, clamped onto the grid. */
+    void sortByCell(const vector<Vec3>& fractional) {
+        int n = fractional.size();
+        vector<int> cellOf(n);
+        vector<int> count(getNumCells()+1, 0);
+        for (int i = 0; i < n; i++) {
+            int c[3];
+            for (int k = 0; k < 3; k++)
+                c[k] = min(numCells[k]-1, max(0, (int) floor(fractional[i][k]*numCells[k])));
+            cellOf[i] = c[0]+numCells[0]*(c[1]+numCells[1]*c[2]);
+            count[cellOf[i]+1]++;
+        }
+        for (size_t c = 1; c < count.size(); c++)
+            count[c] += count[c-1];
+        cellStart = count;
+        members.resize(n);
+        for (int i = 0; i < n; i++)
+            members[count[cellOf[i]]++] = i;
+    }
+
+    int numCells[3];
+    vector<int> cellStart, members;
+};
+
+/**
  * A cell list over rod centres. Cells are at least `width`/`subdivisions` wide
  * in every direction (the perpendicular distance between cell faces), so two
  * centres closer than `width` lie at most `subdivisions` cells apart along
  * each box vector. Members are stored sorted by cell.
  */
-class CentreCells {
+class CentreCells : public CellMembers {
 public:
     CentreCells(const vector<Vec3>& centres, const Vec3* box, double width, int subdivisions) : reachCells(subdivisions) {
         int n = centres.size();
@@ -93,35 +136,9 @@ public:
         else
             boundedFractions(centres, cellWidth, fractional);
         wraps = (box != NULL);
-        vector<int> cellOf(n);
-        vector<int> count(numCells[0]*numCells[1]*numCells[2]+1, 0);
-        for (int i = 0; i < n; i++) {
-            int c[3];
-            for (int k = 0; k < 3; k++)
-                c[k] = min(numCells[k]-1, max(0, (int) floor(fractional[i][k]*numCells[k])));
-            cellOf[i] = index(c[0], c[1], c[2]);
-            count[cellOf[i]+1]++;
-        }
-        for (size_t c = 1; c < count.size(); c++)
-            count[c] += count[c-1];
-        cellStart = count;
-        members.resize(n);
-        for (int i = 0; i < n; i++)
-            members[count[cellOf[i]]++] = i;
+        sortByCell(fractional);
         for (int k = 0; k < 3; k++)
             neighbourRows(k);
-    }
-
-    int getNumCells() const {
-        return numCells[0]*numCells[1]*numCells[2];
-    }
-
-    /** The rods of each cell: members()[cellStart(c) .. cellStart(c+1)). */
-    const vector<int>& getMembers() const {
-        return members;
-    }
-    int getCellStart(int cell) const {
-        return cellStart[cell];
     }
 
     /**
@@ -209,9 +226,8 @@ private:
             numCells[k] = max(1, (int) floor(numCells[k]/shrink));
     }
 
-    int numCells[3], reachCells;
+    int reachCells;
     bool wraps;
-    vector<int> cellStart, members;
     vector<vector<int> > rows[3];
 };
 
@@ -224,7 +240,7 @@ private:
  * spacing as radius; a ball spans f_k +- R/W_k in fractional coordinate k (W_k: the distance between the box's lattice
  * planes of that direction), and every cell in that range of each direction is marked.
  */
-class CentreGrid {
+class CentreGrid : public CellMembers {
 public:
     /**
      * @param box        the box (nm; reduced form), or NULL for open boundaries
@@ -261,34 +277,10 @@ public:
                 numCells[k] = max(1, (int) floor(numCells[k]/shrink));
         }
         minCellWidth = min(planeSpacing[0]/numCells[0], min(planeSpacing[1]/numCells[1], planeSpacing[2]/numCells[2]));
-        vector<int> cellOf(numRods);
-        cellStart.assign(getNumCells()+1, 0);
-        for (int i = 0; i < numRods; i++) {
-            Vec3 f = fractions(centres[i]);
-            int c[3];
-            for (int k = 0; k < 3; k++)
-                c[k] = min(numCells[k]-1, max(0, (int) floor(f[k]*numCells[k])));
-            cellOf[i] = c[0]+numCells[0]*(c[1]+numCells[1]*c[2]);
-            cellStart[cellOf[i]+1]++;
-        }
-        for (int c = 0; c < getNumCells(); c++)
-            cellStart[c+1] += cellStart[c];
-        vector<int> next(cellStart.begin(), cellStart.end()-1);
-        members.resize(numRods);
+        vector<Vec3> fractional(numRods);
         for (int i = 0; i < numRods; i++)
-            members[next[cellOf[i]]++] = i;
-    }
-
-    int getNumCells() const {
-        return numCells[0]*numCells[1]*numCells[2];
-    }
-
-    /** The rods in cell order; those of cell c are getMembers()[getCellStart(c) .. getCellStart(c+1)). */
-    const vector<int>& getMembers() const {
-        return members;
-    }
-    int getCellStart(int cell) const {
-        return cellStart[cell];
+            fractional[i] = fractions(centres[i]);
+        sortByCell(fractional);
     }
 
     /** Set mark[c] = 1 for (a superset of) the cells with a point within r of the backbone p-q (mark has getNumCells() entries). */
@@ -342,8 +334,6 @@ private:
     bool periodic;
     Vec3 boxVectors[3], lower;
     double planeSpacing[3], minCellWidth;
-    int numCells[3];
-    vector<int> cellStart, members;
 };
 
 } // namespace OpenMMSC
