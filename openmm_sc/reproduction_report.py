@@ -399,8 +399,8 @@ from which `run` restores a fresh checkout's store).
 Which packings count: a packing enters its state point's means only if its minimisation converged, it holds the
 target pressure (within {config.settings.pressure_tolerance:g}) and it stayed isotropic (nematic S <
 {config.nematic_limit:g}). Everything else is listed in `excluded.csv` with the reason (not converged, unjammed,
-ordered, failed; a modulus whose strain minimisations did not converge is left out of K or mu only). Every `_err` is
-the standard error over the included seeds, `std(ddof=1)/sqrt(seeds)`; NaN for a single seed."""
+ordered, failed, unfinished; a modulus whose strain minimisations did not converge is left out of K or mu only).
+Every `_err` is the standard error over the included seeds, `std(ddof=1)/sqrt(seeds)`; NaN for a single seed."""
 
 
 def page_markdown(report, config, base, out, store, estimate=None):

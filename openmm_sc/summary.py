@@ -138,6 +138,9 @@ def split_packings(packings, nematic_limit=0.1, pressure_tolerance=0.05):
 def failed_entries(problems, parse_name=None):
     """Excluded-table entries for the files :func:`openmm_sc.table.read_store` left out (failed, unfinished).
 
+    A task still running (or killed while it ran) is reported as ``unfinished: ...``, anything else as
+    ``failed: ...``.
+
     Parameters
     ----------
     problems : list of (str, str)
@@ -154,8 +157,9 @@ def failed_entries(problems, parse_name=None):
     entries = []
     for file, reason in problems:
         alpha, pressure, n, seed = parse_name(Path(file).stem)
+        kind = "unfinished" if reason.startswith("task running") else "failed"
         entries.append({"alpha": alpha, "target_pressure": pressure, "n": n, "seed": seed, "name": Path(file).stem,
-                        "scope": "packing", "reason": f"failed: {reason}", "p": math.nan,
+                        "scope": "packing", "reason": f"{kind}: {reason}", "p": math.nan,
                         "nematic_order": math.nan, "converged": False, "file": file})
     return entries
 

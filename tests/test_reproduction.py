@@ -26,6 +26,7 @@ from openmm_sc.reproduction import (
 from openmm_sc.summary import (
     SUMMARY_COLUMNS,
     exclusion_reason,
+    failed_entries,
     parse_packing_name,
     split_packings,
     standard_error,
@@ -119,6 +120,14 @@ def test_exclusion_reason_rules():
     assert exclusion_reason({**good, "nematic_order": 0.1}) == "ordered"
     assert exclusion_reason({**good, "converged": False}) == "not converged"
     assert exclusion_reason({**good, "p": 1.049e-3}) == ""
+
+
+def test_a_task_left_running_is_reported_unfinished_not_failed():
+    problems = [("store/alpha40_p0.0003_n8144_seed0.h5", "task running: unfinished (rerun the sweep)"),
+                ("store/alpha10_p0.001_n1120_seed1.h5", "task failed: RuntimeError: boom")]
+    running, failed = failed_entries(problems)
+    assert running["reason"].startswith("unfinished: ") and failed["reason"].startswith("failed: ")
+    assert (running["alpha"], running["target_pressure"], running["n"], running["seed"]) == (40.0, 3e-4, 8144, 0)
 
 
 def test_standard_error_and_names():
