@@ -40,6 +40,28 @@ def test_compiled_fire_follows_fire_integrator_for_1000_steps(variant, platform,
         assert control[2:] == control_old[2:]
 
 
+def test_cpu_kernel_shares_repeat_exactly_and_agree_across_thread_counts():
+    # The CPU kernel runs one share of the particles per thread (150 rods, 300 massive particles: up to 4 shares).
+    # The same thread count repeats bit for bit; other counts differ only by the order of the step's sums.
+    packing = random_rods(150, 2.0, 0.4, seed=5, allow_small_box=True)
+    runs = {}
+    for threads in ("1", "2", "3", "2"):
+        frames, controls, _ = trajectory(CompiledFIREIntegrator(), packing, 400, 100, "CPU", {"Threads": threads})
+        runs.setdefault(threads, []).append((frames, controls))
+    (first, first_controls), (again, again_controls) = runs["2"]
+    assert first_controls == again_controls
+    for (x, v, e, k), (x_again, v_again, e_again, k_again) in zip(first, again, strict=True):
+        assert np.array_equal(x, x_again) and np.array_equal(v, v_again) and e == e_again and k == k_again
+    scale = np.abs(first[0][0]).max()
+    for threads in ("1", "3"):
+        (frames, controls), = runs[threads]
+        assert [c[2:] for c in controls] == [c[2:] for c in first_controls]
+        for (x, v, e, _), (x_two, v_two, e_two, _) in zip(frames, first, strict=True):
+            assert np.abs(x - x_two).max() <= 1e-9 * scale
+            assert np.abs(v - v_two).max() <= 1e-9 * max(1.0, np.abs(v_two).max())
+            assert e == pytest.approx(e_two, rel=1e-8, abs=1e-14)
+
+
 def caged_rod(integrator, tilt_degrees=30.0, three_particle_caps=False):
     """A mobile rod tilted between two fixed rods whose caps are massless real particles (tests/test_fire.py).
 

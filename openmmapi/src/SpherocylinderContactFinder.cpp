@@ -4,6 +4,7 @@
 #include "openmm/OpenMMException.h"
 #include "openmm/internal/ThreadPool.h"
 #include <algorithm>
+#include <climits>
 #include <cmath>
 #include <atomic>
 #include <functional>
@@ -16,6 +17,7 @@ using namespace std;
 const double SpherocylinderContactFinder::END_TOLERANCE = 1e-9;
 const int SpherocylinderContactFinder::CELL_SUBDIVISIONS = 2;
 const double SpherocylinderContactFinder::SKIN_FACTOR = 0.6;
+const double SpherocylinderContactFinder::STALE_GRID_FRACTION = 0.25;
 
 namespace {
 
@@ -235,7 +237,7 @@ private:
  * A grid over the rod centres for the refresh of a few rods: cells fixed to the box (periodic, reduced form) or to
  * the bounding box of the rods (open boundaries; a centre beyond it counts in the border cell), at least `cellWidth`
  * wide, each centre in exactly one cell, the rods stored in cell order (so a row of cells along the first box vector
- * is one run of rods). markCellsNear() marks a superset of the cells within a distance of a backbone: the backbone is
+ * is one run of rods). runsNear() lists the rods of a superset of the cells within a distance of a backbone: the backbone is
  * covered by balls around points along it, spaced by at most half a cell, each with the distance plus half the
  * spacing as radius; a ball spans f_k +- R/W_k in fractional coordinate k (W_k: the distance between the box's lattice
  * planes of that direction), and every cell in that range of each direction is marked.
@@ -283,44 +285,105 @@ public:
         sortByCell(fractional);
     }
 
-    /** Set mark[c] = 1 for (a superset of) the cells with a point within r of the backbone p-q (mark has getNumCells() entries). */
-    void markCellsNear(const Vec3& p, const Vec3& q, double r, vector<char>& mark) const {
+    /** Scratch for runsNear(): per row of cells, the hull of its marked cells (unwrapped), and the rows touched. */
+    struct RowScratch {
+        vector<int> low, high, rows;
+    };
+
+    /**
+     * The runs of rods (as [from, to) in getMembers() order, ascending) whose cells include every cell with a point
+     * within r of the backbone p-q. Each row of cells along the first box vector contributes the hull of the cells the
+     * balls mark in it (a superset; the fractional coordinates follow the backbone unwrapped, so a row's marks are
+     * contiguous), split where it wraps across the box.
+     */
+    void runsNear(const Vec3& p, const Vec3& q, double r, RowScratch& scratch, vector<pair<int, int> >& runs) const {
+        const int numRows = numCells[1]*numCells[2];
+        if ((int) scratch.low.size() != numRows) {
+            scratch.low.assign(numRows, INT_MAX);
+            scratch.high.assign(numRows, INT_MIN);
+        }
+        scratch.rows.clear();
         Vec3 axis = q-p;
         double length = sqrt(axis.dot(axis));
         int numSegments = max(1, (int) ceil(length/(0.5*minCellWidth)));
         double ball = (r+0.5*length/numSegments)*(1.0+1e-9)+1e-12*planeSpacing[0];
+        Vec3 start = fractions(p), step = displacementFractions(axis)/numSegments;
         int range[3][2];
         for (int s = 0; s <= numSegments; s++) {
-            Vec3 f = fractions(p+axis*((double) s/numSegments));
+            Vec3 f = start+step*s;
             for (int k = 0; k < 3; k++) {
                 double half = ball/planeSpacing[k];
                 range[k][0] = (int) floor((f[k]-half)*numCells[k]);
                 range[k][1] = (int) floor((f[k]+half)*numCells[k]);
-                if (periodic) {
-                    // f is in [0, 1), so a range narrower than the row wraps at most once each way.
-                    if (range[k][1]-range[k][0]+1 >= numCells[k]) {
-                        range[k][0] = 0;
-                        range[k][1] = numCells[k]-1;
-                    }
-                }
-                else {
+                if (!periodic) {
                     range[k][0] = min(numCells[k]-1, max(0, range[k][0]));
                     range[k][1] = min(numCells[k]-1, max(0, range[k][1]));
                 }
+                else if (k > 0 && range[k][1]-range[k][0]+1 >= numCells[k]) {
+                    range[k][0] = 0;
+                    range[k][1] = numCells[k]-1;
+                }
             }
             for (int cz = range[2][0]; cz <= range[2][1]; cz++) {
-                int z = (cz < 0 ? cz+numCells[2] : (cz >= numCells[2] ? cz-numCells[2] : cz));
+                int z = wrapIndex(cz, numCells[2]);
                 for (int cy = range[1][0]; cy <= range[1][1]; cy++) {
-                    int y = (cy < 0 ? cy+numCells[1] : (cy >= numCells[1] ? cy-numCells[1] : cy));
-                    char* row = &mark[numCells[0]*(y+numCells[1]*z)];
-                    for (int cx = range[0][0]; cx <= range[0][1]; cx++)
-                        row[cx < 0 ? cx+numCells[0] : (cx >= numCells[0] ? cx-numCells[0] : cx)] = 1;
+                    int row = wrapIndex(cy, numCells[1])+numCells[1]*z;
+                    if (scratch.low[row] == INT_MAX)
+                        scratch.rows.push_back(row);
+                    scratch.low[row] = min(scratch.low[row], range[0][0]);
+                    scratch.high[row] = max(scratch.high[row], range[0][1]);
+                }
+            }
+        }
+        sort(scratch.rows.begin(), scratch.rows.end());
+        runs.clear();
+        const int nx = numCells[0];
+        for (int row : scratch.rows) {
+            int low = scratch.low[row], high = scratch.high[row];
+            scratch.low[row] = INT_MAX;
+            scratch.high[row] = INT_MIN;
+            int first = nx*row;
+            if (high-low+1 >= nx)
+                addRun(first, first+nx, runs);
+            else {
+                // Unwrapped cells low..high: at most one wrap across the row, each way. In index order.
+                int lowCell = wrapIndex(low, nx), highCell = wrapIndex(high, nx);
+                if (lowCell <= highCell)
+                    addRun(first+lowCell, first+highCell+1, runs);
+                else {
+                    addRun(first, first+highCell+1, runs);
+                    addRun(first+lowCell, first+nx, runs);
                 }
             }
         }
     }
 
 private:
+    static int wrapIndex(int c, int n) {
+        return (c >= 0 && c < n ? c : ((c%n)+n)%n);
+    }
+
+    /** Append the rods of cells [firstCell, endCell) as a run, joined to the last run when they follow it. */
+    void addRun(int firstCell, int endCell, vector<pair<int, int> >& runs) const {
+        int from = cellStart[firstCell], to = cellStart[endCell];
+        if (from == to)
+            return;
+        if (!runs.empty() && runs.back().second == from)
+            runs.back().second = to;
+        else
+            runs.push_back(make_pair(from, to));
+    }
+
+    /** The change of fractional coordinates along a displacement d (not wrapped). */
+    Vec3 displacementFractions(const Vec3& d) const {
+        if (!periodic)
+            return Vec3(d[0]/planeSpacing[0], d[1]/planeSpacing[1], d[2]/planeSpacing[2]);
+        double fc = d[2]/boxVectors[2][2];
+        double fb = (d[1]-fc*boxVectors[2][1])/boxVectors[1][1];
+        double fa = (d[0]-fc*boxVectors[2][0]-fb*boxVectors[1][0])/boxVectors[0][0];
+        return Vec3(fa, fb, fc);
+    }
+
     /** Fractional coordinates wrapped into [0, 1) (periodic), or relative to the lower corner over the extent. */
     Vec3 fractions(const Vec3& r) const {
         if (!periodic)
@@ -339,7 +402,7 @@ private:
 } // namespace OpenMMSC
 
 SpherocylinderContactFinder::SpherocylinderContactFinder(const SpherocylinderForce& force) :
-        skin(0.0), listValid(false), numListBuilds(0), numListRefreshes(0), listScale(1.0), buildTests(0), threadPool(NULL) {
+        skin(0.0), listValid(false), numListBuilds(0), numListRefreshes(0), numRefreshGrids(0), listScale(1.0), buildTests(0), gridCellWidth(0.0), threadPool(NULL) {
     int numRods = force.getNumRods();
     end1.resize(numRods);
     end2.resize(numRods);
@@ -352,6 +415,27 @@ SpherocylinderContactFinder::SpherocylinderContactFinder(const SpherocylinderFor
     for (double d : diameter)
         largest = max(largest, d);
     setSkin(SKIN_FACTOR*largest);
+}
+
+SpherocylinderContactFinder::~SpherocylinderContactFinder() {
+}
+
+double SpherocylinderContactFinder::staleGridDisplacement(const Vec3* box, double cellWidth) const {
+    // -1 when the grid must be made again: none yet, other rods, another box, or cells of a much other width.
+    int numRods = end1.size();
+    if (refreshGrid == NULL || (int) gridStart.size() != numRods || !(cellWidth <= 1.25*gridCellWidth && cellWidth >= 0.8*gridCellWidth))
+        return -1.0;
+    if (box != NULL)
+        for (int k = 0; k < 3; k++)
+            if (box[k] != gridBox[k])
+                return -1.0;
+    double largest2 = 0.0;
+    for (int i = 0; i < numRods; i++) {
+        Vec3 d1 = capStart[i]-gridStart[i], d2 = capEnd[i]-gridEnd[i];
+        largest2 = max(largest2, max(d1.dot(d1), d2.dot(d2)));
+    }
+    double largest = sqrt(largest2);
+    return (largest <= STALE_GRID_FRACTION*skin ? largest : -1.0);
 }
 
 void SpherocylinderContactFinder::setSkin(double newSkin) {
@@ -514,36 +598,42 @@ void SpherocylinderContactFinder::refreshMovedRods(const Vec3* box) const {
         largestHalfLength = max(largestHalfLength, halfLength[i]);
     for (int f : movedRods)
         largestReach = max(largestReach, grow*(0.5*diameter[f]+skin)+(grow-1.0)*largestRadius+largestMoved);
-    CentreGrid cells(box, centre, 0.5*(largestHalfLength+largestReach+largestRadius));
-    SweepArrays all;
-    fillSweepArrays(cells.getMembers(), all);
-    int numCells = cells.getNumCells();
+    // The grid and its sweep arrays may hold the rods where they were a few refreshes ago, each within `stale` of
+    // where it is now: a backbone within reach of rod f now is within reach + stale of f as the grid has it.
+    double cellWidth = 0.5*(largestHalfLength+largestReach+largestRadius);
+    double stale = staleGridDisplacement(box, cellWidth);
+    if (stale < 0.0) {
+        refreshGrid.reset(new CentreGrid(box, centre, cellWidth));
+        fillSweepArrays(refreshGrid->getMembers(), refreshSweep);
+        gridStart = capStart;
+        gridEnd = capEnd;
+        if (box != NULL)
+            for (int k = 0; k < 3; k++)
+                gridBox[k] = box[k];
+        gridCellWidth = cellWidth;
+        stale = 0.0;
+        numRefreshGrids++;
+    }
+    const CentreGrid& cells = *refreshGrid;
+    const SweepArrays& all = refreshSweep;
     int numMoved = movedRods.size();
     int numChunks = min(numMoved, 4*numThreads());
     vector<vector<pair<int, int> > > chunkPairs(numChunks);
     forEachChunk(numChunks, [&](int chunk) {
-        vector<double> candidate(numRods);
-        vector<char> near(numCells);
+        vector<double> candidate;
+        CentreGrid::RowScratch scratch;
+        vector<pair<int, int> > runs;
         vector<pair<int, int> >& found = chunkPairs[chunk];
         found.clear();
         int first = (int) ((long long) numMoved*chunk/numChunks), last = (int) ((long long) numMoved*(chunk+1)/numChunks);
         for (int k = first; k < last; k++) {
             int f = movedRods[k];
-            double reach = grow*(0.5*diameter[f]+skin)+(grow-1.0)*largestRadius+largestMoved;
-            fill(near.begin(), near.end(), 0);
-            cells.markCellsNear(capStart[f], capEnd[f], largestHalfLength+largestRadius+reach, near);
+            double reach = grow*(0.5*diameter[f]+skin)+(grow-1.0)*largestRadius+largestMoved+stale;
+            cells.runsNear(capStart[f], capEnd[f], largestHalfLength+largestRadius+reach, scratch, runs);
             Vec3 axis = (halfLength[f] > 0 ? (capEnd[f]-capStart[f])/(2*halfLength[f]) : Vec3(1, 0, 0));
-            for (int c = 0; c < numCells; c++) {
-                if (!near[c])
-                    continue;
-                // A run of marked cells is one run of rods.
-                int runEnd = c+1;
-                while (runEnd < numCells && near[runEnd])
-                    runEnd++;
-                int from = cells.getCellStart(c), to = cells.getCellStart(runEnd);
-                c = runEnd-1;
-                if (from == to)
-                    continue;
+            for (const pair<int, int>& run : runs) {
+                int from = run.first, to = run.second;
+                candidate.resize(max(candidate.size(), (size_t) to));
                 filterRun(all, centre[f], axis, halfLength[f], reach, from, to, box, &candidate[0]);
                 for (int b = from; b < to; b++) {
                     int j = all.index[b];
@@ -622,6 +712,8 @@ void SpherocylinderContactFinder::buildNeighbourList(const Vec3* box, double rea
             listBox[k] = box[k];
     listValid = true;
     numListBuilds++;
+    // A full build follows any change of the rods' parameters: the refreshes' grid starts again too.
+    refreshGrid.reset();
 }
 
 /** The slack of the conservative filters: relative 1e-10, so that rounding never drops a pair. */

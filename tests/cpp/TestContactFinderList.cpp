@@ -121,8 +121,10 @@ void testListFollowsMoves(double alpha, int numRods, double edge, int numMoves, 
     ASSERT(compared > 10*numMoves);
     ASSERT(kept.getNumListRefreshes() > numMoves/10);
     ASSERT(kept.getNumListBuilds() > 1 && kept.getNumListBuilds() < numMoves/10);
+    // Some refreshes searched a grid made for an earlier one (rods up to a quarter skin from where it has them).
+    ASSERT(kept.getNumRefreshGrids() > 1 && kept.getNumRefreshGrids() < kept.getNumListRefreshes());
     cout << (periodic ? "periodic" : "open") << ", alpha " << alpha << ", N " << numRods << ", edge " << edge << ": " << numMoves << " moves, " << compared << " contacts compared, "
-         << kept.getNumListBuilds() << " builds, " << kept.getNumListRefreshes() << " refreshes" << endl;
+         << kept.getNumListBuilds() << " builds, " << kept.getNumListRefreshes() << " refreshes, " << kept.getNumRefreshGrids() << " refresh grids" << endl;
 }
 
 /**
@@ -181,7 +183,7 @@ int main() {
         testListFollowsMoves(10.0, 400, 30.0, 300, 1);
         testListFollowsMoves(40.0, 300, 100.0, 200, 2);
         // Long rods in the smallest box the minimum image allows (its narrowest width, 83.7, just above 2 (l + d_max) = 82.8): the refresh's
-        // centre grid has a few cells a side and the marked runs wrap across the faces.
+        // centre grid has a few cells a side and the runs wrap across the faces.
         testListFollowsMoves(40.0, 150, 86.0, 150, 3);
         testListFollowsMoves(10.0, 300, 30.0, 200, 4, false);
         testListFollowsMoves(40.0, 200, 100.0, 150, 5, false);

@@ -4,6 +4,7 @@
 #include "SpherocylinderForce.h"
 #include "openmm/Vec3.h"
 #include <functional>
+#include <memory>
 #include <utility>
 #include <vector>
 
@@ -14,6 +15,7 @@ class ThreadPool;
 namespace OpenMMSC {
 
 class CentreCells;
+class CentreGrid;
 
 /** One contact between rods i and j, in double precision. */
 struct RodPairContact {
@@ -69,6 +71,7 @@ public:
      * @param force  the force whose rods and parameters are copied
      */
     explicit SpherocylinderContactFinder(const SpherocylinderForce& force);
+    ~SpherocylinderContactFinder();
     /**
      * Set the Verlet skin: the margin beyond d_ij within which pairs are listed.
      *
@@ -94,6 +97,13 @@ public:
      */
     long long getNumListRefreshes() const {
         return numListRefreshes;
+    }
+    /**
+     * The number of times the refreshes' centre grid was made. It is kept from one refresh to the next while the box
+     * is the same and no rod has moved more than a quarter of the skin since it was made (the search widens by that).
+     */
+    long long getNumRefreshGrids() const {
+        return numRefreshGrids;
     }
     /**
      * Find every contact (r < d_ij) at the given positions.
@@ -199,7 +209,7 @@ private:
     mutable std::vector<OpenMM::Vec3> listStart, listEnd;
     mutable OpenMM::Vec3 listBox[3];
     mutable bool listValid;
-    mutable long long numListBuilds, numListRefreshes;
+    mutable long long numListBuilds, numListRefreshes, numRefreshGrids;
     // Set by assessList(): each rod's displacement since its list reference (nm), the rods to refresh, the
     // isotropic scale of the box since the list was built, and the filter tests the last full build made.
     mutable std::vector<double> moved;
@@ -207,6 +217,16 @@ private:
     mutable double listScale;
     mutable long long buildTests;
     mutable SweepArrays sweep;
+    // The centre grid of the refreshes, its rods as sweep arrays, and the caps and box it was made for: kept from one
+    // refresh to the next while no rod has moved more than STALE_GRID_FRACTION of the skin since (the searches widen
+    // by that much).
+    double staleGridDisplacement(const OpenMM::Vec3* box, double cellWidth) const;
+    static const double STALE_GRID_FRACTION;
+    mutable std::unique_ptr<CentreGrid> refreshGrid;
+    mutable SweepArrays refreshSweep;
+    mutable std::vector<OpenMM::Vec3> gridStart, gridEnd;
+    mutable OpenMM::Vec3 gridBox[3];
+    mutable double gridCellWidth;
     mutable std::vector<std::vector<RodPairContact> > chunkContacts;
     OpenMM::ThreadPool* threadPool;
 };

@@ -1,5 +1,5 @@
 #include "CpuSpherocylinderKernels.h"
-#include "ReferenceCompiledFIREKernel.h"
+#include "CpuCompiledFIREKernel.h"
 #include "openmm/OpenMMException.h"
 #include "openmm/cpu/CpuPlatform.h"
 #include "openmm/internal/ContextImpl.h"
@@ -32,8 +32,8 @@ extern "C" OPENMM_EXPORT void registerSpherocylinderCpuKernelFactories() {
 KernelImpl* CpuSpherocylinderKernelFactory::createKernelImpl(std::string name, const Platform& platform, ContextImpl& context) const {
     if (name == CalcSpherocylinderForceKernel::Name())
         return new CpuCalcSpherocylinderForceKernel(name, platform, CpuPlatform::getPlatformData(context).threads);
-    // The CPU platform's Context data extends the Reference platform's: the Reference FIRE kernel runs on it as is.
+    // The CPU platform's Context data extends the Reference platform's: the Reference FIRE kernel's shares run on its threads.
     if (name == IntegrateCompiledFIREStepKernel::Name())
-        return new ReferenceIntegrateCompiledFIREStepKernel(name, platform);
+        return new CpuIntegrateCompiledFIREStepKernel(name, platform, CpuPlatform::getPlatformData(context).threads);
     throw OpenMMException((std::string("Tried to create kernel with illegal kernel name '")+name+"'").c_str());
 }

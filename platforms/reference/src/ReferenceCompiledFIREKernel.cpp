@@ -67,17 +67,70 @@ void ReferenceIntegrateCompiledFIREStepKernel::initialize(const System& system, 
     }
     if (!closedFormConstraints)
         bonds.clear();
+    buildShares(numParticles);
 }
 
-void ReferenceIntegrateCompiledFIREStepKernel::constrainVelocities(ContextImpl& context, vector<Vec3>& x, vector<Vec3>& v,
-                                                                   double tolerance) {
+void ReferenceIntegrateCompiledFIREStepKernel::buildShares(int numParticles) {
+    // A bond's particles go to one share, with the bond; so does a massive particle in no bond. Units (a bond, or a
+    // lone particle) are dealt to the shares in the order of their first particle, about equal numbers of particles
+    // each, so each share is a contiguous stretch of the particles when bonds join neighbours (as for rods).
+    int numShares = (closedFormConstraints ? std::max(1, std::min(maxShares, (int) massive.size()/64)) : 1);
+    vector<int> bondOf(numParticles, -1);
+    for (int b = 0; b < (int) bonds.size(); b++) {
+        bondOf[bonds[b].particle1] = b;
+        bondOf[bonds[b].particle2] = b;
+    }
+    vector<int> shareOf(numParticles, -1);
+    shares.assign(numShares, Share());
+    int dealt = 0, numMassive = massive.size();
+    for (int i : massive) {
+        if (shareOf[i] >= 0)
+            continue;
+        int share = (int) ((long long) dealt*numShares/std::max(1, numMassive));
+        int b = bondOf[i];
+        if (b < 0) {
+            shareOf[i] = share;
+            dealt++;
+            continue;
+        }
+        shares[share].bonds.push_back(b);
+        for (int j : {bonds[b].particle1, bonds[b].particle2})
+            if (masses[j] != 0.0 && shareOf[j] < 0) {
+                shareOf[j] = share;
+                dealt++;
+            }
+    }
+    for (int i : massive)
+        shares[shareOf[i]].particles.push_back(i);
+    remainingSites.clear();
+    for (int s = 0; s < (int) averageSites.size(); s++) {
+        const AverageSite& site = averageSites[s];
+        // A site of massless particles only moves with them: any share may place it, the first does.
+        int share1 = (masses[site.particle1] != 0.0 ? shareOf[site.particle1] : -1);
+        int share2 = (masses[site.particle2] != 0.0 ? shareOf[site.particle2] : -1);
+        int share = (share1 < 0 ? (share2 < 0 ? 0 : share2) : share1);
+        if ((share1 < 0 || share1 == share) && (share2 < 0 || share2 == share))
+            shares[share].sites.push_back(s);
+        else
+            remainingSites.push_back(s);
+    }
+}
+
+void ReferenceIntegrateCompiledFIREStepKernel::forEachShare(const std::function<void (int)>& work) {
+    for (int s = 0; s < (int) shares.size(); s++)
+        work(s);
+}
+
+void ReferenceIntegrateCompiledFIREStepKernel::constrainVelocities(ContextImpl& context, const Share& share, vector<Vec3>& x,
+                                                                   vector<Vec3>& v, double tolerance) {
     if (!closedFormConstraints) {
         platformData(context).constraints->applyToVelocities(x, v, inverseMasses, tolerance);
         return;
     }
     // v_12 <- v_12 - (v_12.r) r/|r|^2 for each bond, shared by the inverse masses: CCMA's first iteration with
     // its arithmetic, after which CCMA's residual is rounding (it may take a second, rounding-sized pass).
-    for (const Bond& bond : bonds) {
+    for (int index : share.bonds) {
+        const Bond& bond = bonds[index];
         const Vec3 r = x[bond.particle1] - x[bond.particle2];
         const Vec3 relative = v[bond.particle1] - v[bond.particle2];
         const double delta = -2*bond.reducedMass*relative.dot(r)/r.dot(r);
@@ -87,7 +140,7 @@ void ReferenceIntegrateCompiledFIREStepKernel::constrainVelocities(ContextImpl& 
     }
 }
 
-void ReferenceIntegrateCompiledFIREStepKernel::constrainPositions(ContextImpl& context, vector<Vec3>& reference,
+void ReferenceIntegrateCompiledFIREStepKernel::constrainPositions(ContextImpl& context, const Share& share, vector<Vec3>& reference,
                                                                   vector<Vec3>& x, double tolerance) {
     if (!closedFormConstraints) {
         platformData(context).constraints->apply(reference, x, inverseMasses, tolerance);
@@ -97,7 +150,8 @@ void ReferenceIntegrateCompiledFIREStepKernel::constrainPositions(ContextImpl& c
     // h = (w_1 + w_2) g, and |d + h s|^2 = L^2: s.s h^2 + 2 (d.s) h + (d.d - L^2) = 0, whose root continuous
     // with h = 0 is h = -c/(b + sign(b) sqrt(b^2 - s.s c)), b = d.s, c = d.d - L^2. SHAKE's (CCMA's) Newton
     // iteration h <- h - f(h)/f'(h) from h = 0 converges to this root; CCMA stops within its tolerance of it.
-    for (const Bond& bond : bonds) {
+    for (int index : share.bonds) {
+        const Bond& bond = bonds[index];
         const int i = bond.particle1, j = bond.particle2;
         const Vec3 s = reference[i] - reference[j];
         const Vec3 d = x[i] - x[j];
@@ -125,21 +179,93 @@ void ReferenceIntegrateCompiledFIREStepKernel::constrainPositions(ContextImpl& c
     }
 }
 
-void ReferenceIntegrateCompiledFIREStepKernel::placeVirtualSites(ContextImpl& context, vector<Vec3>& x) const {
+void ReferenceIntegrateCompiledFIREStepKernel::placeVirtualSites(const Share& share, vector<Vec3>& x) const {
+    for (int s : share.sites) {
+        const AverageSite& site = averageSites[s];
+        x[site.site] = x[site.particle1]*site.weight1 + x[site.particle2]*site.weight2;
+    }
+}
+
+void ReferenceIntegrateCompiledFIREStepKernel::placeRemainingSites(ContextImpl& context, vector<Vec3>& x) const {
     if (!allSitesAreAverages) {
         ReferencePlatform::PlatformData& data = platformData(context);
         data.virtualSites->computePositions(context.getSystem(), x, data.periodicBoxVectors);
         return;
     }
-    for (const AverageSite& site : averageSites)
+    for (int s : remainingSites) {
+        const AverageSite& site = averageSites[s];
         x[site.site] = x[site.particle1]*site.weight1 + x[site.particle2]*site.weight2;
+    }
+}
+
+void ReferenceIntegrateCompiledFIREStepKernel::projectShare(ContextImpl& context, const Share& share, double kick, double tolerance,
+                                                            double sums[3]) {
+    ReferencePlatform::PlatformData& data = platformData(context);
+    vector<Vec3>& x = *data.positions;
+    vector<Vec3>& v = *data.velocities;
+    const vector<Vec3>& f = *data.forces;
+    // RATTLE on the drift velocity, then the force projected on the constraint manifold.
+    if (kick > 0)
+        constrainVelocities(context, share, x, v, tolerance);
+    for (int i : share.particles) {
+        saved[i] = v[i];
+        for (int j = 0; j < 3; j++)
+            v[i][j] = f[i][j]/masses[i];                                                 // v = f/m
+    }
+    constrainVelocities(context, share, x, v, tolerance);
+    // The sums over the DOFs of (saved + kick*v), the half-kicked velocity, and m*v, the projected force.
+    double power = 0.0, vNorm = 0.0, fNorm = 0.0;
+    for (int i : share.particles) {
+        const double m = masses[i];
+        double p[3], vv[3], ff[3];
+        for (int j = 0; j < 3; j++) {
+            const double kicked = saved[i][j] + kick*v[i][j];
+            const double projected = m*v[i][j];
+            p[j] = projected*kicked;                                                       // m*v*(saved + kick*v)
+            vv[j] = kicked*kicked;                                                         // (saved + kick*v)^2
+            ff[j] = projected*projected;                                                   // (m*v)^2
+        }
+        power += p[0]+p[1]+p[2];
+        vNorm += vv[0]+vv[1]+vv[2];
+        fNorm += ff[0]+ff[1]+ff[2];
+    }
+    sums[0] = power;
+    sums[1] = vNorm;
+    sums[2] = fNorm;
+}
+
+void ReferenceIntegrateCompiledFIREStepKernel::driftShare(ContextImpl& context, const Share& share, const CompiledFIREStepRule::Mixing& mixing,
+                                                          double kick, double tolerance) {
+    ReferencePlatform::PlatformData& data = platformData(context);
+    vector<Vec3>& x = *data.positions;
+    vector<Vec3>& v = *data.velocities;
+    const vector<Vec3>& f = *data.forces;
+    // Mixing (or the reset's v = 0) and the first half kick:
+    // v = keep*(saved + kick*v) + steer*m*v + 0.5*dt*f/m; then the drift, RATTLE, v = (x - saved)/dt.
+    const double dt = mixing.stepSize;
+    const double halfStep = 0.5*dt;
+    const double keep = mixing.keep, steer = mixing.steer;
+    for (int i : share.particles) {
+        const double m = masses[i];
+        const double steerMass = steer*m;
+        for (int j = 0; j < 3; j++) {
+            const double kicked = keep*(saved[i][j] + kick*v[i][j]) + steerMass*v[i][j] + halfStep*f[i][j]/m;
+            v[i][j] = kicked;
+            saved[i][j] = x[i][j];
+            x[i][j] = x[i][j] + dt*kicked;
+        }
+    }
+    constrainPositions(context, share, saved, x, tolerance);
+    for (int i : share.particles)
+        for (int j = 0; j < 3; j++)
+            v[i][j] = (x[i][j] - saved[i][j])/dt;
+    placeVirtualSites(share, x);
 }
 
 void ReferenceIntegrateCompiledFIREStepKernel::execute(ContextImpl& context, const CompiledFIREIntegrator& integrator, double energy) {
     ReferencePlatform::PlatformData& data = platformData(context);
     vector<Vec3>& x = *data.positions;
     vector<Vec3>& v = *data.velocities;
-    const vector<Vec3>& f = *data.forces;
     const double tolerance = integrator.getConstraintTolerance();
     double kick;
     if (CompiledFIREStepRule::beginStep(control, integrator, energy, kick)) {
@@ -148,32 +274,21 @@ void ReferenceIntegrateCompiledFIREStepKernel::execute(ContextImpl& context, con
             x[i] = saved[i];
             v[i] = Vec3();
         }
+        for (const Share& share : shares)
+            placeVirtualSites(share, x);
     }
     else {
-        // RATTLE on the drift velocity, then the force projected on the constraint manifold.
-        if (kick > 0)
-            constrainVelocities(context, x, v, tolerance);
-        for (int i : massive) {
-            saved[i] = v[i];
-            for (int j = 0; j < 3; j++)
-                v[i][j] = f[i][j]/masses[i];                                             // v = f/m
-        }
-        constrainVelocities(context, x, v, tolerance);
-        // The sums over the DOFs of (saved + kick*v), the half-kicked velocity, and m*v, the projected force.
+        // The shares' sums, added in share order.
+        int numShares = shares.size();
+        vector<double> shareSums(3*numShares);
+        forEachShare([&](int s) {
+            projectShare(context, shares[s], kick, tolerance, &shareSums[3*s]);
+        });
         double power = 0.0, vNorm = 0.0, fNorm = 0.0;
-        for (int i : massive) {
-            const double m = masses[i];
-            double p[3], vv[3], ff[3];
-            for (int j = 0; j < 3; j++) {
-                const double kicked = saved[i][j] + kick*v[i][j];
-                const double projected = m*v[i][j];
-                p[j] = projected*kicked;                                                   // m*v*(saved + kick*v)
-                vv[j] = kicked*kicked;                                                     // (saved + kick*v)^2
-                ff[j] = projected*projected;                                               // (m*v)^2
-            }
-            power += p[0]+p[1]+p[2];
-            vNorm += vv[0]+vv[1]+vv[2];
-            fNorm += ff[0]+ff[1]+ff[2];
+        for (int s = 0; s < numShares; s++) {
+            power += shareSums[3*s];
+            vNorm += shareSums[3*s+1];
+            fNorm += shareSums[3*s+2];
         }
         CompiledFIREStepRule::Mixing mixing = CompiledFIREStepRule::control(control, integrator, power, std::sqrt(vNorm),
                                                                             std::sqrt(fNorm), energy);
@@ -185,31 +300,20 @@ void ReferenceIntegrateCompiledFIREStepKernel::execute(ContextImpl& context, con
                     x[i][j] = x[i][j] - mixing.stepBackSize*(saved[i][j] + kick*v[i][j]);
                 v[i] = Vec3();
             }
-            constrainPositions(context, stepBackReference, x, tolerance);
-        }
-        if (mixing.drift) {
-            // Mixing (or the reset's v = 0) and the first half kick:
-            // v = keep*(saved + kick*v) + steer*m*v + 0.5*dt*f/m; then the drift, RATTLE, v = (x - saved)/dt.
-            const double dt = mixing.stepSize;
-            const double halfStep = 0.5*dt;
-            const double keep = mixing.keep, steer = mixing.steer;
-            for (int i : massive) {
-                const double m = masses[i];
-                const double steerMass = steer*m;
-                for (int j = 0; j < 3; j++) {
-                    const double kicked = keep*(saved[i][j] + kick*v[i][j]) + steerMass*v[i][j] + halfStep*f[i][j]/m;
-                    v[i][j] = kicked;
-                    saved[i][j] = x[i][j];
-                    x[i][j] = x[i][j] + dt*kicked;
-                }
+            for (const Share& share : shares) {
+                constrainPositions(context, share, stepBackReference, x, tolerance);
+                placeVirtualSites(share, x);
             }
-            constrainPositions(context, saved, x, tolerance);
-            for (int i : massive)
-                for (int j = 0; j < 3; j++)
-                    v[i][j] = (x[i][j] - saved[i][j])/dt;
         }
+        if (mixing.drift)
+            forEachShare([&](int s) {
+                driftShare(context, shares[s], mixing, kick, tolerance);
+            });
+        else if (!mixing.stepBack)
+            for (const Share& share : shares)
+                placeVirtualSites(share, x);
     }
-    placeVirtualSites(context, x);
+    placeRemainingSites(context, x);
     data.time += control.stepSize;
     data.stepCount++;
 }
