@@ -40,9 +40,11 @@ def test_compiled_fire_follows_fire_integrator_for_1000_steps(variant, platform,
         assert control[2:] == control_old[2:]
 
 
-def test_cpu_kernel_shares_repeat_exactly_and_agree_across_thread_counts():
-    # The CPU kernel runs one share of the particles per thread (150 rods, 300 massive particles: up to 4 shares).
+def test_cpu_kernel_shares_repeat_exactly_and_agree_across_thread_counts(monkeypatch):
+    # The CPU kernel runs one share of the particles per thread, here of at least 64 massive particles (150 rods,
+    # 300 massive particles: up to 4 shares; the default share is too large for this system to be split).
     # The same thread count repeats bit for bit; other counts differ only by the order of the step's sums.
+    monkeypatch.setenv("OPENMM_SC_FIRE_PARTICLES_PER_SHARE", "64")
     packing = random_rods(150, 2.0, 0.4, seed=5, allow_small_box=True)
     runs = {}
     for threads in ("1", "2", "3", "2"):
@@ -60,6 +62,15 @@ def test_cpu_kernel_shares_repeat_exactly_and_agree_across_thread_counts():
             assert np.abs(x - x_two).max() <= 1e-9 * scale
             assert np.abs(v - v_two).max() <= 1e-9 * max(1.0, np.abs(v_two).max())
             assert e == pytest.approx(e_two, rel=1e-8, abs=1e-14)
+
+
+@pytest.mark.parametrize("value", ["0", "-5", "many", "12x"])
+def test_cpu_share_size_from_the_environment_is_validated(monkeypatch, value):
+    monkeypatch.setenv("OPENMM_SC_FIRE_PARTICLES_PER_SHARE", value)
+    packing = random_rods(40, 2.0, 0.1, seed=1, allow_small_box=True)
+    message = f"CompiledFIREIntegrator: OPENMM_SC_FIRE_PARTICLES_PER_SHARE = '{value}' is invalid"
+    with pytest.raises(openmm.OpenMMException, match=message):
+        rod_context(CompiledFIREIntegrator(), packing, "CPU", {"Threads": "2"})
 
 
 def caged_rod(integrator, tilt_degrees=30.0, three_particle_caps=False):

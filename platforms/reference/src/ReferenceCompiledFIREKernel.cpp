@@ -74,7 +74,7 @@ void ReferenceIntegrateCompiledFIREStepKernel::buildShares(int numParticles) {
     // A bond's particles go to one share, with the bond; so does a massive particle in no bond. Units (a bond, or a
     // lone particle) are dealt to the shares in the order of their first particle, about equal numbers of particles
     // each, so each share is a contiguous stretch of the particles when bonds join neighbours (as for rods).
-    int numShares = (closedFormConstraints ? std::max(1, std::min(maxShares, (int) massive.size()/64)) : 1);
+    int numShares = (closedFormConstraints ? std::max(1, std::min(maxShares, (int) massive.size()/particlesPerShare)) : 1);
     vector<int> bondOf(numParticles, -1);
     for (int b = 0; b < (int) bonds.size(); b++) {
         bondOf[bonds[b].particle1] = b;

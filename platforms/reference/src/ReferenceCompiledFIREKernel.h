@@ -40,7 +40,7 @@ namespace OpenMMSC {
 class ReferenceIntegrateCompiledFIREStepKernel : public IntegrateCompiledFIREStepKernel {
 public:
     ReferenceIntegrateCompiledFIREStepKernel(std::string name, const OpenMM::Platform& platform) :
-            IntegrateCompiledFIREStepKernel(name, platform), maxShares(1) {
+            IntegrateCompiledFIREStepKernel(name, platform), maxShares(1), particlesPerShare(1) {
     }
     void initialize(const OpenMM::System& system, const CompiledFIREIntegrator& integrator);
     void execute(OpenMM::ContextImpl& context, const CompiledFIREIntegrator& integrator, double energy);
@@ -53,11 +53,12 @@ public:
     }
 protected:
     /**
-     * Split the work into (at most) this many shares; call before initialize(). Only systems whose
-     * constraints are all isolated are split; the others keep one share.
+     * Split the work into at most maxCount shares of at least minParticles massive particles each; call
+     * before initialize(). Only systems whose constraints are all isolated are split; the others keep one share.
      */
-    void setMaxShares(int count) {
-        maxShares = count;
+    void setSharing(int maxCount, int minParticles) {
+        maxShares = maxCount;
+        particlesPerShare = minParticles;
     }
     /** The number of shares initialize() made. */
     int getNumShares() const {
@@ -108,7 +109,7 @@ private:
     /** The shares, the sites placed after them (indices into averageSites), and the most shares allowed. */
     std::vector<Share> shares;
     std::vector<int> remainingSites;
-    int maxShares;
+    int maxShares, particlesPerShare;
     std::vector<double> masses, inverseMasses;
     /** x before the drift between steps; within a step, the velocity before the forces are projected. */
     std::vector<OpenMM::Vec3> saved;
