@@ -16,10 +16,10 @@ namespace OpenMMSC {
  * repeats exactly for a given number. A system with other constraints keeps one share (CCMA).
  *
  * A share is worth a thread only with enough particles: every parallel pass waits for the pool's
- * threads to wake and finish. On the shared 2-core development machine that wait cost more than
- * the passes over 8,000 massive particles (N = 4000 rods: a step 2.12 ms with two shares, 1.60 ms
- * with one, in one process, benchmarks/README.md), so by default a share needs at least
- * DEFAULT_PARTICLES_PER_SHARE massive particles; the environment variable
+ * threads to wake and finish. By default a share has at least DEFAULT_PARTICLES_PER_SHARE massive
+ * particles (N = 4000 rods, 8,000 massive particles, is split on 2 threads: measured in separate
+ * processes on the shared 2-core development machine, a step took 1.02-1.07 ms with two shares
+ * against 1.09-1.60 ms with one; benchmarks/results/fire_cpu_shares.json). The environment variable
  * OPENMM_SC_FIRE_PARTICLES_PER_SHARE, read when the Context is made, sets another number.
  */
 class CpuIntegrateCompiledFIREStepKernel : public ReferenceIntegrateCompiledFIREStepKernel {
@@ -29,7 +29,7 @@ public:
         setSharing(threads.getNumThreads(), particlesPerShare());
     }
     /** The fewest massive particles a share has by default. */
-    static const int DEFAULT_PARTICLES_PER_SHARE = 32768;
+    static const int DEFAULT_PARTICLES_PER_SHARE = 2048;
     /** OPENMM_SC_FIRE_PARTICLES_PER_SHARE if set (a positive integer), else DEFAULT_PARTICLES_PER_SHARE. */
     static int particlesPerShare();
 protected:
