@@ -6,7 +6,7 @@ One :class:`ReproductionConfig` names the state points (alpha in
 every task. :func:`run_reproduction` runs them as one resumable sweep
 (:func:`openmm_sc.sweep.run_sweep`: one file per packing, finished tasks
 skipped on a rerun), cheapest state points first, then the stability analysis
-of the packings at each alpha's lowest pressure (:func:`stability_hook`).
+of the packings at each alpha's lowest grid pressure and beyond points (:func:`stability_hook`).
 :func:`write_report` turns the store into ``summary.csv``, ``excluded.csv``,
 ``stability.csv``, the figures (as ``openmm-sc plot`` draws them) and the
 Markdown page with the claim table (:mod:`openmm_sc.claims`).
@@ -345,11 +345,12 @@ STABILITY_COLUMNS = ("alpha", "target_pressure", "n", "seed", "name", "status", 
                      "stable", "method", "inertia_check")
 
 
-def _lowest_pressures(config):
-    lowest = {float(a): min(config.pressures) for a in config.alphas}
+def _stability_pressures(config):
+    """Per alpha, the target pressures whose packings are analysed: the lowest of the grid, and the beyond points."""
+    pressures = {float(a): {min(config.pressures)} for a in config.alphas}
     for alpha, values in config.beyond.items():
-        lowest[float(alpha)] = min([*values, lowest.get(float(alpha), math.inf)])
-    return lowest
+        pressures.setdefault(float(alpha), set()).update(float(v) for v in values)
+    return {alpha: sorted(values, reverse=True) for alpha, values in pressures.items()}
 
 
 def _stability_row(point, status, attributes=None, dz=math.nan):
@@ -361,7 +362,7 @@ def _stability_row(point, status, attributes=None, dz=math.nan):
 
 
 def stability_hook(config, store, compute=True):
-    """The stability analysis of every finished packing at each alpha's lowest target pressure.
+    """The stability analysis of every finished packing at each alpha's lowest grid pressure and beyond points.
 
     Results go to ``/packings/<name>/analysis/stability`` of the task's file
     (:func:`openmm_sc.store.write_stability`); a packing that already has one
@@ -388,8 +389,8 @@ def stability_hook(config, store, compute=True):
     from openmm_sc.sweep import task_path, task_state
 
     settings, rows = config.task_settings(), []
-    for alpha, pressure in sorted(_lowest_pressures(config).items()):
-        for seed in range(config.seeds):
+    for alpha, pressures in sorted(_stability_pressures(config).items()):
+        for pressure, seed in ((pressure, seed) for pressure in pressures for seed in range(config.seeds)):
             point = StatePoint(alpha, config.rods(alpha), seed, pressure=pressure)
             path = task_path(store, point)
             if task_state(path, point, settings)[0] != "complete":

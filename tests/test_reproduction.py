@@ -70,6 +70,16 @@ def test_paper_points_are_complete_unique_and_cheapest_first():
     assert config.settings.moduli and config.settings.method == "rigid-lbfgs"
 
 
+def test_stability_covers_each_alphas_lowest_grid_pressure_and_the_beyond_points():
+    from openmm_sc.reproduction import _stability_pressures
+
+    pressures = _stability_pressures(ReproductionConfig())
+    # the paper's grid ends at 1e-5 for every alpha; alpha = 10 and 40 also go to 1e-6 (the hypostatic
+    # alpha = 10 packings at 1e-5 are analysed as well as the beyond points)
+    assert pressures == {10.0: [1e-5, 1e-6], 15.0: [1e-5], 20.0: [1e-5], 40.0: [1e-5, 1e-6]}
+    assert _stability_pressures(tiny_config()) == {a: [min(tiny_config().pressures)] for a in tiny_config().alphas}
+
+
 def test_tiny_config_is_small_and_allows_the_small_box():
     config = tiny_config()
     assert config.task_settings().allow_small_box
