@@ -139,3 +139,19 @@ def test_chained_constraints_fall_back_to_ccma(tolerance, platform, properties):
     assert np.array_equal(x, x_ccma) and np.array_equal(v, v_ccma)
     if tolerance is not None:
         assert bond_errors(system, x).max() > 1e-9, "CCMA at a loose tolerance leaves visible bond errors"
+
+
+def test_cpu_shares_of_bonds_and_free_particles_follow_one_share(monkeypatch):
+    # One massive particle a share at least: the bonds and the free massive particle are dealt to the two
+    # threads' shares, the massless particles to none. The result is the one-share result to the rounding of
+    # the step's sums (their order), and the massless particles still do not move.
+    system, (x0, v0), x_one, v_one = run(CompiledFIREIntegrator(), 25, "CPU", {"Threads": "2"})
+    monkeypatch.setenv("OPENMM_SC_FIRE_PARTICLES_PER_SHARE", "1")
+    _, _, x, v = run(CompiledFIREIntegrator(), 25, "CPU", {"Threads": "2"})
+    scale = bond_scales(system)[:, None]
+    assert np.abs(x - x0).max() > 1e-4, "the step should move the particles"
+    assert (np.abs(x - x_one) / scale).max() <= 1e-12
+    assert np.abs(v - v_one).max() <= 1e-10 * max(1.0, np.abs(v_one).max())
+    assert bond_errors(system, x).max() <= 1e-14
+    massless = [i for i in range(system.getNumParticles()) if system.getParticleMass(i)._value == 0]
+    assert np.array_equal(x[massless], x0[massless]) and np.array_equal(v[massless], v0[massless])
