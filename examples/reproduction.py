@@ -11,9 +11,10 @@
 ``run`` makes every packing of :class:`openmm_sc.reproduction.ReproductionConfig`
 (alpha = 10, 15, 20, 40; p = 1e-2 ... 1e-5; 3 seeds; K and mu; plus alpha =
 10 and 40 at p = 1e-6) as one sweep into the store, cheapest first, then the
-stability analysis at each alpha's lowest grid pressure and at the beyond points. Kill it at any time and
-run the same command again: finished packings are skipped and unfinished ones
-resume after their last finished stage. ``report`` writes ``summary.csv``,
+stability analysis at each alpha's lowest grid pressure, at the beyond points
+and of the hypostatic packings. Kill it at any time and run the same command
+again: finished packings are skipped and unfinished ones resume after their
+last finished stage. ``report`` writes ``summary.csv``,
 ``excluded.csv``, ``stability.csv``, the figures and the Markdown page from
 the store. A store belongs to one minimiser: packings made with another
 ``--method`` are refused as conflicts, so give each method its own store.

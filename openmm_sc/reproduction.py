@@ -6,7 +6,8 @@ One :class:`ReproductionConfig` names the state points (alpha in
 every task. :func:`run_reproduction` runs them as one resumable sweep
 (:func:`openmm_sc.sweep.run_sweep`: one file per packing, finished tasks
 skipped on a rerun), cheapest state points first, then the stability analysis
-of the packings at each alpha's lowest grid pressure and beyond points (:func:`stability_hook`).
+of the packings at each alpha's lowest grid pressure and beyond points, and of the hypostatic ones
+(:func:`stability_hook`).
 :func:`write_report` turns the store into ``summary.csv``, ``excluded.csv``,
 ``stability.csv``, the figures (as ``openmm-sc plot`` draws them) and the
 Markdown page with the claim table (:mod:`openmm_sc.claims`).
@@ -362,7 +363,10 @@ def _stability_row(point, status, attributes=None, dz=math.nan):
 
 
 def stability_hook(config, store, compute=True):
-    """The stability analysis of every finished packing at each alpha's lowest grid pressure and beyond points.
+    """The stability analysis at the lowest pressures and of the hypostatic packings.
+
+    Every finished packing at each alpha's lowest grid pressure and beyond points is analysed, and so is every
+    hypostatic packing (dz < 0) at the other pressures.
 
     Results go to ``/packings/<name>/analysis/stability`` of the task's file
     (:func:`openmm_sc.store.write_stability`); a packing that already has one
@@ -388,17 +392,23 @@ def stability_hook(config, store, compute=True):
     from openmm_sc.store import read_attributes, read_packing, write_stability
     from openmm_sc.sweep import task_path, task_state
 
-    settings, rows = config.task_settings(), []
-    for alpha, pressures in sorted(_stability_pressures(config).items()):
+    settings, rows, wanted = config.task_settings(), [], _stability_pressures(config)
+    for alpha in sorted(wanted):
+        pressures = sorted({*config.pressures, *wanted[alpha]}, reverse=True)
         for pressure, seed in ((pressure, seed) for pressure in pressures for seed in range(config.seeds)):
             point = StatePoint(alpha, config.rods(alpha), seed, pressure=pressure)
             path = task_path(store, point)
-            if task_state(path, point, settings)[0] != "complete":
-                rows.append(_stability_row(point, "no finished packing"))
+            finished = task_state(path, point, settings)[0] == "complete"
+            if not finished:
+                if pressure in wanted[alpha]:
+                    rows.append(_stability_row(point, "no finished packing"))
                 continue
             group = f"packings/{point.name}/analysis"
             groups = read_attributes(path)
             dz = float(groups[group].get("dz", math.nan))
+            # Elsewhere on the grid only the hypostatic packings (z below z_c = 8 + 2 f): are they stable?
+            if pressure not in wanted[alpha] and not dz < 0:
+                continue
             if f"{group}/stability" in groups:
                 rows.append(_stability_row(point, "done", groups[f"{group}/stability"], dz))
             elif point.n > config.stability_max_n:

@@ -390,7 +390,8 @@ resumes unfinished ones after their last finished stage (`openmm_sc.sweep`).
 decades of pressure below 1e-2), each minimised (`--method`, default `{config.settings.method}`, criterion
 `{config.settings.criterion}` to {config.settings.force_tolerance:g}), analysed, and strained for K and mu
 ({config.settings.moduli_steps} steps of {_strain_rule(config.settings)}); then the stability analysis of the packings
-at each alpha's lowest grid pressure and at the beyond points (up to N = {config.stability_max_n}). `report` writes
+at each alpha's lowest grid pressure, at the beyond points and of every hypostatic packing (dz < 0; up to
+N = {config.stability_max_n}). `report` writes
 `docs/reproduction/summary.csv`, `excluded.csv`, `stability.csv`, the figures (as `openmm-sc plot runs/reproduction
 --out docs/reproduction/figures --nematic-limit {config.nematic_limit:g}` draws them) and this page. Commit those, and
 `python examples/reproduction.py archive` (the task files without their contact tables, `data/reproduction`,
@@ -481,7 +482,8 @@ packings below z_c"); at alpha = 10, p = 1e-3 (N = 1000) dz = +0.61.
 ## Beyond the paper: closer to jamming
 
 Stability analysis (rigid-body Hessian: zero, negative and pre-stress modes) of the packings at each alpha's lowest
-pressure of the paper's grid and at the beyond points ([`stability.csv`]({rel(report.files['stability'])})):
+pressure of the paper's grid, at the beyond points, and of the hypostatic packings (dz < 0) at other pressures
+([`stability.csv`]({rel(report.files['stability'])})):
 
 {stability}
 

@@ -143,3 +143,22 @@ def test_measured_wall_times_add_up_the_finished_tasks(tmp_path):
         named = {json.loads(r["task_parameters"])["platform"] for r in finished
                  if (r["point_alpha"], r["point_pressure"]) == (row["alpha"], row["target_pressure"])}
         assert row["platforms"] == ", ".join(sorted(named))
+
+
+@pytest.mark.skipif(not FIXTURE.is_dir(), reason="the tiny reproduction store is not in tests/data")
+def test_stability_hook_also_analyses_hypostatic_packings_above_the_lowest_pressure(tmp_path):
+    from openmm_sc.reproduction import stability_hook
+
+    store = tmp_path / "store"
+    shutil.copytree(FIXTURE, store)
+    config = tiny_config()
+    above = "alpha1_p0.01_n64_seed0"
+    with h5py.File(store / f"{above}.h5", "a") as h5:  # this packing reads as hypostatic
+        h5[f"packings/{above}/analysis"].attrs["dz"] = -0.05
+    rows = {row["name"]: row for row in stability_hook(config, store)}
+    lowest = min(config.pressures)
+    assert rows[above]["status"] == "done" and rows[above]["dz"] == -0.05
+    assert read_attributes(store / f"{above}.h5")[f"packings/{above}/analysis/stability"]["n_negative_modes"] >= 0
+    # the other packing at that pressure is not hypostatic, so it is left alone; the lowest pressure is analysed
+    assert "alpha1_p0.01_n64_seed1" not in rows
+    assert {row["target_pressure"] for row in rows.values()} == {lowest, 0.01}
