@@ -179,7 +179,8 @@ class ReproductionConfig:
     stability_max_n : int
         The stability analysis runs up to this N (:func:`openmm_sc.stability.stability_analysis`
         with ``method="auto"``: dense Hessian up to 600 rods, coloured sparse Hessian
-        and shift-invert above). 8200 takes alpha = 40 under the ``2(l+d)`` rule
+        and shift-invert up to 2000, above that the sparse Hessian's mode counts by
+        inertia only). 8200 takes alpha = 40 under the ``2(l+d)`` rule
         (N = 8144); the sparse route was measured at N = 4480 (alpha = 10 tiled:
         410 force evaluations, 2.6 GB, about 8 CPU-minutes).
     nematic_limit : float

@@ -47,6 +47,12 @@ Two routes (``stability_analysis(..., method=)``):
   Lanczos (``eigsh``) at a checked lower bound of the spectrum, and the
   two are compared (``inertia_check``). ``eigenvalues`` then holds only
   that low end (``full_spectrum`` False).
+- ``"inertia"``: the sparse Hessian and the counts by inertia alone, no
+  eigenvalues (``eigenvalues`` holds only the split-off zeros,
+  ``inertia_check`` reads ``"inertia only"``). Near jamming a large packing
+  has hundreds of eigenvalues in the zero band, and Lanczos asked for all of
+  them did not finish in 27 minutes at N = 3360; the counts, and so the
+  verdict, need only the factorisations.
 """
 
 from dataclasses import dataclass
@@ -58,9 +64,11 @@ import scipy.sparse.linalg as sparse_linalg
 from openmm_sc.minimize import rod_residuals
 from openmm_sc.packing import Packing, RodSimulation
 
-METHODS = ("auto", "dense", "sparse")
+METHODS = ("auto", "dense", "sparse", "inertia")
 DENSE_MAX_RODS = 600
 """``method="auto"`` takes the dense route up to this many rods, the sparse one above."""
+SPARSE_MAX_RODS = 2000
+"""``method="auto"`` takes the inertia route (counts, no eigenvalues) above this many rods."""
 
 
 @dataclass(frozen=True)
@@ -660,13 +668,21 @@ def _inertia_counts(matrix, eigenvalues, zero_tolerance):
     return (below - negative, negative), "agrees" if listed == (negative, below) else "disagrees"
 
 
-def _sparse_spectrum(packing, step, zero_tolerance):
+def _sparse_spectrum(packing, step, zero_tolerance, with_eigenvalues=True):
     hessian, step, evaluations = sparse_rigid_body_hessian(packing, step)
     difference = abs(hessian - hessian.T)
     asymmetry = float(difference.max()) if difference.nnz else 0.0
     rotation = local_frame_rotation(packing.axes, np.where(np.asarray(packing.lengths) > 0, 5, 3))
     local = (rotation.T @ (0.5 * (hessian + hessian.T)) @ rotation).tocsc()
     kept, bound = split_zero_coordinates(local, zero_tolerance)
+    if not with_eigenvalues:
+        negative = count_eigenvalues_below(local, -zero_tolerance)
+        below = count_eigenvalues_below(local, zero_tolerance)
+        if negative is None or below is None:
+            raise RuntimeError("stability_analysis: the inertia factorisation failed (a zero pivot); "
+                               "use method='sparse'")
+        return _Spectrum(np.zeros(local.shape[0] - len(kept)), False, step, asymmetry, evaluations, bound,
+                         "inertia only", (below - negative, negative))
     values, full = lowest_eigenvalues(local[kept][:, kept], zero_tolerance)
     eigenvalues = np.sort(np.concatenate([np.zeros(local.shape[0] - len(kept)), values]))
     counts, check = _inertia_counts(local, eigenvalues, zero_tolerance)
@@ -685,10 +701,12 @@ def stability_analysis(packing, zero_tolerance=1e-7, step=None, method="auto"):
         noise of the Hessian is about 1e-10; pre-stress modes sit near ``p``.
     step : float, optional
         See :func:`rigid_body_hessian`.
-    method : {"auto", "dense", "sparse"}
+    method : {"auto", "dense", "sparse", "inertia"}
         ``"dense"``: all eigenvalues of the dense Hessian. ``"sparse"``: the
         coloured sparse Hessian and its lowest eigenvalues (module
-        docstring). ``"auto"``: dense up to :data:`DENSE_MAX_RODS` rods.
+        docstring). ``"inertia"``: the sparse Hessian and the mode counts by
+        inertia only. ``"auto"``: dense up to :data:`DENSE_MAX_RODS` rods,
+        sparse up to :data:`SPARSE_MAX_RODS`, inertia above.
 
     Returns
     -------
@@ -700,9 +718,12 @@ def stability_analysis(packing, zero_tolerance=1e-7, step=None, method="auto"):
 
     _check_stability_arguments(zero_tolerance, method, step)
     if method == "auto":
-        method = "dense" if packing.n <= DENSE_MAX_RODS else "sparse"
+        method = "dense" if packing.n <= DENSE_MAX_RODS else ("sparse" if packing.n <= SPARSE_MAX_RODS else "inertia")
     observables = analyze_packing(packing)
-    spectrum = (_dense_spectrum if method == "dense" else _sparse_spectrum)(packing, step, zero_tolerance)
+    if method == "dense":
+        spectrum = _dense_spectrum(packing, step, zero_tolerance)
+    else:
+        spectrum = _sparse_spectrum(packing, step, zero_tolerance, with_eigenvalues=(method == "sparse"))
     eigenvalues = spectrum.eigenvalues
     n_zero, n_negative = spectrum.counts or (int(np.count_nonzero(np.abs(eigenvalues) <= zero_tolerance)),
                                              int(np.count_nonzero(eigenvalues < -zero_tolerance)))

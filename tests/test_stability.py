@@ -181,6 +181,20 @@ def test_sparse_and_dense_routes_count_the_same_modes(case):
         assert dense.eigenvalues[len(listed)] >= listed[-1] - coloured.spectrum_error_bound - 1e-9
 
 
+@pytest.mark.parametrize("case", SPARSE_CASES)
+def test_inertia_route_counts_the_modes_of_the_dense_route_without_eigenvalues(case):
+    packing = SPARSE_CASES[case]()
+    dense = stability_analysis(packing, method="dense")
+    counted = stability_analysis(packing, method="inertia")
+    assert counted.method == "inertia" and counted.inertia_check == "inertia only" and not counted.full_spectrum
+    for name in ("n_zero_modes", "n_negative_modes", "n_prestress_modes", "n_expected_zero_modes", "n_contacts",
+                 "n_degrees_of_freedom"):
+        assert getattr(counted, name) == getattr(dense, name), name
+    assert counted.stable == dense.stable
+    # no eigenvalues beyond the coordinates split off as exact zeros
+    assert np.all(counted.eigenvalues == 0) and len(counted.eigenvalues) <= counted.n_zero_modes
+
+
 def test_interaction_graph_holds_touching_and_nearly_touching_pairs_only():
     # Rod 1 touches rod 0 (overlap 0.2); rod 2 is 1e-4 d from rod 0's surface; rod 3 is 0.5 d away.
     packing = _pair([[10, 10, 10], [10, 10, 10.8], [10, 10, 8.9999], [10, 14.5, 10]],
