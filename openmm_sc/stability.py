@@ -732,10 +732,15 @@ def stability_analysis(packing, zero_tolerance=1e-7, step=None, method="auto"):
     no_end = ~(observables.end_minus | observables.end_plus) & ~rattler & is_rod
     expected = 3 + int(np.count_nonzero(no_end)) + int(np.sum(np.where(is_rod, 5, 3)[rattler]))
     n_dof = int(np.sum(np.where(is_rod, 5, 3)))
+    check = spectrum.inertia_check
+    if method == "inertia" and n_zero < expected:
+        # In a force-balanced packing the rattlers' coordinates and the end-free axial slides are zero modes: fewer
+        # zeros than those means the counts are not to be trusted (measured at N = 8144, alpha = 40, p = 1e-4).
+        check = "inconsistent: fewer zero modes than expected"
     return StabilityAnalysis(
         eigenvalues=eigenvalues, n_degrees_of_freedom=n_dof, n_contacts=observables.n_contacts,
         n_zero_modes=n_zero, n_negative_modes=n_negative,
         n_expected_zero_modes=expected, n_prestress_modes=max(0, n_dof - n_zero - observables.n_contacts),
         zero_tolerance=float(zero_tolerance), step=spectrum.step, asymmetry=spectrum.asymmetry, method=method,
         full_spectrum=spectrum.full, n_force_evaluations=spectrum.n_force_evaluations,
-        spectrum_error_bound=spectrum.error_bound, inertia_check=spectrum.inertia_check)
+        spectrum_error_bound=spectrum.error_bound, inertia_check=check)

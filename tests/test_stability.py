@@ -186,13 +186,26 @@ def test_inertia_route_counts_the_modes_of_the_dense_route_without_eigenvalues(c
     packing = SPARSE_CASES[case]()
     dense = stability_analysis(packing, method="dense")
     counted = stability_analysis(packing, method="inertia")
-    assert counted.method == "inertia" and counted.inertia_check == "inertia only" and not counted.full_spectrum
+    assert counted.method == "inertia" and not counted.full_spectrum
+    # flagged where the zeros fall short of the rattlers and slides: only the unbalanced random start, here
+    balanced = case != "random_alpha10"
+    assert counted.inertia_check == ("inertia only" if balanced else "inconsistent: fewer zero modes than expected")
     for name in ("n_zero_modes", "n_negative_modes", "n_prestress_modes", "n_expected_zero_modes", "n_contacts",
                  "n_degrees_of_freedom"):
         assert getattr(counted, name) == getattr(dense, name), name
     assert counted.stable == dense.stable
     # no eigenvalues beyond the coordinates split off as exact zeros
     assert np.all(counted.eigenvalues == 0) and len(counted.eigenvalues) <= counted.n_zero_modes
+
+
+def test_inertia_counts_below_the_expected_zero_modes_are_flagged(monkeypatch):
+    import openmm_sc.stability as stability
+
+    packing = SPARSE_CASES["compressed"]()
+    monkeypatch.setattr(stability, "count_eigenvalues_below", lambda matrix, value: 0)  # no zero mode at all
+    counted = stability_analysis(packing, method="inertia")
+    assert counted.n_zero_modes == 0 < counted.n_expected_zero_modes
+    assert counted.inertia_check.startswith("inconsistent")
 
 
 def test_interaction_graph_holds_touching_and_nearly_touching_pairs_only():
