@@ -17,7 +17,11 @@ using namespace std;
 const double SpherocylinderContactFinder::END_TOLERANCE = 1e-9;
 const int SpherocylinderContactFinder::CELL_SUBDIVISIONS = 2;
 const double SpherocylinderContactFinder::SKIN_FACTOR = 0.6;
+const double SpherocylinderContactFinder::OUTER_SKIN_FACTOR = 5.0;
 const double SpherocylinderContactFinder::STALE_GRID_FRACTION = 0.25;
+
+/** The slack of the conservative filters: relative 1e-10, so that rounding never drops a pair. */
+static const double FILTER_SLACK = 1.0+1e-10;
 
 namespace {
 
@@ -402,7 +406,8 @@ private:
 } // namespace OpenMMSC
 
 SpherocylinderContactFinder::SpherocylinderContactFinder(const SpherocylinderForce& force) :
-        skin(0.0), listValid(false), numListBuilds(0), numListRefreshes(0), numRefreshGrids(0), listScale(1.0), buildTests(0), gridCellWidth(0.0), threadPool(NULL) {
+        skin(0.0), listSkin(0.0), listValid(false), numListBuilds(0), numListRefreshes(0), numRefreshGrids(0), numInnerRefreshes(0),
+        listScale(1.0), listMismatch(0.0), innerPairMoved(0.0), buildTests(0), gridCellWidth(0.0), threadPool(NULL) {
     int numRods = force.getNumRods();
     end1.resize(numRods);
     end2.resize(numRods);
@@ -435,7 +440,7 @@ double SpherocylinderContactFinder::staleGridDisplacement(const Vec3* box, doubl
         largest2 = max(largest2, max(d1.dot(d1), d2.dot(d2)));
     }
     double largest = sqrt(largest2);
-    return (largest <= STALE_GRID_FRACTION*skin ? largest : -1.0);
+    return (largest <= STALE_GRID_FRACTION*listSkin ? largest : -1.0);
 }
 
 void SpherocylinderContactFinder::setSkin(double newSkin) {
@@ -518,10 +523,12 @@ const vector<pair<int, int> >& SpherocylinderContactFinder::updateNeighbourList(
     if (box != NULL)
         SpherocylinderForceImpl::checkPeriodicBox(box, maxLength+maxDiameter);
     ListUpdate update = assessList(box, maxDiameter);
+    if (update != RebuildList && !planInnerRefresh(maxDiameter))
+        update = RebuildList;
     if (update == RebuildList)
         buildNeighbourList(box, maxLength+maxDiameter);
-    else if (update == RefreshMovedRods)
-        refreshMovedRods(box);
+    else if (!movedRods.empty() || !innerRods.empty())
+        refreshRods(box);
     return neighbourPairs;
 }
 
@@ -529,28 +536,32 @@ SpherocylinderContactFinder::ListUpdate SpherocylinderContactFinder::assessList(
     int numRods = end1.size();
     if (!listValid || skin == 0.0 || (int) listStart.size() != numRods)
         return RebuildList;
+    // The outer list first; planInnerRefresh() then checks the inner one.
     // An isotropic rescaling of the box by lambda (affine compression, as in an enthalpy minimisation) keeps the
     // list, measured against the rescaled configuration, with what is left of the skin after the pair distances
     // shrank by at most |1 - lambda| (d_max + skin).
-    double scale = 1.0, margin = skin;
+    double scale = 1.0, margin = listSkin, mismatch = 0.0;
     if (box != NULL) {
         scale = box[0][0]/listBox[0][0];
-        double mismatch = 0.0;
         for (int k = 0; k < 3; k++) {
             Vec3 d = box[k]-listBox[k]*scale;
             mismatch += sqrt(d.dot(d));
         }
         if (!(mismatch <= 1e-12*sqrt(box[0].dot(box[0]))))
             return RebuildList;
-        margin -= fabs(1.0-scale)*(maxDiameter+skin)+mismatch;
+        margin -= fabs(1.0-scale)*(maxDiameter+listSkin)+mismatch;
         if (margin <= 0.0)
             return RebuildList;
     }
+    listScale = scale;
+    listMismatch = mismatch;
     // A rod is rigid between its caps, so no point of its backbone moved more than its farther cap, m_i. A pair left
     // out of the list was at least d_ij + margin apart and is now at least d_ij + margin - m_i - m_j apart: the list
     // holds while the two largest m_i (of different rods) add up to less than the margin.
+    // The same pass measures the displacements from the inner references, m'_i, for planInnerRefresh().
     moved.resize(numRods);
-    double largest = 0.0, second = 0.0;
+    innerMoved.resize(numRods);
+    double largest = 0.0, second = 0.0, innerLargest = 0.0, innerSecond = 0.0;
     for (int i = 0; i < numRods; i++) {
         Vec3 d1 = capStart[i]-listStart[i]*scale, d2 = capEnd[i]-listEnd[i]*scale;
         moved[i] = sqrt(max(d1.dot(d1), d2.dot(d2)));
@@ -558,77 +569,173 @@ SpherocylinderContactFinder::ListUpdate SpherocylinderContactFinder::assessList(
             second = min(moved[i], largest);
             largest = max(moved[i], largest);
         }
+        Vec3 e1 = capStart[i]-innerStart[i]*scale, e2 = capEnd[i]-innerEnd[i]*scale;
+        innerMoved[i] = sqrt(max(e1.dot(e1), e2.dot(e2)));
+        if (innerMoved[i] > innerSecond) {
+            innerSecond = min(innerMoved[i], innerLargest);
+            innerLargest = max(innerMoved[i], innerLargest);
+        }
     }
+    innerPairMoved = innerLargest+innerSecond;
+    movedRods.clear();
     if (largest+second < margin)
         return KeepList;
     // Often only a few rods (rattlers, a rod turning) have used up the skin. Once the rods that moved at least half the
     // margin are searched again from where they are now, every other rod has moved less than half of it, so the two
     // largest displacements add up to less than the margin again. Worth it while those searches are much cheaper
     // than the last full build, and while the rescaling has left at least half the skin.
-    movedRods.clear();
     for (int i = 0; i < numRods; i++)
         if (!(moved[i] < 0.5*margin))
             movedRods.push_back(i);
-    listScale = scale;
-    if (margin < 0.5*skin || 4.0*(double) movedRods.size()*numRods > (double) buildTests)
+    if (margin < 0.5*listSkin || 4.0*(double) movedRods.size()*numRods > (double) buildTests)
         return RebuildList;
     return RefreshMovedRods;
 }
 
-void SpherocylinderContactFinder::refreshMovedRods(const Vec3* box) const {
-    // A pair (f, j) with f refreshed is left out only if its backbones are at least lambda (d_fj + skin) + m_j apart
-    // now: then in the list's frame (positions / lambda) it stands at least d_fj + skin - m_f' - m_j' from contact
-    // later, with m' the displacements from the references, exactly as a pair of a full build does (the triangle
-    // inequality carries m_j from the reference to now). The references of f move to now.
+bool SpherocylinderContactFinder::planInnerRefresh(double maxDiameter) const {
+    // A contact is never missing from the inner list when
+    // - every pair left out of the outer list is at least lambda (d + S) - m_i - m_j apart, so no contact while the
+    //   outer list holds (assessList(), and the rods searched in the grid);
+    // - every pair of the outer list left out of the inner one was at least d + skin apart in the list's frame at its
+    //   rods' inner references, and the two largest m'_i add up to less than what the rescaling has left of the skin.
+    // The second holds for every outer pair because each rod that gets a new inner reference tests all its outer pairs
+    // again, and each pair that joins the outer list is tested as it joins. When the inner list needs it, the rods
+    // that moved at least half the inner margin since their inner references are searched again among their outer
+    // neighbours (innerRods), unless the grid searches them anyway. False: build both lists again.
     int numRods = end1.size();
-    double scale = listScale, largestMoved = 0.0, largestRadius = 0.0;
-    vector<char> refreshed(numRods, 0);
-    for (int f : movedRods)
-        refreshed[f] = 1;
-    for (int i = 0; i < numRods; i++) {
-        if (!refreshed[i])
-            largestMoved = max(largestMoved, moved[i]);
-        largestRadius = max(largestRadius, 0.5*diameter[i]);
+    double scale = listScale, margin = skin-fabs(1.0-scale)*(maxDiameter+skin)-listMismatch;
+    if (margin < 0.5*skin)
+        return false;
+    innerRods.clear();
+    bool innerHolds = (innerPairMoved < margin);
+    if (innerHolds && movedRods.empty())
+        return true;
+    inGrid.assign(numRods, 0);
+    for (int g : movedRods)
+        inGrid[g] = 1;
+    inInner = inGrid;
+    if (!innerHolds)
+        for (int i = 0; i < numRods; i++)
+            if (!(innerMoved[i] < 0.5*margin) && !inGrid[i]) {
+                inInner[i] = 1;
+                innerRods.push_back(i);
+            }
+    return true;
+}
+
+void SpherocylinderContactFinder::buildOuterAdjacency(const vector<vector<pair<int, int> > >& found) const {
+    outerNeighbours.resize(end1.size());
+    for (vector<int>& row : outerNeighbours)
+        row.clear();
+    for (const vector<pair<int, int> >& pairs : found)
+        for (const pair<int, int>& p : pairs) {
+            outerNeighbours[p.first].push_back(p.second);
+            outerNeighbours[p.second].push_back(p.first);
+        }
+}
+
+void SpherocylinderContactFinder::updateOuterAdjacency(const vector<vector<pair<int, int> > >& found) const {
+    // The rods searched in the grid leave their old outer neighbours' rows and get the pairs just found.
+    for (int g : movedRods) {
+        for (int k : outerNeighbours[g]) {
+            vector<int>& row = outerNeighbours[k];
+            auto at = find(row.begin(), row.end(), g);
+            if (at != row.end()) {
+                *at = row.back();
+                row.pop_back();
+            }
+        }
+        outerNeighbours[g].clear();
     }
-    // All rods as plain arrays in the cell order of a grid over their centres, for the same conservative filter as the
-    // full build, with a reach that covers lambda (r_f + r_j + skin) + m_j for every j. Rod j can pass only if its
-    // centre lies within h_j + r_j + reach of rod f's backbone, so f sweeps only the runs of cells near its backbone.
-    double grow = max(scale, 1.0), largestHalfLength = 0.0, largestReach = 0.0;
-    for (int i = 0; i < numRods; i++)
-        largestHalfLength = max(largestHalfLength, halfLength[i]);
-    for (int f : movedRods)
-        largestReach = max(largestReach, grow*(0.5*diameter[f]+skin)+(grow-1.0)*largestRadius+largestMoved);
-    // The grid and its sweep arrays may hold the rods where they were a few refreshes ago, each within `stale` of
-    // where it is now: a backbone within reach of rod f now is within reach + stale of f as the grid has it.
-    double cellWidth = 0.5*(largestHalfLength+largestReach+largestRadius);
-    double stale = staleGridDisplacement(box, cellWidth);
-    if (stale < 0.0) {
-        refreshGrid.reset(new CentreGrid(box, centre, cellWidth));
-        fillSweepArrays(refreshGrid->getMembers(), refreshSweep);
-        gridStart = capStart;
-        gridEnd = capEnd;
-        if (box != NULL)
-            for (int k = 0; k < 3; k++)
-                gridBox[k] = box[k];
-        gridCellWidth = cellWidth;
-        stale = 0.0;
-        numRefreshGrids++;
+    for (const vector<pair<int, int> >& pairs : found)
+        for (const pair<int, int>& p : pairs) {
+            outerNeighbours[p.first].push_back(p.second);
+            outerNeighbours[p.second].push_back(p.first);
+        }
+}
+
+void SpherocylinderContactFinder::refreshRods(const Vec3* box) const {
+    // Rods searched in the grid (movedRods, G): a pair (f, j) is left out of the outer list only if its backbones are
+    // at least lambda (d_fj + S) + m_j apart now: then in the list's frame (positions / lambda) it stands at least
+    // d_fj + S - m_f' - m_j' from contact later, with m' the displacements from the references, exactly as a pair of a
+    // full build does (the triangle inequality carries m_j from the reference to now). The same distance decides the
+    // inner pairs of f, against lambda (d_fj + skin) + m'_j with the inner displacement m' (0 for a rod that gets a
+    // new inner reference now).
+    // Rods searched among their outer neighbours alone (innerRods): rod f tests each outer neighbour j outside G
+    // against the same inner limit; the pairs with a rod of G are listed by that rod's grid search (the neighbours of
+    // f outside G are the same before and after it). Both kinds of search run in one parallel pass.
+    int numRods = end1.size();
+    double scale = listScale, largestMoved = 0.0, largestRadius = 0.0, grow = max(scale, 1.0), largestHalfLength = 0.0;
+    double stale = 0.0;
+    int numGrid = movedRods.size(), numOuter = innerRods.size();
+    if (numGrid > 0) {
+        for (int i = 0; i < numRods; i++) {
+            if (!inGrid[i])
+                largestMoved = max(largestMoved, moved[i]);
+            largestRadius = max(largestRadius, 0.5*diameter[i]);
+            largestHalfLength = max(largestHalfLength, halfLength[i]);
+        }
+        // All rods as plain arrays in the cell order of a grid over their centres, for the same conservative filter as
+        // the full build, with a reach that covers lambda (r_f + r_j + S) + m_j for every j. Rod j can pass only if its
+        // centre lies within h_j + r_j + reach of rod f's backbone, so f sweeps only the runs of cells near its backbone.
+        double largestReach = 0.0;
+        for (int f : movedRods)
+            largestReach = max(largestReach, grow*(0.5*diameter[f]+listSkin)+(grow-1.0)*largestRadius+largestMoved);
+        // The grid and its sweep arrays may hold the rods where they were a few refreshes ago, each within `stale` of
+        // where it is now: a backbone within reach of rod f now is within reach + stale of f as the grid has it.
+        double cellWidth = 0.5*(largestHalfLength+largestReach+largestRadius);
+        stale = staleGridDisplacement(box, cellWidth);
+        if (stale < 0.0) {
+            refreshGrid.reset(new CentreGrid(box, centre, cellWidth));
+            fillSweepArrays(refreshGrid->getMembers(), refreshSweep);
+            gridStart = capStart;
+            gridEnd = capEnd;
+            if (box != NULL)
+                for (int k = 0; k < 3; k++)
+                    gridBox[k] = box[k];
+            gridCellWidth = cellWidth;
+            stale = 0.0;
+            numRefreshGrids++;
+        }
     }
-    const CentreGrid& cells = *refreshGrid;
-    const SweepArrays& all = refreshSweep;
-    int numMoved = movedRods.size();
-    int numChunks = min(numMoved, 4*numThreads());
-    vector<vector<pair<int, int> > > chunkPairs(numChunks);
+    int numWork = numGrid+numOuter;
+    int numChunks = min(numWork, 4*numThreads());
+    vector<vector<pair<int, int> > > chunkOuter(numChunks), chunkInner(numChunks);
     forEachChunk(numChunks, [&](int chunk) {
         vector<double> candidate;
         CentreGrid::RowScratch scratch;
         vector<pair<int, int> > runs;
-        vector<pair<int, int> >& found = chunkPairs[chunk];
-        found.clear();
-        int first = (int) ((long long) numMoved*chunk/numChunks), last = (int) ((long long) numMoved*(chunk+1)/numChunks);
+        vector<pair<int, int> >& outer = chunkOuter[chunk];
+        vector<pair<int, int> >& inner = chunkInner[chunk];
+        outer.clear();
+        inner.clear();
+        int first = (int) ((long long) numWork*chunk/numChunks), last = (int) ((long long) numWork*(chunk+1)/numChunks);
         for (int k = first; k < last; k++) {
+            if (k >= numGrid) {
+                // Before the exact distance, the conservative bounds of the filter: bounding spheres, then the
+                // distance of j's centre from f's axis line.
+                int f = innerRods[k-numGrid];
+                Vec3 axis = (halfLength[f] > 0 ? (capEnd[f]-capStart[f])/(2*halfLength[f]) : Vec3(1, 0, 0));
+                for (int j : outerNeighbours[f]) {
+                    if (inGrid[j] || (inInner[j] && j < f))
+                        continue;
+                    double limit = scale*(0.5*(diameter[f]+diameter[j])+skin)+(inInner[j] ? 0.0 : innerMoved[j]);
+                    Vec3 d = centre[f]-centre[j];
+                    if (box != NULL)
+                        d = minimumImage(d, box);
+                    double d2 = d.dot(d), along = d.dot(axis);
+                    double sphere = (halfLength[f]+halfLength[j]+limit)*FILTER_SLACK, line = (halfLength[j]+limit)*FILTER_SLACK;
+                    if (d2 > sphere*sphere || d2-along*along > line*line)
+                        continue;
+                    if (backboneDistance(f, j, box) < limit)
+                        inner.push_back(make_pair(min(f, j), max(f, j)));
+                }
+                continue;
+            }
+            const CentreGrid& cells = *refreshGrid;
+            const SweepArrays& all = refreshSweep;
             int f = movedRods[k];
-            double reach = grow*(0.5*diameter[f]+skin)+(grow-1.0)*largestRadius+largestMoved+stale;
+            double reach = grow*(0.5*diameter[f]+listSkin)+(grow-1.0)*largestRadius+largestMoved+stale;
             cells.runsNear(capStart[f], capEnd[f], largestHalfLength+largestRadius+reach, scratch, runs);
             Vec3 axis = (halfLength[f] > 0 ? (capEnd[f]-capStart[f])/(2*halfLength[f]) : Vec3(1, 0, 0));
             for (const pair<int, int>& run : runs) {
@@ -637,37 +744,55 @@ void SpherocylinderContactFinder::refreshMovedRods(const Vec3* box) const {
                 filterRun(all, centre[f], axis, halfLength[f], reach, from, to, box, &candidate[0]);
                 for (int b = from; b < to; b++) {
                     int j = all.index[b];
-                    if (candidate[b] == 0.0 || j == f || (refreshed[j] && j < f))
+                    if (candidate[b] == 0.0 || j == f || (inGrid[j] && j < f))
                         continue;
-                    double limit = scale*(0.5*(diameter[f]+diameter[j])+skin)+(refreshed[j] ? 0.0 : moved[j]);
-                    if (backboneDistance(f, j, box) < limit)
-                        found.push_back(make_pair(min(f, j), max(f, j)));
+                    double contact = 0.5*(diameter[f]+diameter[j]), distance = backboneDistance(f, j, box);
+                    if (distance < scale*(contact+listSkin)+(inGrid[j] ? 0.0 : moved[j]))
+                        outer.push_back(make_pair(min(f, j), max(f, j)));
+                    if (distance < scale*(contact+skin)+(inInner[j] ? 0.0 : innerMoved[j]))
+                        inner.push_back(make_pair(min(f, j), max(f, j)));
                 }
             }
         }
     });
+    // Every inner pair of a rod with new inner pairs was just found again.
     size_t kept = 0;
     for (size_t p = 0; p < neighbourPairs.size(); p++)
-        if (!refreshed[neighbourPairs[p].first] && !refreshed[neighbourPairs[p].second])
+        if (!inInner[neighbourPairs[p].first] && !inInner[neighbourPairs[p].second])
             neighbourPairs[kept++] = neighbourPairs[p];
     neighbourPairs.resize(kept);
-    for (const vector<pair<int, int> >& found : chunkPairs)
+    for (const vector<pair<int, int> >& found : chunkInner)
         neighbourPairs.insert(neighbourPairs.end(), found.begin(), found.end());
-    for (int f : movedRods) {
-        listStart[f] = capStart[f]/scale;
-        listEnd[f] = capEnd[f]/scale;
+    if (numGrid > 0) {
+        updateOuterAdjacency(chunkOuter);
+        for (int f : movedRods) {
+            listStart[f] = capStart[f]/scale;
+            listEnd[f] = capEnd[f]/scale;
+        }
+        numListRefreshes++;
     }
-    numListRefreshes++;
+    for (int f = 0; f < numRods; f++)
+        if (inInner[f]) {
+            innerStart[f] = capStart[f]/scale;
+            innerEnd[f] = capEnd[f]/scale;
+        }
+    if (numOuter > 0)
+        numInnerRefreshes++;
 }
 
 void SpherocylinderContactFinder::buildNeighbourList(const Vec3* box, double reach) const {
-    CentreCells cells(centre, box, max(reach+skin, 1e-6), CELL_SUBDIVISIONS);
+    // The outer skin S where the box allows: a pair of backbones within d + S must have centres within half the box's
+    // smallest width for the minimum image to find it, so S shrinks in narrow boxes, down to the skin (one list then).
+    listSkin = OUTER_SKIN_FACTOR*skin;
+    if (box != NULL)
+        listSkin = max(skin, min(listSkin, 0.5*SpherocylinderForceImpl::smallestWidth(box)-reach));
+    CentreCells cells(centre, box, max(reach+listSkin, 1e-6), CELL_SUBDIVISIONS);
     const vector<int>& members = cells.getMembers();
     // The rods in cell order, as separate arrays so that the filter loop is a plain sweep the compiler vectorises.
     fillSweepArrays(members, sweep);
     int numCells = cells.getNumCells();
     int numChunks = min(numCells, 16*numThreads());
-    vector<vector<pair<int, int> > > chunkPairs(numChunks);
+    vector<vector<pair<int, int> > > chunkPairs(numChunks), chunkInner(numChunks);
     atomic<long long> totalTests(0);
     forEachChunk(numChunks, [&](int chunk) {
         long long tests = 0;
@@ -675,7 +800,9 @@ void SpherocylinderContactFinder::buildNeighbourList(const Vec3* box, double rea
         vector<double> candidate;
         SweepArrays near;
         vector<pair<int, int> >& found = chunkPairs[chunk];
+        vector<pair<int, int> >& inner = chunkInner[chunk];
         found.clear();
+        inner.clear();
         int first = (int) ((long long) numCells*chunk/numChunks), last = (int) ((long long) numCells*(chunk+1)/numChunks);
         for (int cell = first; cell < last; cell++) {
             int begin = cells.getCellStart(cell), end = cells.getCellStart(cell+1);
@@ -696,17 +823,18 @@ void SpherocylinderContactFinder::buildNeighbourList(const Vec3* box, double rea
                     filterCandidates<false>(a, near, from, count, box, &candidate[0]);
                 for (int b = from; b < count; b++)
                     if (candidate[b] != 0.0)
-                        testCandidate(sweep.index[a], near.index[b], box, found);
+                        testCandidate(sweep.index[a], near.index[b], box, found, inner);
             }
         }
         totalTests += tests;
     });
     buildTests = totalTests;
     neighbourPairs.clear();
-    for (const vector<pair<int, int> >& found : chunkPairs)
+    for (const vector<pair<int, int> >& found : chunkInner)
         neighbourPairs.insert(neighbourPairs.end(), found.begin(), found.end());
-    listStart = capStart;
-    listEnd = capEnd;
+    listStart = innerStart = capStart;
+    listEnd = innerEnd = capEnd;
+    buildOuterAdjacency(chunkPairs);
     if (box != NULL)
         for (int k = 0; k < 3; k++)
             listBox[k] = box[k];
@@ -716,9 +844,6 @@ void SpherocylinderContactFinder::buildNeighbourList(const Vec3* box, double rea
     refreshGrid.reset();
 }
 
-/** The slack of the conservative filters: relative 1e-10, so that rounding never drops a pair. */
-
-static const double FILTER_SLACK = 1.0+1e-10;
 
 #if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__)
 // The filter loop also in an AVX2 clone (4 doubles a vector), chosen at load time where the processor has it. The
@@ -807,7 +932,7 @@ void SpherocylinderContactFinder::filterCandidates(int a, const SweepArrays& nea
         for (int k = 0; k < 3; k++)
             for (int m = 0; m < 3; m++)
                 boxData[3*k+m] = box[k][m];
-    sweepFilter<PERIODIC>(p, from, to, r.x[a], r.y[a], r.z[a], r.ux[a], r.uy[a], r.uz[a], r.halfLength[a], r.radius[a]+skin, boxData, candidate);
+    sweepFilter<PERIODIC>(p, from, to, r.x[a], r.y[a], r.z[a], r.ux[a], r.uy[a], r.uz[a], r.halfLength[a], r.radius[a]+listSkin, boxData, candidate);
 }
 
 void SpherocylinderContactFinder::filterRun(const SweepArrays& all, const Vec3& centreF, const Vec3& axisF, double halfLengthF, double reach,
@@ -862,11 +987,15 @@ void SpherocylinderContactFinder::gatherRods(const CentreCells& cells, const vec
         }
 }
 
-void SpherocylinderContactFinder::testCandidate(int i, int j, const Vec3* box, vector<pair<int, int> >& found) const {
+void SpherocylinderContactFinder::testCandidate(int i, int j, const Vec3* box, vector<pair<int, int> >& outer,
+                                                vector<pair<int, int> >& inner) const {
     if (i > j)
         swap(i, j);
-    if (backboneDistance(i, j, box) < 0.5*(diameter[i]+diameter[j])+skin)
-        found.push_back(make_pair(i, j));
+    double contact = 0.5*(diameter[i]+diameter[j]), distance = backboneDistance(i, j, box);
+    if (distance < contact+listSkin)
+        outer.push_back(make_pair(i, j));
+    if (distance < contact+skin)
+        inner.push_back(make_pair(i, j));
 }
 
 double SpherocylinderContactFinder::backboneDistance(int i, int j, const Vec3* box) const {

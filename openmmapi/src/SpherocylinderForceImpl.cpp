@@ -51,11 +51,15 @@ void SpherocylinderForceImpl::validate(const SpherocylinderForce& force, int num
     }
 }
 
-void SpherocylinderForceImpl::checkPeriodicBox(const Vec3* box, double reach) {
+double SpherocylinderForceImpl::smallestWidth(const Vec3* box) {
     double volume = box[0][0]*box[1][1]*box[2][2];
     double width = volume/sqrt(box[1].cross(box[2]).dot(box[1].cross(box[2])));
     width = min(width, volume/sqrt(box[0].cross(box[2]).dot(box[0].cross(box[2]))));
-    width = min(width, volume/sqrt(box[0].cross(box[1]).dot(box[0].cross(box[1]))));
+    return min(width, volume/sqrt(box[0].cross(box[1]).dot(box[0].cross(box[1]))));
+}
+
+void SpherocylinderForceImpl::checkPeriodicBox(const Vec3* box, double reach) {
+    double width = smallestWidth(box);
     if (!(0.5*width >= reach)) {
         stringstream msg;
         msg << "SpherocylinderForce: the periodic box is too small: its smallest width " << width

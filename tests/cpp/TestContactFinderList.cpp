@@ -6,6 +6,7 @@
  */
 #include "SpherocylinderForce.h"
 #include "internal/SpherocylinderContactFinder.h"
+#include "internal/SpherocylinderForceImpl.h"
 #include "openmm/internal/AssertionUtilities.h"
 #include <algorithm>
 #include <cmath>
@@ -18,6 +19,9 @@ using namespace OpenMMSC;
 using namespace std;
 
 namespace {
+
+/** Over all runs of testListFollowsMoves(): the refreshes that searched a grid, and the grids made. */
+long long gridRefreshes = 0, gridsMade = 0;
 
 /** A rod system: caps of rod k are particles 2k and 2k+1. */
 struct Rods {
@@ -85,7 +89,7 @@ void testListFollowsMoves(double alpha, int numRods, double edge, int numMoves, 
     SpherocylinderForce force = makeForce(rods, periodic);
     SpherocylinderContactFinder kept(force), fresh(force);
     fresh.setSkin(0.0);
-    double skin = SpherocylinderContactFinder::SKIN_FACTOR*1.4;
+    double skin = SpherocylinderContactFinder::SKIN_FACTOR*1.4, outerSkin = SpherocylinderContactFinder::OUTER_SKIN_FACTOR*skin;
     Vec3 drift = (periodic ? Vec3() : Vec3(0.05, -0.03, 0.02)*skin);
     long long compared = 0;
     for (int move = 0; move < numMoves; move++) {
@@ -93,11 +97,14 @@ void testListFollowsMoves(double alpha, int numRods, double edge, int numMoves, 
             moveRod(rods, k, Vec3(uniform(rng), uniform(rng), uniform(rng))*(0.06*skin)+(k%5 == 0 ? drift : Vec3()), 0.06*skin/alpha*uniform(rng), rng);
         if (move%50 == 49)
             for (int k = 0; k < numRods; k++)
-                moveRod(rods, k, Vec3(uniform(rng), uniform(rng), uniform(rng))*(0.6*skin), 0.6*skin/alpha*uniform(rng), rng);
+                moveRod(rods, k, Vec3(uniform(rng), uniform(rng), uniform(rng))*(0.6*outerSkin), 0.6*outerSkin/alpha*uniform(rng), rng);
+        // Fast rods: one beyond the inner skin (searched among its outer neighbours), one beyond the outer skin
+        // (searched in the grid).
         int fast = move%3;
         for (int n = 0; n < fast; n++) {
             int k = (int) ((0.5+0.5*uniform(rng))*(numRods-1));
-            moveRod(rods, k, Vec3(uniform(rng), uniform(rng), uniform(rng))*(0.8*skin), 1.2*skin/alpha*uniform(rng), rng);
+            double step = (n == 0 ? 0.8*skin : 0.8*outerSkin);
+            moveRod(rods, k, Vec3(uniform(rng), uniform(rng), uniform(rng))*step, 1.5*step/alpha*uniform(rng), rng);
         }
         if (move%7 == 6) {
             double scale = 1.0+2e-3*uniform(rng);
@@ -118,13 +125,29 @@ void testListFollowsMoves(double alpha, int numRods, double edge, int numMoves, 
         compared += all.size();
     }
     // The test must have exercised what it is about: contacts, refreshes, and fewer full builds than moves.
+    cout << (periodic ? "periodic" : "open") << ", alpha " << alpha << ", N " << numRods << ", edge " << edge << ": " << numMoves << " moves, " << compared << " contacts compared, "
+         << kept.getNumListBuilds() << " builds, " << kept.getNumListRefreshes() << " grid refreshes, " << kept.getNumRefreshGrids() << " refresh grids, "
+         << kept.getNumInnerRefreshes() << " inner refreshes, outer skin " << kept.getOuterSkin() << endl;
     ASSERT(compared > 10*numMoves);
     ASSERT(kept.getNumListRefreshes() > numMoves/10);
     ASSERT(kept.getNumListBuilds() > 1 && kept.getNumListBuilds() < numMoves/10);
-    // Some refreshes searched a grid made for an earlier one (rods up to a quarter skin from where it has them).
-    ASSERT(kept.getNumRefreshGrids() > 1 && kept.getNumRefreshGrids() < kept.getNumListRefreshes());
-    cout << (periodic ? "periodic" : "open") << ", alpha " << alpha << ", N " << numRods << ", edge " << edge << ": " << numMoves << " moves, " << compared << " contacts compared, "
-         << kept.getNumListBuilds() << " builds, " << kept.getNumListRefreshes() << " refreshes, " << kept.getNumRefreshGrids() << " refresh grids" << endl;
+    // A grid may serve several refreshes (rods up to a quarter of the outer skin from where it has them); main()
+    // checks that some did.
+    ASSERT(kept.getNumRefreshGrids() > 1 && kept.getNumRefreshGrids() <= kept.getNumListRefreshes());
+    gridRefreshes += kept.getNumListRefreshes();
+    gridsMade += kept.getNumRefreshGrids();
+    // Where the box is wide enough for the outer skin, rods were also searched among their outer neighbours alone;
+    // in the narrowest box the outer list is the inner one.
+    double width = SpherocylinderForceImpl::smallestWidth(box), reach = alpha+1.4;
+    if (!periodic || 0.5*width-reach >= SpherocylinderContactFinder::OUTER_SKIN_FACTOR*skin) {
+        ASSERT_EQUAL_TOL(SpherocylinderContactFinder::OUTER_SKIN_FACTOR*skin, kept.getOuterSkin(), 1e-12);
+        ASSERT(kept.getNumInnerRefreshes() > numMoves/10);
+    }
+    else {
+        ASSERT(kept.getOuterSkin() < SpherocylinderContactFinder::OUTER_SKIN_FACTOR*skin);
+        if (0.5*width-reach <= skin)
+            ASSERT_EQUAL(0, kept.getNumInnerRefreshes());
+    }
 }
 
 /**
@@ -187,6 +210,8 @@ int main() {
         testListFollowsMoves(40.0, 150, 86.0, 150, 3);
         testListFollowsMoves(10.0, 300, 30.0, 200, 4, false);
         testListFollowsMoves(40.0, 200, 100.0, 150, 5, false);
+        cout << gridRefreshes << " grid refreshes, " << gridsMade << " grids made" << endl;
+        ASSERT(gridsMade < gridRefreshes);
     }
     catch (const exception& e) {
         cout << "exception: " << e.what() << endl;

@@ -45,7 +45,13 @@ struct RodPairContact {
 /**
  * Finds the overlapping pairs of rods and evaluates each with
  * SpherocylinderGeometry. Candidates come from a Verlet list of the pairs
- * whose backbones lie within d_ij + skin of each other; it is built with a
+ * whose backbones lie within d_ij + skin of each other (the inner list). It is
+ * kept inside an outer list of the pairs within d_ij + S, S = OUTER_SKIN_FACTOR
+ * skin (less where a periodic box is too narrow for it, down to the skin), so
+ * that a rod that has used up its share of the skin is searched again among its
+ * outer neighbours only, as long as the rods' displacements since the outer
+ * list's references leave it complete for that rod; otherwise, and when the outer
+ * list itself is stale, the rod is searched in a centre grid. The outer list is built with a
  * cell list over the rod centres (cells at least (l_max + d_max + skin)/2 wide
  * and a stencil of two cells each way; a bounding-sphere test, then the
  * distance of each centre from the other rod's axis line, then the exact
@@ -67,6 +73,8 @@ public:
     static const int CELL_SUBDIVISIONS;
     /** The default skin in units of the largest diameter (measured: 0.6 beats 0.3 and 1.0 for FIRE at alpha = 10 and 40). */
     static const double SKIN_FACTOR;
+    /** The outer list's skin S in units of the skin (where the box allows). */
+    static const double OUTER_SKIN_FACTOR;
     /**
      * @param force  the force whose rods and parameters are copied
      */
@@ -91,12 +99,23 @@ public:
         return numListBuilds;
     }
     /**
-     * The number of times the list was refreshed for the few rods that moved: when only rods that
-     * moved at least half the remaining skin make it stale, their pairs are searched again (among the rods whose
+     * The number of times the outer list was refreshed for the few rods that moved: when only rods that
+     * moved at least half the remaining outer skin make it stale, their pairs are searched again (among the rods whose
      * centres lie in the cells of a centre grid near each moved rod) and the rest of the list is kept.
      */
     long long getNumListRefreshes() const {
         return numListRefreshes;
+    }
+    /**
+     * The number of times the inner list was refreshed from the outer list alone: rods that moved at least half the
+     * inner skin's remaining margin searched again among their outer neighbours.
+     */
+    long long getNumInnerRefreshes() const {
+        return numInnerRefreshes;
+    }
+    /** The outer list's skin S of the last full build (nm). */
+    double getOuterSkin() const {
+        return listSkin;
     }
     /**
      * The number of times the refreshes' centre grid was made. It is kept from one refresh to the next while the box
@@ -179,7 +198,10 @@ private:
     enum ListUpdate {KeepList, RefreshMovedRods, RebuildList};
     ListUpdate assessList(const OpenMM::Vec3* box, double maxDiameter) const;
     void buildNeighbourList(const OpenMM::Vec3* box, double reach) const;
-    void refreshMovedRods(const OpenMM::Vec3* box) const;
+    bool planInnerRefresh(double maxDiameter) const;
+    void refreshRods(const OpenMM::Vec3* box) const;
+    void buildOuterAdjacency(const std::vector<std::vector<std::pair<int, int> > >& found) const;
+    void updateOuterAdjacency(const std::vector<std::vector<std::pair<int, int> > >& found) const;
     struct SweepArrays;
     template <bool PERIODIC>
     void filterCandidates(int a, const SweepArrays& near, int from, int to, const OpenMM::Vec3* box, double* candidate) const;
@@ -187,7 +209,8 @@ private:
                    int from, int to, const OpenMM::Vec3* box, double* candidate) const;
     void fillSweepArrays(const std::vector<int>& order, SweepArrays& r) const;
     void gatherRods(const CentreCells& cells, const std::vector<int>& cellList, SweepArrays& near) const;
-    void testCandidate(int i, int j, const OpenMM::Vec3* box, std::vector<std::pair<int, int> >& found) const;
+    void testCandidate(int i, int j, const OpenMM::Vec3* box, std::vector<std::pair<int, int> >& outer,
+                       std::vector<std::pair<int, int> >& inner) const;
     double backboneDistance(int i, int j, const OpenMM::Vec3* box) const;
     void forEachChunk(int numChunks, const std::function<void (int)>& work) const;
     int numThreads() const;
@@ -203,18 +226,30 @@ private:
     // Per-call scratch: cap centres with end2 moved to end1's image.
     mutable std::vector<OpenMM::Vec3> capStart, capEnd, centre;
     mutable std::vector<double> halfLength;
-    // The Verlet list and the configuration it was built for.
+    // The inner list (neighbourPairs, skin) and the outer list (outerNeighbours, listSkin), each rod's references of
+    // both in the frame of the box of the last full build (positions / the isotropic scale since).
     double skin;
+    mutable double listSkin;
     mutable std::vector<std::pair<int, int> > neighbourPairs;
-    mutable std::vector<OpenMM::Vec3> listStart, listEnd;
+    mutable std::vector<OpenMM::Vec3> listStart, listEnd, innerStart, innerEnd;
     mutable OpenMM::Vec3 listBox[3];
     mutable bool listValid;
-    mutable long long numListBuilds, numListRefreshes, numRefreshGrids;
-    // Set by assessList(): each rod's displacement since its list reference (nm), the rods to refresh, the
-    // isotropic scale of the box since the list was built, and the filter tests the last full build made.
+    mutable long long numListBuilds, numListRefreshes, numRefreshGrids, numInnerRefreshes;
+    // Set by assessList(): each rod's displacement since its outer reference (nm), the rods to search in the grid, the
+    // isotropic scale of the box since the list was built and the mismatch of the box with that scaling, and the
+    // filter tests the last full build made.
     mutable std::vector<double> moved;
     mutable std::vector<int> movedRods;
-    mutable double listScale;
+    mutable double listScale, listMismatch;
+    // Set by assessList(): each rod's displacement since its inner reference (nm) and the sum of the two largest. Set
+    // by planInnerRefresh(): whether a rod is searched in the grid (G) or gets new inner pairs (I, G included), and the
+    // rods of I outside G (searched in the outer list).
+    mutable std::vector<double> innerMoved;
+    mutable double innerPairMoved;
+    mutable std::vector<char> inGrid, inInner;
+    mutable std::vector<int> innerRods;
+    // The outer list as neighbours per rod, made by a full build and updated by each grid search.
+    mutable std::vector<std::vector<int> > outerNeighbours;
     mutable long long buildTests;
     mutable SweepArrays sweep;
     // The centre grid of the refreshes, its rods as sweep arrays, and the caps and box it was made for: kept from one

@@ -52,6 +52,12 @@ public:
      */
     static void validateRod(int index, int end1, int end2, double diameter);
     /**
+     * The smallest distance between opposite faces of a periodic box (nm).
+     *
+     * @param boxVectors  the box vectors in reduced form (nm)
+     */
+    static double smallestWidth(const OpenMM::Vec3* boxVectors);
+    /**
      * Check that a periodic box keeps the minimum image unique: every contact
      * has centre separations up to l_max + d_max, which must not exceed half of
      * the box's smallest width (the distance between opposite faces).
