@@ -17,8 +17,9 @@ evaluations and steps are timed in alternating batches, the fastest of
 rebuilds a FIRE step includes and a static force evaluation does not: the cost
 of one rebuild (a force-and-energy evaluation after every rod was translated by
 more than the skin, minus one after the same positions were set again) times the
-rebuilds per step (OpenCL: ``getNeighborListStatistics``; Reference and CPU: the
-list's own staleness rule replayed on 100 steps' cap positions). It also times a
+rebuilds per step (OpenCL: ``getNeighborListStatistics``; Reference and CPU: not
+counted, since their two-level list is refreshed in place for the rods that moved and
+those refreshes are in the step's time; the full-build cost is still measured). It also times a
 ``VerletIntegrator`` step (dt = 1e-9 ps, so the list is kept) at the same
 configuration: one force evaluation in OpenMM's C++ loop, without the State
 that ``getState`` builds and wraps (at N = 1000 that overhead is about half a
@@ -129,8 +130,6 @@ def measure(packing, platform, properties, args):
 
 
 INTEGRATORS = {"custom": FIREIntegrator, "compiled": CompiledFIREIntegrator}
-# SpherocylinderContactFinder::SKIN_FACTOR (Reference, CPU): the Verlet skin in units of d_max.
-REFERENCE_SKIN_FACTOR = 0.6
 
 
 def interleaved(functions, calls, repeats):
@@ -189,27 +188,31 @@ def measure_integrator(packing, platform, properties, args, kind):
            "cpu_fire_step_s": step_cpu, "cpu_ratio_to_force_energy": step_cpu / both_cpu}
     builds, rebuild = list_rebuilds(context, fire, platform, args)
     row.update({"list_builds_per_step": builds, "list_rebuild_s": rebuild,
-                "list_rebuild_share_of_step": builds * rebuild / step,
-                "ratio_to_force_energy_without_rebuilds": (step - builds * rebuild) / both})
+                "list_rebuild_share_of_step": None if builds is None else builds * rebuild / step,
+                "ratio_to_force_energy_without_rebuilds": None if builds is None else (step - builds * rebuild) / both})
     return row
 
 
 def list_rebuilds(context, fire, platform, args, steps=100):
-    """(rebuilds per FIRE step, seconds per rebuild) of the SpherocylinderForce's neighbour list."""
+    """(rebuilds per FIRE step, seconds per full rebuild) of the SpherocylinderForce's neighbour list.
+
+    The rebuilds per step are counted on OpenCL and CUDA (``getNeighborListStatistics``). On Reference and CPU
+    they are None: that list is mostly refreshed in place for the rods that moved (two levels, see
+    ``SpherocylinderContactFinder``), so full builds are rare and the refreshes are part of the step's time;
+    a replay of a single-list rule would misstate them.
+    """
     system = context.getSystem()
     force = next(openmm_sc.SpherocylinderForce.cast(system.getForce(i)) for i in range(system.getNumForces())
                  if openmm_sc.SpherocylinderForce.isinstance(system.getForce(i)))
     state = context.getState(getPositions=True)
     positions = state.getPositions(asNumpy=True).value_in_unit(openmm.unit.nanometer)
-    box = np.asarray(state.getPeriodicBoxVectors(asNumpy=True).value_in_unit(openmm.unit.nanometer))
-    ends = np.array([force.getRodParameters(i)[:2] for i in range(force.getNumRods())])
     diameter = max(force.getRodParameters(i)[2] for i in range(force.getNumRods()))
     if platform in ("OpenCL", "CUDA"):
         start = force.getNeighborListStatistics(context)[0]
         fire.step(steps)
         builds = (force.getNeighborListStatistics(context)[0] - start) / steps
     else:
-        builds = replayed_builds(context, fire, ends, box, REFERENCE_SKIN_FACTOR * diameter, steps)
+        builds = None
     # One rebuild: every rod translated by 2 d_max (more than any skin) and back, against the same positions set again.
     shift = np.array([2.0 * diameter, 0.0, 0.0])
     flip = [1.0]
@@ -228,30 +231,6 @@ def list_rebuilds(context, fire, platform, args, steps=100):
     static, _ = fastest(same, calls, args.repeats)
     context.setPositions(positions)
     return builds, max(rebuilt - static, 0.0)
-
-
-def replayed_builds(context, fire, ends, box, skin, steps):
-    """Rebuilds per step of the Reference/CPU list (SpherocylinderContactFinder::listIsStale, rectangular box)."""
-    lengths = np.diag(box)
-
-    def caps():
-        x = context.getState(getPositions=True).getPositions(asNumpy=True).value_in_unit(openmm.unit.nanometer)
-        start = x[ends[:, 0]]
-        axis = x[ends[:, 1]] - start
-        axis -= lengths * np.round(axis / lengths)
-        return start, start + axis
-
-    list_start, list_end = caps()
-    builds = 0
-    for _ in range(steps):
-        fire.step(1)
-        start, end = caps()
-        moved = np.sqrt(np.maximum(((start - list_start) ** 2).sum(1), ((end - list_end) ** 2).sum(1)))
-        largest = np.sort(moved)[-2:]
-        if not largest.sum() < skin:
-            builds += 1
-            list_start, list_end = start, end
-    return builds / steps
 
 
 def thread_scaling(packing, configs, args):
@@ -287,6 +266,11 @@ def scaling_table(rows):
     return "\n".join(lines)
 
 
+def _maybe(value, spec):
+    """``value`` formatted, or "n/a" for None."""
+    return "n/a" if value is None else format(value, spec)
+
+
 def compiled_table(rows):
     """Custom against compiled FIRE steps, with the list rebuilds a step includes."""
     lines = ["| platform | N | alpha | integrator | force+energy eval (ms) | Verlet step (ms) | FIRE step (ms) | "
@@ -299,9 +283,9 @@ def compiled_table(rows):
                      f"{r['fire_step_s'] * 1e3:.3g} | "
                      f"{r['ratio_to_force_energy']:.2f} | {r['cpu_ratio_to_force_energy']:.2f} | "
                      f"{r['ratio_to_verlet_step']:.2f} | "
-                     f"{r['list_builds_per_step']:.3f} | {r['list_rebuild_s'] * 1e3:.3g} | "
-                     f"{r['list_rebuild_share_of_step']:.0%} | {r['ratio_to_force_energy_without_rebuilds']:.2f} | "
-                     f"{r['rod_steps_per_s']:.3g} |")
+                     f"{_maybe(r['list_builds_per_step'], '.3f')} | {r['list_rebuild_s'] * 1e3:.3g} | "
+                     f"{_maybe(r['list_rebuild_share_of_step'], '.0%')} | "
+                     f"{_maybe(r['ratio_to_force_energy_without_rebuilds'], '.2f')} | {r['rod_steps_per_s']:.3g} |")
     return "\n".join(lines)
 
 
