@@ -348,20 +348,57 @@ def claim_overlap_linear(summary):
                        "δz* = median of δz α³; agree if |c − 1| ≤ 2σ", value, error)
 
 
+def collapse_scatter(alpha, x, y):
+    """The scatter between the curves of different alphas where they overlap: (mean square, count).
+
+    For each ordered pair of alphas (A, B) and each point of A whose ``x``
+    lies within the range of B's points, the residual is ``y`` minus B's
+    curve (linear interpolation in ``x``) there. Curves that do not overlap
+    contribute nothing: a collapse is judged only where it can be seen.
+    """
+    residuals = []
+    for a_value in np.unique(alpha):
+        mine = alpha == a_value
+        for b_value in np.unique(alpha):
+            if b_value == a_value:
+                continue
+            other = alpha == b_value
+            order = np.argsort(x[other])
+            xb, yb = x[other][order], y[other][order]
+            inside = (x[mine] >= xb[0]) & (x[mine] <= xb[-1])
+            residuals.extend(y[mine][inside] - np.interp(x[mine][inside], xb, yb))
+    residuals = np.asarray(residuals)
+    return (float(np.mean(residuals**2)) if len(residuals) else math.nan), len(residuals)
+
+
+COLLAPSE_MIN_OVERLAPS = 6
+"""Fewer overlapping residuals than this leave a trial exponent unjudged."""
+COLLAPSE_ACCEPTED_FACTOR = 2.0
+"""Trial exponents whose scatter is within this factor of the smallest are accepted."""
+
+
 def collapse_exponent(summary, exponents=None):
     """The exponent ``a`` for which ``alpha^a <delta^2>`` against ``dz alpha^a`` collapses best.
 
-    For each trial ``a`` a quadratic in ``ln(dz alpha^a)`` is fitted to
-    ``ln(alpha^a <delta^2>)`` over every state point with ``dz > 0``; its
-    chi-square ``chi2(a)`` (unit weights) measures the scatter about one
-    curve. The accepted range is where ``chi2(a) <= chi2_min (1 + 1/dof)``
-    (a change of 1 in the chi-square normalised to 1 per degree of freedom).
+    For each trial ``a`` the curves ``ln(alpha^a <delta^2>)`` against
+    ``ln(dz alpha^a)`` of the alphas (every state point with ``dz > 0``) are
+    compared where they overlap (:func:`collapse_scatter`); the best ``a``
+    has the smallest mean square difference ``s(a)``. Trial exponents with
+    fewer than :data:`COLLAPSE_MIN_OVERLAPS` residuals are not judged. The
+    accepted range is where ``s(a) <= 2 s_min`` (:data:`COLLAPSE_ACCEPTED_FACTOR`):
+    a heuristic, because the residuals share points and the linear
+    interpolation between sparse state points adds a bias of its own, so a
+    chi-square rule (``s_min (1 + 1/dof)``) was too narrow to contain the
+    exponent of synthetic data built with it. (One curve fitted through all
+    the points instead, a quadratic in ``ln(dz alpha^a)``, favours large
+    ``a``: there the alphas' points separate along the diagonal and the fit
+    follows each group, so its best ``a`` was the end of any scan.)
 
     Returns
     -------
     (float, float, float) or None
         Best ``a``, and the low and high ends of the accepted range; None
-        with fewer than two alphas or six points.
+        with fewer than two alphas or six points, or no judged exponent.
     """
     exponents = np.arange(0.0, 6.0001, 0.05) if exponents is None else np.asarray(exponents, dtype=float)
     alpha, dz, overlap = (_column(summary, c) for c in ("alpha", "dz", "mean_square_overlap"))
@@ -369,14 +406,15 @@ def collapse_exponent(summary, exponents=None):
     alpha, dz, overlap = alpha[keep], dz[keep], overlap[keep]
     if len(np.unique(alpha)) < 2 or len(dz) < 6:
         return None
-    chi2 = []
+    scatter = []
     for a in exponents:
-        x, y = np.log(dz * alpha**a), np.log(overlap * alpha**a)
-        coefficients = np.polyfit(x, y, 2)
-        chi2.append(float(np.sum((y - np.polyval(coefficients, x)) ** 2)))
-    chi2 = np.asarray(chi2)
-    best = int(np.argmin(chi2))
-    accepted = exponents[chi2 <= chi2[best] * (1 + 1 / (len(dz) - 3))]
+        value, count = collapse_scatter(alpha, np.log(dz * alpha**a), np.log(overlap * alpha**a))
+        scatter.append(value if count >= COLLAPSE_MIN_OVERLAPS else math.inf)
+    scatter = np.asarray(scatter)
+    if not np.isfinite(scatter).any():
+        return None
+    best = int(np.argmin(scatter))
+    accepted = exponents[scatter <= COLLAPSE_ACCEPTED_FACTOR * scatter[best]]
     return float(exponents[best]), float(accepted.min()), float(accepted.max())
 
 
@@ -390,7 +428,8 @@ def claim_overlap_collapse(summary):
     verdict = "agree" if low <= 3.0 <= high else "disagree"
     return ClaimResult("collapse ⟨δ²⟩ = α^-3 F(δz α³) (a = b = 3)",
                        f"best a = b = {best:.2f}, accepted {low:.2f} to {high:.2f}", verdict,
-                       "scan a = b; accepted where χ²(a) ≤ χ²_min (1 + 1/dof); agree if 3 is accepted", best,
+                       "scan a = b for the least mean square difference s(a) between the α curves where they "
+                       "overlap; accepted where s(a) ≤ 2 s_min; agree if 3 is accepted", best,
                        (high - low) / 2, {"range": (low, high)})
 
 

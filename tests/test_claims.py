@@ -11,7 +11,7 @@ from openmm_sc import claims
 ALPHAS = (10.0, 15.0, 20.0, 40.0)
 
 
-def paper_summary(rng, relative_error=0.03, p_exponent=1.25, f0_exponent=-2.0, alphas=ALPHAS):
+def paper_summary(rng, relative_error=0.03, p_exponent=1.25, f0_exponent=-2.0, alphas=ALPHAS, collapse=3.0):
     """A state-point summary that follows the paper's laws, with seeded noise of ``relative_error``."""
     rows = []
     for alpha in alphas:
@@ -19,8 +19,8 @@ def paper_summary(rng, relative_error=0.03, p_exponent=1.25, f0_exponent=-2.0, a
         for dz in np.geomspace(1e-4, 2, 6):
             k0 = 2 * alpha**-2.9
             values = {"p": 0.01 * dz**p_exponent, "f": f0 + 0.05 * dz, "z_end_fraction": 3 * alpha**-2,
-                      "mean_square_overlap": 0.01 * alpha**-3 * (1 + dz * alpha**3), "K": k0 + 0.0015 * dz,
-                      "mu": dz / alpha**2}
+                      "mean_square_overlap": 0.01 * alpha**-collapse * (1 + dz * alpha**collapse),
+                      "K": k0 + 0.0015 * dz, "mu": dz / alpha**2}
             values["mu_over_K"] = values["mu"] / values["K"]
             row = {"alpha": alpha, "target_pressure": values["p"], "dz": dz, "dz_err": 0.0}
             for key, value in values.items():
@@ -46,6 +46,30 @@ def test_a_steeper_pressure_law_and_a_flatter_f0_disagree(rng):
     verdicts = {r.claim: r.verdict for r in claims.evaluate_claims(summary)}
     assert verdicts["p ∝ δz^t, t from 1 to 1.5"] == "disagree"
     assert verdicts["f_0 ∝ α^-2"] == "disagree"
+
+
+@pytest.mark.parametrize(("collapse", "verdict"), [(2.0, "disagree"), (3.0, "agree")])
+def test_the_collapse_exponent_is_found_where_the_curves_overlap(rng, collapse, verdict):
+    """The overlap collapse recovers the law's exponent (a quadratic through all points chose the scan's end)."""
+    summary = paper_summary(rng, collapse=collapse)
+    best, low, high = claims.collapse_exponent(summary)
+    assert best == pytest.approx(collapse, abs=0.3)
+    assert low <= collapse <= high and high - low < 1.5
+    assert claims.claim_overlap_collapse(summary).verdict == verdict
+
+
+def test_the_collapse_is_not_drawn_to_the_end_of_the_scan(rng):
+    """A law with a = 4 is found near 4 on a scan that reaches 6 (the old single-curve fit ended at 6)."""
+    best, low, high = claims.collapse_exponent(paper_summary(rng, collapse=4.0))
+    assert best == pytest.approx(4.0, abs=0.6)
+    assert low <= 4.0 <= high
+
+
+def test_curves_that_never_overlap_leave_the_collapse_unjudged():
+    """Two alphas whose curves lie apart at every trial exponent: no overlapping residual, no verdict."""
+    rows = [{"alpha": alpha, "dz": dz, "mean_square_overlap": 1.0}
+            for alpha, values in ((10.0, (1e-3, 2e-3, 3e-3)), (20.0, (1.0, 2.0, 3.0))) for dz in values]
+    assert claims.collapse_exponent(pd.DataFrame(rows), exponents=[0.0, 0.5]) is None
 
 
 def test_two_alphas_are_insufficient_for_the_alpha_laws(rng):
