@@ -202,7 +202,10 @@ def test_inertia_counts_below_the_expected_zero_modes_are_flagged(monkeypatch):
     import openmm_sc.stability as stability
 
     packing = SPARSE_CASES["compressed"]()
-    monkeypatch.setattr(stability, "count_eigenvalues_below", lambda matrix, value: 0)  # no zero mode at all
+    # no zero mode at all: nothing split off, and no eigenvalue below either end of the band
+    monkeypatch.setattr(stability, "split_zero_coordinates",
+                        lambda matrix, tolerance: (np.arange(matrix.shape[0]), 0.0))
+    monkeypatch.setattr(stability, "count_eigenvalues_below", lambda matrix, value: 0)
     counted = stability_analysis(packing, method="inertia")
     assert counted.n_zero_modes == 0 < counted.n_expected_zero_modes
     assert counted.inertia_check.startswith("inconsistent")
