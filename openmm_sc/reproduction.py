@@ -356,10 +356,13 @@ def _stability_pressures(config):
 
 
 def _stability_row(point, status, attributes=None, dz=math.nan):
+    """One row of ``stability.csv``; ``stable`` is "unknown" where the counts were flagged inconsistent."""
     row = {"alpha": point.alpha, "target_pressure": point.pressure, "n": point.n, "seed": point.seed,
            "name": point.name, "status": status, "dz": dz}
     for key in STABILITY_COLUMNS[7:]:
         row[key] = (attributes or {}).get(key, math.nan)
+    if str(row["inertia_check"]).startswith("inconsistent"):
+        row["stable"] = "unknown"
     return row
 
 

@@ -80,6 +80,18 @@ def test_stability_covers_each_alphas_lowest_grid_pressure_and_the_beyond_points
     assert _stability_pressures(tiny_config()) == {a: [min(tiny_config().pressures)] for a in tiny_config().alphas}
 
 
+def test_a_stability_row_with_inconsistent_counts_is_not_a_verdict():
+    from openmm_sc.reproduction import _stability_row
+    from openmm_sc.sweep import StatePoint
+
+    point = StatePoint(40.0, 8144, 0, pressure=1e-4)
+    counted = {"n_negative_modes": 1277, "stable": False,
+               "inertia_check": "inconsistent: fewer zero modes than expected"}
+    assert _stability_row(point, "done", counted, dz=-0.1)["stable"] == "unknown"
+    agreed = dict(counted, inertia_check="agrees")
+    assert _stability_row(point, "done", agreed, dz=-0.1)["stable"] is False
+
+
 def test_tiny_config_is_small_and_allows_the_small_box():
     config = tiny_config()
     assert config.task_settings().allow_small_box
