@@ -361,7 +361,9 @@ def _stability_row(point, status, attributes=None, dz=math.nan):
            "name": point.name, "status": status, "dz": dz}
     for key in STABILITY_COLUMNS[7:]:
         row[key] = (attributes or {}).get(key, math.nan)
-    if str(row["inertia_check"]).startswith("inconsistent"):
+    from openmm_sc.stability import INERTIA_INCONSISTENT
+
+    if row["inertia_check"] == INERTIA_INCONSISTENT:
         row["stable"] = "unknown"
     return row
 

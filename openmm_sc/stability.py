@@ -69,6 +69,8 @@ DENSE_MAX_RODS = 600
 """``method="auto"`` takes the dense route up to this many rods, the sparse one above."""
 SPARSE_MAX_RODS = 2000
 """``method="auto"`` takes the inertia route (counts, no eigenvalues) above this many rods."""
+INERTIA_INCONSISTENT = "inconsistent: fewer zero modes than expected"
+"""``inertia_check`` of inertia-route counts that cannot be trusted (no verdict on stability)."""
 
 
 @dataclass(frozen=True)
@@ -741,7 +743,7 @@ def stability_analysis(packing, zero_tolerance=1e-7, step=None, method="auto"):
     if method == "inertia" and n_zero < expected:
         # In a force-balanced packing the rattlers' coordinates and the end-free axial slides are zero modes: fewer
         # zeros than those means the counts are not to be trusted (measured at N = 8144, alpha = 40, p = 1e-4).
-        check = "inconsistent: fewer zero modes than expected"
+        check = INERTIA_INCONSISTENT
     return StabilityAnalysis(
         eigenvalues=eigenvalues, n_degrees_of_freedom=n_dof, n_contacts=observables.n_contacts,
         n_zero_modes=n_zero, n_negative_modes=n_negative,

@@ -627,6 +627,10 @@ void SpherocylinderContactFinder::buildOuterAdjacency(const vector<vector<pair<i
     outerNeighbours.resize(end1.size());
     for (vector<int>& row : outerNeighbours)
         row.clear();
+    addOuterPairs(found);
+}
+
+void SpherocylinderContactFinder::addOuterPairs(const vector<vector<pair<int, int> > >& found) const {
     for (const vector<pair<int, int> >& pairs : found)
         for (const pair<int, int>& p : pairs) {
             outerNeighbours[p.first].push_back(p.second);
@@ -647,11 +651,7 @@ void SpherocylinderContactFinder::updateOuterAdjacency(const vector<vector<pair<
         }
         outerNeighbours[g].clear();
     }
-    for (const vector<pair<int, int> >& pairs : found)
-        for (const pair<int, int>& p : pairs) {
-            outerNeighbours[p.first].push_back(p.second);
-            outerNeighbours[p.second].push_back(p.first);
-        }
+    addOuterPairs(found);
 }
 
 void SpherocylinderContactFinder::refreshRods(const Vec3* box) const {
@@ -711,11 +711,11 @@ void SpherocylinderContactFinder::refreshRods(const Vec3* box) const {
         inner.clear();
         int first = (int) ((long long) numWork*chunk/numChunks), last = (int) ((long long) numWork*(chunk+1)/numChunks);
         for (int k = first; k < last; k++) {
+            int f = (k < numGrid ? movedRods[k] : innerRods[k-numGrid]);
+            Vec3 axis = (halfLength[f] > 0 ? (capEnd[f]-capStart[f])/(2*halfLength[f]) : Vec3(1, 0, 0));
             if (k >= numGrid) {
                 // Before the exact distance, the conservative bounds of the filter: bounding spheres, then the
                 // distance of j's centre from f's axis line.
-                int f = innerRods[k-numGrid];
-                Vec3 axis = (halfLength[f] > 0 ? (capEnd[f]-capStart[f])/(2*halfLength[f]) : Vec3(1, 0, 0));
                 for (int j : outerNeighbours[f]) {
                     if (inGrid[j] || (inInner[j] && j < f))
                         continue;
@@ -734,10 +734,8 @@ void SpherocylinderContactFinder::refreshRods(const Vec3* box) const {
             }
             const CentreGrid& cells = *refreshGrid;
             const SweepArrays& all = refreshSweep;
-            int f = movedRods[k];
             double reach = grow*(0.5*diameter[f]+listSkin)+(grow-1.0)*largestRadius+largestMoved+stale;
             cells.runsNear(capStart[f], capEnd[f], largestHalfLength+largestRadius+reach, scratch, runs);
-            Vec3 axis = (halfLength[f] > 0 ? (capEnd[f]-capStart[f])/(2*halfLength[f]) : Vec3(1, 0, 0));
             for (const pair<int, int>& run : runs) {
                 int from = run.first, to = run.second;
                 candidate.resize(max(candidate.size(), (size_t) to));
@@ -763,19 +761,19 @@ void SpherocylinderContactFinder::refreshRods(const Vec3* box) const {
     neighbourPairs.resize(kept);
     for (const vector<pair<int, int> >& found : chunkInner)
         neighbourPairs.insert(neighbourPairs.end(), found.begin(), found.end());
+    // The rods with new inner pairs are those of movedRods (which also get new outer references) and innerRods.
     if (numGrid > 0) {
         updateOuterAdjacency(chunkOuter);
         for (int f : movedRods) {
-            listStart[f] = capStart[f]/scale;
-            listEnd[f] = capEnd[f]/scale;
+            listStart[f] = innerStart[f] = capStart[f]/scale;
+            listEnd[f] = innerEnd[f] = capEnd[f]/scale;
         }
         numListRefreshes++;
     }
-    for (int f = 0; f < numRods; f++)
-        if (inInner[f]) {
-            innerStart[f] = capStart[f]/scale;
-            innerEnd[f] = capEnd[f]/scale;
-        }
+    for (int f : innerRods) {
+        innerStart[f] = capStart[f]/scale;
+        innerEnd[f] = capEnd[f]/scale;
+    }
     if (numOuter > 0)
         numInnerRefreshes++;
 }

@@ -202,6 +202,7 @@ private:
     void refreshRods(const OpenMM::Vec3* box) const;
     void buildOuterAdjacency(const std::vector<std::vector<std::pair<int, int> > >& found) const;
     void updateOuterAdjacency(const std::vector<std::vector<std::pair<int, int> > >& found) const;
+    void addOuterPairs(const std::vector<std::vector<std::pair<int, int> > >& found) const;
     struct SweepArrays;
     template <bool PERIODIC>
     void filterCandidates(int a, const SweepArrays& near, int from, int to, const OpenMM::Vec3* box, double* candidate) const;
