@@ -55,16 +55,20 @@ Two routes (``stability_analysis(..., method=)``):
   verdict, need only the factorisations.
 """
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sparse
 import scipy.sparse.linalg as sparse_linalg
 
+from openmm_sc.contact_hessian import analytic_rigid_body_hessian
 from openmm_sc.minimize import rod_residuals
 from openmm_sc.packing import Packing, RodSimulation
 
 METHODS = ("auto", "dense", "sparse", "inertia")
+HESSIANS = ("analytic", "finite-difference")
+"""How the Hessian is formed: from the contact geometry (:mod:`openmm_sc.contact_hessian`) or by differences."""
 DENSE_MAX_RODS = 600
 """``method="auto"`` takes the dense route up to this many rods, the sparse one above."""
 SPARSE_MAX_RODS = 2000
@@ -118,6 +122,10 @@ class StabilityAnalysis:
         Sparse route: the coordinates split off as zero modes are listed as
         exact zeros, and each listed eigenvalue lies within this (Weyl) bound
         of one of the symmetrised Hessian's; 0 for the dense route.
+    hessian : str
+        ``"analytic"`` (:mod:`openmm_sc.contact_hessian`; ``step`` is nan and
+        ``n_force_evaluations`` counts those of the band pairs' differences) or
+        ``"finite-difference"``.
     inertia_check : str
         Sparse route: whether the numbers of eigenvalues below
         ``-zero_tolerance`` and below ``zero_tolerance`` of the whole
@@ -142,6 +150,7 @@ class StabilityAnalysis:
     n_force_evaluations: int = 0
     spectrum_error_bound: float = 0.0
     inertia_check: str = "not run"
+    hessian: str = "finite-difference"
 
     @property
     def stable(self):
@@ -152,7 +161,7 @@ class StabilityAnalysis:
         """The scalar results, for HDF5 attributes."""
         names = ("n_degrees_of_freedom", "n_contacts", "n_zero_modes", "n_negative_modes", "n_expected_zero_modes",
                  "n_prestress_modes", "zero_tolerance", "step", "asymmetry", "method", "full_spectrum",
-                 "n_force_evaluations", "spectrum_error_bound", "inertia_check")
+                 "n_force_evaluations", "spectrum_error_bound", "inertia_check", "hessian")
         return {**{name: getattr(self, name) for name in names}, "stable": bool(self.stable)}
 
 
@@ -633,7 +642,11 @@ def lowest_eigenvalues(matrix, zero_tolerance, k_start=32, dense_limit=200, extr
     return values, False
 
 
-def _check_stability_arguments(zero_tolerance, method, step):
+def _check_stability_arguments(zero_tolerance, method, step, hessian):
+    if hessian not in HESSIANS:
+        raise ValueError(f"stability_analysis: hessian = {hessian!r} must be one of {HESSIANS}")
+    if step is not None and hessian == "analytic":
+        raise ValueError(f"stability_analysis: step = {step!r} is for hessian = 'finite-difference' only")
     if not zero_tolerance > 0:
         raise ValueError(f"stability_analysis: zero_tolerance = {zero_tolerance!r} must be positive")
     if method not in METHODS:
@@ -654,8 +667,16 @@ class _Spectrum:
     counts: tuple = None  # (n_zero, n_negative) by inertia, where they are known
 
 
-def _dense_spectrum(packing, step, zero_tolerance):
-    hessian, step, evaluations = _dense_hessian(packing, step)
+def _hessian_matrix(packing, step, hessian, dense):
+    """``(matrix, step, n_force_evaluations)`` from the chosen source; ``step`` is nan for the analytic one."""
+    if hessian == "analytic":
+        matrix, _, evaluations = analytic_rigid_body_hessian(packing)
+        return (matrix.toarray() if dense else matrix), math.nan, evaluations
+    return _dense_hessian(packing, step) if dense else sparse_rigid_body_hessian(packing, step)
+
+
+def _dense_spectrum(packing, step, zero_tolerance, hessian="finite-difference"):
+    hessian, step, evaluations = _hessian_matrix(packing, step, hessian, dense=True)
     asymmetry = float(np.max(np.abs(hessian - hessian.T))) if hessian.size else 0.0
     return _Spectrum(np.linalg.eigvalsh(0.5 * (hessian + hessian.T)), True, step, asymmetry, evaluations)
 
@@ -676,8 +697,8 @@ def _inertia_counts(block, eigenvalues, zero_tolerance, n_split=0):
     return (below - negative + n_split, negative), "agrees" if listed == (negative, below) else "disagrees"
 
 
-def _sparse_spectrum(packing, step, zero_tolerance, with_eigenvalues=True):
-    hessian, step, evaluations = sparse_rigid_body_hessian(packing, step)
+def _sparse_spectrum(packing, step, zero_tolerance, with_eigenvalues=True, hessian="finite-difference"):
+    hessian, step, evaluations = _hessian_matrix(packing, step, hessian, dense=False)
     difference = abs(hessian - hessian.T)
     asymmetry = float(difference.max()) if difference.nnz else 0.0
     rotation = local_frame_rotation(packing.axes, np.where(np.asarray(packing.lengths) > 0, 5, 3))
@@ -696,7 +717,7 @@ def _sparse_spectrum(packing, step, zero_tolerance, with_eigenvalues=True):
     return _Spectrum(eigenvalues, full, step, asymmetry, evaluations, bound, check, counts)
 
 
-def stability_analysis(packing, zero_tolerance=1e-7, step=None, method="auto"):
+def stability_analysis(packing, zero_tolerance=1e-7, step=None, method="auto", hessian="analytic"):
     """Eigenvalues of the rigid-body Hessian, its zero modes and the modes held by pre-stress.
 
     Parameters
@@ -714,6 +735,13 @@ def stability_analysis(packing, zero_tolerance=1e-7, step=None, method="auto"):
         docstring). ``"inertia"``: the sparse Hessian and the mode counts by
         inertia only. ``"auto"``: dense up to :data:`DENSE_MAX_RODS` rods,
         sparse up to :data:`SPARSE_MAX_RODS`, inertia above.
+    hessian : {"analytic", "finite-difference"}
+        The Hessian from the contact geometry
+        (:func:`~openmm_sc.contact_hessian.analytic_rigid_body_hessian`, no
+        step, rounding-level noise) or by central differences of the forces
+        (:func:`rigid_body_hessian`, coloured on the sparse routes), whose
+        noise is about ``ulp(L) / step``: 1e-5 at ``L = 160 d`` with the
+        smallest step, and then the zero band cannot hold the axial slides.
 
     Returns
     -------
@@ -723,14 +751,15 @@ def stability_analysis(packing, zero_tolerance=1e-7, step=None, method="auto"):
     """
     from openmm_sc.analysis import analyze_packing  # analysis imports packing; keep the import local
 
-    _check_stability_arguments(zero_tolerance, method, step)
+    _check_stability_arguments(zero_tolerance, method, step, hessian)
     if method == "auto":
         method = "dense" if packing.n <= DENSE_MAX_RODS else ("sparse" if packing.n <= SPARSE_MAX_RODS else "inertia")
     observables = analyze_packing(packing)
     if method == "dense":
-        spectrum = _dense_spectrum(packing, step, zero_tolerance)
+        spectrum = _dense_spectrum(packing, step, zero_tolerance, hessian)
     else:
-        spectrum = _sparse_spectrum(packing, step, zero_tolerance, with_eigenvalues=(method == "sparse"))
+        spectrum = _sparse_spectrum(packing, step, zero_tolerance, with_eigenvalues=(method == "sparse"),
+                                    hessian=hessian)
     eigenvalues = spectrum.eigenvalues
     n_zero, n_negative = spectrum.counts or (int(np.count_nonzero(np.abs(eigenvalues) <= zero_tolerance)),
                                              int(np.count_nonzero(eigenvalues < -zero_tolerance)))
@@ -750,4 +779,4 @@ def stability_analysis(packing, zero_tolerance=1e-7, step=None, method="auto"):
         n_expected_zero_modes=expected, n_prestress_modes=max(0, n_dof - n_zero - observables.n_contacts),
         zero_tolerance=float(zero_tolerance), step=spectrum.step, asymmetry=spectrum.asymmetry, method=method,
         full_spectrum=spectrum.full, n_force_evaluations=spectrum.n_force_evaluations,
-        spectrum_error_bound=spectrum.error_bound, inertia_check=check)
+        spectrum_error_bound=spectrum.error_bound, inertia_check=check, hessian=hessian)

@@ -156,11 +156,12 @@ def test_sparse_hessian_equals_the_dense_one_entry_by_entry(case):
     assert evaluations < 2 * packing.n, f"{evaluations} force evaluations ({n_colours} colours) for N = {packing.n}"
 
 
+@pytest.mark.parametrize("hessian", ["analytic", "finite-difference"])
 @pytest.mark.parametrize("case", SPARSE_CASES)
-def test_sparse_and_dense_routes_count_the_same_modes(case):
+def test_sparse_and_dense_routes_count_the_same_modes(case, hessian):
     packing = SPARSE_CASES[case]()
-    dense = stability_analysis(packing, method="dense")
-    coloured = stability_analysis(packing, method="sparse")
+    dense = stability_analysis(packing, method="dense", hessian=hessian)
+    coloured = stability_analysis(packing, method="sparse", hessian=hessian)
     assert (dense.method, coloured.method) == ("dense", "sparse")
     assert dense.full_spectrum
     if case == "random_alpha10":  # overlapping, not force-balanced: strongly unstable, found by both
@@ -171,7 +172,10 @@ def test_sparse_and_dense_routes_count_the_same_modes(case):
                  "n_degrees_of_freedom"):
         assert getattr(coloured, name) == getattr(dense, name), name
     assert coloured.inertia_check == "agrees"
-    assert coloured.n_force_evaluations < dense.n_force_evaluations / 5
+    if hessian == "finite-difference":
+        assert coloured.n_force_evaluations < dense.n_force_evaluations / 5
+    else:  # only the band pairs' differences, the same on both routes
+        assert coloured.n_force_evaluations == dense.n_force_evaluations
     # The low end listed is complete: it equals the dense spectrum up to its top, within the reported bound.
     listed = coloured.eigenvalues
     assert listed[-1] > 2 * coloured.zero_tolerance
@@ -181,11 +185,12 @@ def test_sparse_and_dense_routes_count_the_same_modes(case):
         assert dense.eigenvalues[len(listed)] >= listed[-1] - coloured.spectrum_error_bound - 1e-9
 
 
+@pytest.mark.parametrize("hessian", ["analytic", "finite-difference"])
 @pytest.mark.parametrize("case", SPARSE_CASES)
-def test_inertia_route_counts_the_modes_of_the_dense_route_without_eigenvalues(case):
+def test_inertia_route_counts_the_modes_of_the_dense_route_without_eigenvalues(case, hessian):
     packing = SPARSE_CASES[case]()
-    dense = stability_analysis(packing, method="dense")
-    counted = stability_analysis(packing, method="inertia")
+    dense = stability_analysis(packing, method="dense", hessian=hessian)
+    counted = stability_analysis(packing, method="inertia", hessian=hessian)
     assert counted.method == "inertia" and not counted.full_spectrum
     # flagged where the zeros fall short of the rattlers and slides: only the unbalanced random start, here
     balanced = case != "random_alpha10"
