@@ -344,7 +344,7 @@ def _copy_task_files(source_dir, target_dir, copy, wanted):
 
 STABILITY_COLUMNS = ("alpha", "target_pressure", "n", "seed", "name", "status", "dz", "n_degrees_of_freedom",
                      "n_contacts", "n_zero_modes", "n_expected_zero_modes", "n_negative_modes", "n_prestress_modes",
-                     "stable", "method", "inertia_check")
+                     "stable", "method", "inertia_check", "hessian")
 
 
 def _stability_pressures(config):
@@ -356,16 +356,27 @@ def _stability_pressures(config):
 
 
 def _stability_row(point, status, attributes=None, dz=math.nan):
-    """One row of ``stability.csv``; ``stable`` is "unknown" where the counts were flagged inconsistent."""
+    """One row of ``stability.csv``.
+
+    ``stable`` is "unknown" where the counts were flagged inconsistent or the Hessian was not the analytic one
+    (rows stored before it, ``hessian`` missing: finite differences).
+    """
     row = {"alpha": point.alpha, "target_pressure": point.pressure, "n": point.n, "seed": point.seed,
            "name": point.name, "status": status, "dz": dz}
     for key in STABILITY_COLUMNS[7:]:
         row[key] = (attributes or {}).get(key, math.nan)
+    if attributes is not None and "hessian" not in attributes:
+        row["hessian"] = "finite-difference"
     from openmm_sc.stability import INERTIA_INCONSISTENT
 
-    if row["inertia_check"] == INERTIA_INCONSISTENT:
+    if row["inertia_check"] == INERTIA_INCONSISTENT or (attributes is not None and not _current(attributes)):
         row["stable"] = "unknown"
     return row
+
+
+def _current(attributes):
+    """Whether a stored stability result used the analytic Hessian (finite differences are noise-bound at large L)."""
+    return attributes.get("hessian") == "analytic"
 
 
 def stability_hook(config, store, compute=True):
@@ -376,7 +387,8 @@ def stability_hook(config, store, compute=True):
 
     Results go to ``/packings/<name>/analysis/stability`` of the task's file
     (:func:`openmm_sc.store.write_stability`); a packing that already has one
-    is not analysed again, so a rerun resumes. Packings with more than
+    from the analytic Hessian is not analysed again, so a rerun resumes (one
+    from the finite differences is analysed again). Packings with more than
     ``config.stability_max_n`` rods are skipped (the sparse route's
     factorisation grows much faster than N), and so are unfinished tasks.
 
@@ -415,14 +427,17 @@ def stability_hook(config, store, compute=True):
             # Elsewhere on the grid only the hypostatic packings (z below z_c = 8 + 2 f): are they stable?
             if pressure not in wanted[alpha] and not dz < 0:
                 continue
-            if f"{group}/stability" in groups:
-                rows.append(_stability_row(point, "done", groups[f"{group}/stability"], dz))
+            stored = groups.get(f"{group}/stability")
+            if stored is not None and _current(stored):
+                rows.append(_stability_row(point, "done", stored, dz))
             elif point.n > config.stability_max_n:
                 rows.append(_stability_row(point, f"skipped: N > {config.stability_max_n}", dz=dz))
             elif compute:
                 result = stability_analysis(read_packing(path, point.name), method="auto")
                 write_stability(path, point.name, result)
                 rows.append(_stability_row(point, "done", result.attributes(), dz))
+            elif stored is not None:
+                rows.append(_stability_row(point, "stale: finite-difference Hessian", stored, dz))
             else:
                 rows.append(_stability_row(point, "not analysed", dz=dz))
     return rows

@@ -85,11 +85,15 @@ def test_a_stability_row_with_inconsistent_counts_is_not_a_verdict():
     from openmm_sc.sweep import StatePoint
 
     point = StatePoint(40.0, 8144, 0, pressure=1e-4)
-    counted = {"n_negative_modes": 1277, "stable": False,
+    counted = {"n_negative_modes": 1277, "stable": False, "hessian": "analytic",
                "inertia_check": "inconsistent: fewer zero modes than expected"}
     assert _stability_row(point, "done", counted, dz=-0.1)["stable"] == "unknown"
     agreed = dict(counted, inertia_check="agrees")
     assert _stability_row(point, "done", agreed, dz=-0.1)["stable"] is False
+    # a row stored before the analytic Hessian (no "hessian" attribute): finite differences, no verdict
+    older = {key: value for key, value in agreed.items() if key != "hessian"}
+    row = _stability_row(point, "stale: finite-difference Hessian", older, dz=-0.1)
+    assert row["stable"] == "unknown" and row["hessian"] == "finite-difference"
 
 
 def test_tiny_config_is_small_and_allows_the_small_box():

@@ -162,3 +162,21 @@ def test_stability_hook_also_analyses_hypostatic_packings_above_the_lowest_press
     # the other packing at that pressure is not hypostatic, so it is left alone; the lowest pressure is analysed
     assert "alpha1_p0.01_n64_seed1" not in rows
     assert {row["target_pressure"] for row in rows.values()} == {lowest, 0.01}
+
+
+@pytest.mark.skipif(not FIXTURE.is_dir(), reason="the tiny reproduction store is not in tests/data")
+def test_stability_hook_analyses_finite_difference_rows_again_with_the_analytic_hessian(tmp_path):
+    from openmm_sc.reproduction import stability_hook
+
+    store = tmp_path / "store"
+    shutil.copytree(FIXTURE, store)
+    config = tiny_config()
+    lowest = [row for row in stability_hook(config, store, compute=False)]
+    # the fixture's rows were stored before the analytic Hessian: reported as stale, without a verdict
+    assert lowest and all(row["status"] == "stale: finite-difference Hessian" for row in lowest)
+    assert all(row["stable"] == "unknown" and row["hessian"] == "finite-difference" for row in lowest)
+    rows = stability_hook(config, store)
+    assert [row["name"] for row in rows] == [row["name"] for row in lowest]
+    for row in rows:
+        stored = read_attributes(store / f"{row['name']}.h5")[f"packings/{row['name']}/analysis/stability"]
+        assert row["status"] == "done" and stored["hessian"] == "analytic" and row["stable"] in (True, False)

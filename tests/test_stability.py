@@ -108,12 +108,14 @@ def test_bad_arguments_are_refused():
 def test_cli_analyze_with_sparse_stability(tmp_path, capsys):
     path = tmp_path / "compressed.h5"
     shutil.copy(COMPRESSED, path)
-    assert main(["analyze", str(path), "--stability", "--stability-method", "sparse"]) == 0
+    assert main(["analyze", str(path), "--stability", "--stability-method", "sparse",
+                 "--stability-hessian", "finite-difference"]) == 0
     assert "stability: stable" in capsys.readouterr().out
     with h5py.File(path, "r") as h5:
         (name,) = list(h5["packings"])
         attributes = h5[f"packings/{name}/analysis/stability"].attrs
         assert attributes["method"] == "sparse" and not attributes["full_spectrum"]
+        assert attributes["hessian"] == "finite-difference" and attributes["step"] > 0
         assert h5[f"packings/{name}/analysis/stability/eigenvalues"].shape[0] < 1000
 
 
@@ -126,7 +128,7 @@ def test_cli_analyze_with_stability(tmp_path, capsys):
     with h5py.File(path, "r") as h5:
         (name,) = list(h5["packings"])
         group = h5[f"packings/{name}/analysis/stability"]
-        assert group["eigenvalues"].shape == (1500,)
+        assert group["eigenvalues"].shape == (1500,) and group.attrs["hessian"] == "analytic"
         assert bool(group.attrs["stable"]) and group.attrs["n_prestress_modes"] >= 10
         assert h5[f"packings/{name}/analysis"].attrs["dz"] < 0
 

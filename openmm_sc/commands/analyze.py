@@ -1,7 +1,7 @@
 """``openmm-sc analyze``: contact observables of stored packings, written back to the file."""
 
 from openmm_sc.analysis import analyze_packing
-from openmm_sc.stability import DENSE_MAX_RODS, METHODS, stability_analysis
+from openmm_sc.stability import DENSE_MAX_RODS, HESSIANS, METHODS, stability_analysis
 from openmm_sc.store import packing_names, read_packing, write_analysis, write_stability
 
 NAME = "analyze"
@@ -20,6 +20,8 @@ def add_arguments(parser):
     parser.add_argument("--stability-method", choices=METHODS, default="auto",
                         help="dense Hessian and all eigenvalues, or the sparse Hessian and its lowest eigenvalues "
                              f"(default auto: dense up to {DENSE_MAX_RODS} rods)")
+    parser.add_argument("--stability-hessian", choices=HESSIANS, default="analytic",
+                        help="the Hessian from the contact geometry (default) or by finite differences of the forces")
 
 
 def run(args):
@@ -42,9 +44,9 @@ def run(args):
               f"{result.z_end_fraction:>6.3f} {result.n_rattlers:>4d} {result.f:>6.3f} {result.p:>10.4e} "
               f"{result.p_side:>10.4e} {result.mean_square_overlap:>10.4e} {result.nematic_order:>6.3f}")
         if args.stability:
-            modes = stability_analysis(packing, method=args.stability_method)
+            modes = stability_analysis(packing, method=args.stability_method, hessian=args.stability_hessian)
             write_stability(args.file, name, modes)
             print(f"{'':<32} stability: {'stable' if modes.stable else 'NOT STABLE'}, {modes.n_zero_modes} zero modes "
                   f"({modes.n_expected_zero_modes} expected), {modes.n_negative_modes} negative, "
-                  f"{modes.n_prestress_modes} held by pre-stress ({modes.method})")
+                  f"{modes.n_prestress_modes} held by pre-stress ({modes.method}, {modes.hessian} Hessian)")
     return 0
