@@ -487,11 +487,12 @@ pressure of the paper's grid, at the beyond points, and of the hypostatic packin
 
 {stability}
 
-The analysis runs up to N = {config.stability_max_n}: the dense Hessian up to 600 rods, above that the coloured
-sparse Hessian (about 400 force evaluations instead of 10 N) with the counts from the inertia of its symmetric
-factorisation and its lowest eigenvalues by shift-invert Lanczos, and above 2000 rods the counts by inertia only
-(`method` "inertia": near jamming Lanczos for every eigenvalue in the zero band did not finish in 27 minutes at
-N = 3360) (`openmm_sc.stability`, `method` and `inertia_check` above).
+The analysis runs up to N = {config.stability_max_n}, on the Hessian in closed form from the contact geometry
+(`openmm_sc.contact_hessian`; `hessian` above): all eigenvalues of the dense matrix up to 600 rods, above that the
+counts from the inertia of its symmetric factorisation and its lowest eigenvalues by shift-invert Lanczos, and above
+2000 rods the counts by inertia only (`method` "inertia"), `method` and `inertia_check` above. Rows from the
+earlier finite-difference Hessian, whose noise (about ulp(L) / step, 1e-5 at alpha = 40) exceeds the 1e-7 zero band
+for long rods, read `stable = unknown` and are analysed again.
 
 Smallest dz reached per alpha (included packings; the paper's smallest dz is to be read off its Figs. 3-6,
 its text does not state it as a number):

@@ -7,10 +7,18 @@ degree of freedom); a sphere has three. The Hessian
 
     ``H_ab = d^2 E / dq_a dq_b = -dG_a/dq_b``
 
-is formed by central differences of the generalised forces ``G`` (the net
-force on a rod and its torque about ``e_1``, ``e_2``), which come from the
-Reference platform in double precision. At a force-balanced packing it is
-symmetric up to the residual forces.
+is by default taken in closed form from the contact geometry
+(:mod:`openmm_sc.contact_hessian`, ``hessian="analytic"``), or formed by
+central differences of the generalised forces ``G`` (the net force on a rod
+and its torque about ``e_1``, ``e_2``), which come from the Reference
+platform in double precision (``hessian="finite-difference"``). At a
+force-balanced packing the differences are symmetric up to the residual
+forces and agree with the closed form; but their noise is about
+``ulp(L) / step`` (positions of size ``L`` rounded, the step small enough
+that no contact opens): ``1e-5`` at ``L = 160 d`` and ``step = 1e-9``, where
+the zero band is ``1e-7``. There the axial slides are not split off and the
+counts of the inertia route were wrong (alpha = 40, N = 8144: 1277 negative
+modes, 2578 zero modes too few); the closed form gives the expected counts.
 
 Zero modes: three global translations, the axial slide of every rod without
 an end contact (side contacts are normal to the backbone), and all
@@ -24,7 +32,9 @@ energy, ``sum_c k_n delta_c d^2 delta_c``: the contacts' pre-stress. A stable
 packing with such modes is hypostatic (``z < z_c``), and those modes have
 eigenvalues of the order of the contact forces, ``~ p``, not of ``k_n``.
 
-Two routes (``stability_analysis(..., method=)``):
+Three routes (``stability_analysis(..., method=)``), for either Hessian (with
+the closed form, the force evaluations are those of the near-parallel pairs
+only):
 
 - ``"dense"``: one central difference per coordinate (``2 n_dof`` force
   evaluations) and all eigenvalues of the dense matrix, ``O((5 N)^3)`` time
