@@ -71,6 +71,17 @@ KJ = openmm.unit.kilojoule_per_mole
 BLAS_THREADS = 1
 
 
+def in_unit(quantity, unit):
+    """The numbers of ``quantity`` in ``unit``; without a copy when it is already in ``unit``.
+
+    ``Quantity.value_in_unit`` deep-copies the array even for the same unit (4 % of an enthalpy
+    minimisation's time at N = 8144).
+    """
+    if quantity.unit == unit:
+        return quantity._value
+    return quantity.value_in_unit(unit)
+
+
 def cross_rows(a, b):
     """Row-wise cross products ``a_i x b_i`` of two (N, 3) arrays (``np.cross`` without its axis handling)."""
     ax, ay, az = a[:, 0], a[:, 1], a[:, 2]
@@ -371,7 +382,7 @@ class RigidRodObjective:
         context.setPositions(x)
         state = context.getState(getEnergy=True, getForces=True)
         energy = state.getPotentialEnergy().value_in_unit(KJ)
-        f = state.getForces(asNumpy=True).value_in_unit(KJ / NM)
+        f = in_unit(state.getForces(asNumpy=True), KJ / NM)
         forces, torques = self.net_force_and_torque(f, axes)
         # The virial sums over every rod, fixed ones included; only mobile rods move.
         volume = box_volume(box) if self.pressure else None
