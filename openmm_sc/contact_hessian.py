@@ -25,14 +25,20 @@ The only second derivatives of ``r`` are ``n . d^2 r / d omega_a d omega_b``
 ``d^2 r / d omega_a ds = e_a x u_i`` (``-(e_a x u_j)`` with ``t``). Spin
 about ``u`` exerts no torque (every force acts on the backbone line), so
 these coordinates give the same second derivatives as the finite differences
-of :func:`openmm_sc.stability.rigid_body_hessian` wherever the forces
-balance.
+of :func:`openmm_sc.stability.rigid_body_hessian`, whether or not the forces
+balance (composing a rotation on the left or by the exponential map differs
+by a torque about ``u``, which is zero). The matrix is ``d^2 E / dq^2`` at zero
+rotation about the current axes; it decides stability at force balance.
+Backbones that intersect (``D = 0``) have no contact normal and are refused.
 
 Inside the near-parallel band (``sin^2 theta < sin^2 theta_thres``) the
 contact location is interpolated (``docs/model.md``) and the energy is not
 that of the closest points. There the pair's block comes from central
 differences of the pair alone, moved to the origin (:func:`band_pair_hessian`).
-Near jamming a packing has a handful of such contacts.
+Near jamming a packing has a handful of such contacts. Their blocks carry the
+differences' truncation error (``O(step^4)``: 3e-8 to 1.4e-7 for the four band
+pairs of an alpha = 40, N = 8144 packing, up to 2e-6 for synthetic pairs of
+alpha = 100 at the band's edge), in entries of size ``k_n h^2``.
 
 Unlike the finite differences, these entries carry no ``ulp(L)/step`` noise,
 so the axial slides of rods without end contact and the coordinates of
@@ -213,11 +219,24 @@ def analytic_rigid_body_hessian(packing):
     e1, e2 = normal_frames(axes)
     i, j = np.asarray(table.rod_i, dtype=int), np.asarray(table.rod_j, dtype=int)
     is_rod = lengths > 0
-    blocks = contact_blocks(table.separation, axes[i], axes[j], table.closest_i, table.closest_j,
-                            (table.end_i == 0) & is_rod[i], (table.end_j == 0) & is_rod[j],
-                            0.5 * (diameters[i] + diameters[j]) - _distance(table, axes, i, j),
-                            (e1[i], e2[i]), (e1[j], e2[j]), k)
-    band = np.flatnonzero(in_band(axes[i], axes[j], threshold) & is_rod[i] & is_rod[j])
+    # The band's pairs get their blocks from differences; the closed form is not even defined for them when the
+    # axes are parallel to rounding (D_zz is singular with both backbone parameters free).
+    in_the_band = in_band(axes[i], axes[j], threshold) & is_rod[i] & is_rod[j]
+    distance = _distance(table, axes, i, j)
+    crossing = np.flatnonzero(~(distance > 0))
+    if crossing.size:
+        c = crossing[0]
+        raise ValueError(f"analytic_rigid_body_hessian: the backbones of rods {i[c]} and {j[c]} intersect "
+                         f"(distance {float(distance[c])!r}): the contact normal is undefined; separate them first")
+    blocks = np.zeros((len(i), 10, 10))
+    closed = np.flatnonzero(~in_the_band)
+    blocks[closed] = contact_blocks(table.separation[closed], axes[i[closed]], axes[j[closed]],
+                                    table.closest_i[closed], table.closest_j[closed],
+                                    (table.end_i[closed] == 0) & is_rod[i[closed]],
+                                    (table.end_j[closed] == 0) & is_rod[j[closed]],
+                                    0.5 * (diameters[i[closed]] + diameters[j[closed]]) - distance[closed],
+                                    (e1[i[closed]], e2[i[closed]]), (e1[j[closed]], e2[j[closed]]), k)
+    band = np.flatnonzero(in_the_band)
     for c in band:
         pair = [i[c], j[c]]
         blocks[c] = band_pair_hessian(table.separation[c], axes[pair], lengths[pair], diameters[pair], k, threshold)

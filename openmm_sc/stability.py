@@ -11,9 +11,11 @@ is by default taken in closed form from the contact geometry
 (:mod:`openmm_sc.contact_hessian`, ``hessian="analytic"``), or formed by
 central differences of the generalised forces ``G`` (the net force on a rod
 and its torque about ``e_1``, ``e_2``), which come from the Reference
-platform in double precision (``hessian="finite-difference"``). At a
-force-balanced packing the differences are symmetric up to the residual
-forces and agree with the closed form; but their noise is about
+platform in double precision (``hessian="finite-difference"``). Both are
+``d^2 E / dq^2`` at zero rotation about the current axes, and agree with each
+other whether or not the forces balance (the frictionless contacts exert no
+torque about a rod's axis); the matrix means stability only at force
+balance, where the packings analysed here are (residuals below 1e-9). But their noise is about
 ``ulp(L) / step`` (positions of size ``L`` rounded, the step small enough
 that no contact opens): ``1e-5`` at ``L = 160 d`` and ``step = 1e-9``, where
 the zero band is ``1e-7``. There the axial slides are not split off and the
@@ -748,7 +750,10 @@ def stability_analysis(packing, zero_tolerance=1e-7, step=None, method="auto", h
     hessian : {"analytic", "finite-difference"}
         The Hessian from the contact geometry
         (:func:`~openmm_sc.contact_hessian.analytic_rigid_body_hessian`, no
-        step, rounding-level noise) or by central differences of the forces
+        step: rounding-level noise, except the few near-parallel band pairs,
+        whose blocks come from extrapolated differences with a truncation
+        error of 3e-8 to 1.4e-7 at alpha = 40, N = 8144, below the 1e-7 zero
+        band for the translations and on the order of it for rotations) or by central differences of the forces
         (:func:`rigid_body_hessian`, coloured on the sparse routes), whose
         noise is about ``ulp(L) / step``: 1e-5 at ``L = 160 d`` with the
         smallest step, and then the zero band cannot hold the axial slides.

@@ -89,8 +89,9 @@ def test_axial_slides_of_side_contacts_vanish_to_rounding_far_from_the_origin():
     assert np.abs(local).max() == pytest.approx(1.0, rel=1e-6)  # the normal stiffness k_n
 
 
-def test_near_parallel_pair_is_taken_from_its_differences():
-    angle = 0.004  # inside the band (0.01 rad)
+@pytest.mark.parametrize("angle", [0.004, 1e-9, 0.0])  # inside the band (0.01 rad), down to parallel axes
+def test_near_parallel_pair_is_taken_from_its_differences(angle):
+    """Parallel to rounding the closed form is singular (both backbone parameters free); the band's route is not."""
     offset = [2.0, 0.0, 0.95]
     axes = np.array([[1.0, 0, 0], _tilted(angle, normal=(0, 1, 0))])
     assert in_band(axes[:1], axes[1:], 0.01).all()
@@ -102,6 +103,13 @@ def test_near_parallel_pair_is_taken_from_its_differences():
     numeric, _ = rigid_body_hessian(packing, step=1e-6)
     numeric = 0.5 * (numeric + numeric.T)
     assert np.abs(hessian.toarray() - numeric).max() <= 1e-5 * np.abs(numeric).max()
+
+
+def test_intersecting_backbones_are_refused_by_name():
+    axes = np.array([[1.0, 0, 0], [0, 1.0, 0]])
+    packing = Packing(np.full((2, 3), 20.0), axes, np.array([10.0, 10.0]), np.ones(2), np.eye(3) * 40, 10.0)
+    with pytest.raises(ValueError, match=r"analytic_rigid_body_hessian: the backbones of rods 0 and 1 intersect"):
+        analytic_rigid_body_hessian(packing)
 
 
 @pytest.mark.parametrize("name", ["alpha3_p1e-2_n200_seed1.h5", "alpha3_p5e-4_n300_decompressed.h5"])
