@@ -687,10 +687,10 @@ def _hessian_matrix(packing, step, hessian, dense):
     return _dense_hessian(packing, step) if dense else sparse_rigid_body_hessian(packing, step)
 
 
-def _dense_spectrum(packing, step, zero_tolerance, hessian="finite-difference"):
-    hessian, step, evaluations = _hessian_matrix(packing, step, hessian, dense=True)
-    asymmetry = float(np.max(np.abs(hessian - hessian.T))) if hessian.size else 0.0
-    return _Spectrum(np.linalg.eigvalsh(0.5 * (hessian + hessian.T)), True, step, asymmetry, evaluations)
+def _dense_spectrum(packing, step, zero_tolerance, hessian):
+    matrix, step, evaluations = _hessian_matrix(packing, step, hessian, dense=True)
+    asymmetry = float(np.max(np.abs(matrix - matrix.T))) if matrix.size else 0.0
+    return _Spectrum(np.linalg.eigvalsh(0.5 * (matrix + matrix.T)), True, step, asymmetry, evaluations)
 
 
 def _inertia_counts(block, eigenvalues, zero_tolerance, n_split=0):
@@ -709,12 +709,12 @@ def _inertia_counts(block, eigenvalues, zero_tolerance, n_split=0):
     return (below - negative + n_split, negative), "agrees" if listed == (negative, below) else "disagrees"
 
 
-def _sparse_spectrum(packing, step, zero_tolerance, with_eigenvalues=True, hessian="finite-difference"):
-    hessian, step, evaluations = _hessian_matrix(packing, step, hessian, dense=False)
-    difference = abs(hessian - hessian.T)
+def _sparse_spectrum(packing, step, zero_tolerance, hessian, with_eigenvalues=True):
+    matrix, step, evaluations = _hessian_matrix(packing, step, hessian, dense=False)
+    difference = abs(matrix - matrix.T)
     asymmetry = float(difference.max()) if difference.nnz else 0.0
     rotation = local_frame_rotation(packing.axes, np.where(np.asarray(packing.lengths) > 0, 5, 3))
-    local = (rotation.T @ (0.5 * (hessian + hessian.T)) @ rotation).tocsc()
+    local = (rotation.T @ (0.5 * (matrix + matrix.T)) @ rotation).tocsc()
     kept, bound = split_zero_coordinates(local, zero_tolerance)
     block, n_split = local[kept][:, kept].tocsc(), local.shape[0] - len(kept)
     if not with_eigenvalues:
@@ -773,8 +773,7 @@ def stability_analysis(packing, zero_tolerance=1e-7, step=None, method="auto", h
     if method == "dense":
         spectrum = _dense_spectrum(packing, step, zero_tolerance, hessian)
     else:
-        spectrum = _sparse_spectrum(packing, step, zero_tolerance, with_eigenvalues=(method == "sparse"),
-                                    hessian=hessian)
+        spectrum = _sparse_spectrum(packing, step, zero_tolerance, hessian, with_eigenvalues=(method == "sparse"))
     eigenvalues = spectrum.eigenvalues
     n_zero, n_negative = spectrum.counts or (int(np.count_nonzero(np.abs(eigenvalues) <= zero_tolerance)),
                                              int(np.count_nonzero(eigenvalues < -zero_tolerance)))
