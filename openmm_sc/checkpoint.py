@@ -56,6 +56,17 @@ class CheckpointState:
         Potential energy ``E`` at this configuration (kJ/mol = k_n d^2 units).
     pressure : float
         The target pressure ``P`` of the minimisation (k_n/d).
+    max_force, max_torque : float
+        ``max_i |F_i|`` (k_n d) and ``max_i |tau_i|`` (k_n d^2), the net force
+        and torque on the rods at this configuration; nan in a state saved
+        before they were recorded.
+    relative_residual : float
+        ``max_i max(|F_i|, |tau_i| / r_i) / f_c`` on the minimiser's latest
+        mean contact force ``f_c`` (:func:`openmm_sc.minimize.relative_residual`):
+        how far the minimisation is from its criterion; nan where unknown.
+    measured_pressure : float
+        The virial pressure ``p`` of Eq. (6) at this configuration (k_n/d);
+        nan where unknown.
     """
 
     real_particles: np.ndarray
@@ -66,6 +77,10 @@ class CheckpointState:
     resumes: int
     energy: float
     pressure: float
+    max_force: float = float("nan")
+    max_torque: float = float("nan")
+    relative_residual: float = float("nan")
+    measured_pressure: float = float("nan")
 
 
 def checked_interval(interval, caller):
@@ -169,10 +184,15 @@ class CheckpointRecorder:
         The rods (:func:`openmm_sc.rods.rod_topology`): which particles are real.
     previous : CheckpointState, optional
         The state this piece resumed from (its counts are added).
+    force : SpherocylinderForce, optional
+        The rods' force: with it every save finds the contacts once and
+        records the relative residual on the current mean contact force;
+        without it, the one the minimiser reports (judged on its latest
+        ``f_c``, which may be up to 1,000 iterations old).
     """
 
-    def __init__(self, checkpoint, pressure, topology, previous=None):
-        self.checkpoint, self.pressure, self.topology = checkpoint, float(pressure), topology
+    def __init__(self, checkpoint, pressure, topology, previous=None, force=None):
+        self.checkpoint, self.pressure, self.topology, self.force = checkpoint, float(pressure), topology, force
         self.base_evaluations = 0 if previous is None else int(previous.evaluations)
         self.base_steps = 0 if previous is None else int(previous.steps)
         self.base_wall_time = 0.0 if previous is None else float(previous.wall_time)
@@ -180,6 +200,7 @@ class CheckpointRecorder:
         self.start = self.last_save = time.perf_counter()
         self._done = (0, 0)  # iterations and evaluations of earlier minimiser calls of this piece
         self._last = (0, 0)
+        self._relative = float("nan")
 
     def __call__(self, iterations, evaluation, relative):
         """Record the check of ``iterations``; save when ``interval`` seconds passed since the last save."""
@@ -187,6 +208,7 @@ class CheckpointRecorder:
         if iterations < self._last[0]:  # a new call of the minimiser
             self._done = (self._done[0] + self._last[0], self._done[1] + self._last[1])
         self._last = (int(iterations), evaluations)
+        self._relative = float(relative)
         now = time.perf_counter()
         if now - self.last_save >= self.checkpoint.interval:
             self.checkpoint.save(self.state(evaluation, now))
@@ -200,7 +222,25 @@ class CheckpointRecorder:
                                self.base_evaluations + self._done[1] + self._last[1],
                                self.base_steps + self._done[0] + self._last[0],
                                self.base_wall_time + now - self.start, self.resumes, float(evaluation["energy"]),
-                               self.pressure)
+                               self.pressure, _largest_norm(evaluation, "forces"), _largest_norm(evaluation, "torques"),
+                               self._current_relative(evaluation, x), float(evaluation.get("pressure", float("nan"))))
+
+    def _current_relative(self, evaluation, x):
+        """The relative residual on the current mean contact force (with ``force``), else the reported one."""
+        from openmm_sc.minimize import mean_contact_force, relative_residual, rod_reach
+
+        if self.force is None or "forces" not in evaluation or "torques" not in evaluation:
+            return self._relative
+        contact_force = mean_contact_force(self.force, x, np.asarray(evaluation["box"], dtype=float))
+        return relative_residual(np.asarray(evaluation["forces"]), np.asarray(evaluation["torques"]),
+                                 rod_reach(self.topology, x), contact_force)
+
+
+def _largest_norm(evaluation, key):
+    """``max_i |v_i|`` of the (N, 3) array ``evaluation[key]``; nan when the evaluation lacks it."""
+    if key not in evaluation:
+        return float("nan")
+    return float(np.max(np.linalg.norm(np.asarray(evaluation[key], dtype=float), axis=1), initial=0.0))
 
 
 def place_state(context, topology, state):

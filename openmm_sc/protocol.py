@@ -157,7 +157,7 @@ def random_packing(n, alpha, phi, seed, diameters=(1.0, 1.4), box_lengths=3.0, a
     if pressure_method in ("ladder", "enthalpy"):
         last = {**options, "pressure": float(pressure)}
         if checkpoint is not None:
-            last["callback"] = CheckpointRecorder(checkpoint, pressure, sim.topology, resumed)
+            last["callback"] = CheckpointRecorder(checkpoint, pressure, sim.topology, resumed, sim.force)
         history = _ladder(sim, rungs, options) + [_relax(sim, last)]
     else:
         history = [_relax(sim, options)]

@@ -32,8 +32,11 @@ Layout of one file (all floating-point data float64)::
         real_particles (N, 2, 3)  every rod's two real particles (d)
         box          (3, 3)  rows are the box vectors (d)
         attributes: evaluations, steps, wall_time (s), resumes, energy, pressure
-                    (the target), key (JSON: what it belongs to), saved (time),
-                    version; deleted by :func:`write_packing`
+                    (the target), max_force, max_torque, relative_residual,
+                    measured_pressure (the residuals there; absent, read as nan,
+                    in files saved before session 12), key (JSON: what it
+                    belongs to), saved (time), version; deleted by
+                    :func:`write_packing`
 
 Every group is written by :func:`write_group` (replace the group; datasets as
 float64, int64 or bool; attributes through :func:`attribute_value`; a
@@ -437,6 +440,8 @@ def read_packing(path, name=None):
 # --- Checkpoints of unfinished minimisations --------------------------------------------------------------------
 
 CHECKPOINT_ATTRIBUTES = ("evaluations", "steps", "wall_time", "resumes", "energy", "pressure")
+CHECKPOINT_RESIDUALS = ("max_force", "max_torque", "relative_residual", "measured_pressure")
+"""Recorded since session 12; a checkpoint saved before reads them as nan."""
 
 
 def checkpoint_group(name):
@@ -456,7 +461,7 @@ def write_checkpoint(path, name, state, key=""):
     key : str
         What the state belongs to (stored as the attribute ``key``).
     """
-    attributes = {field: getattr(state, field) for field in CHECKPOINT_ATTRIBUTES}
+    attributes = {field: getattr(state, field) for field in CHECKPOINT_ATTRIBUTES + CHECKPOINT_RESIDUALS}
     attributes.update(key=str(key), saved=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
     write_results(path, checkpoint_group(name), {"real_particles": state.real_particles, "box": state.box}, attributes)
 
@@ -476,6 +481,7 @@ def read_checkpoint(path, name):
         real, box = group["real_particles"][()], group["box"][()]
     kinds = {"evaluations": int, "steps": int, "resumes": int, "wall_time": float, "energy": float, "pressure": float}
     values = {field: kinds[field](attributes[field]) for field in CHECKPOINT_ATTRIBUTES}
+    values.update({field: float(attributes.get(field, float("nan"))) for field in CHECKPOINT_RESIDUALS})
     return CheckpointState(real, box, **values), str(attributes.get("key", ""))
 
 

@@ -68,12 +68,33 @@ def _packing_rows(path):
     status = root.get("task_status", "complete")
     if "task_status" in root and status != "complete":
         reason = root.get("task_error", "") if status == "failed" else "unfinished (rerun the sweep)"
+        reason = "; ".join(part for part in (reason, checkpoint_progress(groups)) if part)
         return [], f"task {status}: {reason}" if reason else f"task {status}"
     names = sorted(key.split("/", 1)[1] for key in groups if key.startswith("packings/") and key.count("/") == 1)
     if not names:
         return [], "no packings"
     parameters = json.loads(root["task_parameters"]) if "task_parameters" in root else {}
     return [_packing_row(path, name, groups, root, status, parameters) for name in names], ""
+
+
+def checkpoint_progress(groups):
+    """How far the unfinished minimisations of a file's checkpoints are, in words ('' without one).
+
+    Parameters
+    ----------
+    groups : dict
+        Group path to attributes (:func:`openmm_sc.store.read_attributes`).
+    """
+    parts = []
+    for key in sorted(key for key in groups if key.startswith("checkpoints/") and key.count("/") == 1):
+        attributes = groups[key]
+        text = (f"checkpoint at {int(attributes.get('evaluations', 0)):,} evaluations, "
+                f"{float(attributes.get('wall_time', np.nan)) / 3600:.3g} h")
+        relative = float(attributes.get("relative_residual", np.nan))
+        if np.isfinite(relative):
+            text += f", relative residual {relative:.2g}"
+        parts.append(text)
+    return "; ".join(parts)
 
 
 def _packing_row(path, name, groups, root, status, parameters):

@@ -8,7 +8,7 @@ import openmm
 import pytest
 
 from openmm_sc.checkpoint import CheckpointState, FileCheckpoint, MemoryCheckpoint, place_state
-from openmm_sc.minimize import minimize
+from openmm_sc.minimize import mean_contact_force, minimize, relative_residual, rod_reach, rod_residuals
 from openmm_sc.packing import RodSimulation, random_rods
 from openmm_sc.protocol import random_packing
 from openmm_sc.reproduction import archive_store, restore_store
@@ -22,6 +22,7 @@ from openmm_sc.store import (
     write_task_record,
 )
 from openmm_sc.sweep import StatePoint, TaskSettings, run_task, task_path, task_state
+from openmm_sc.table import read_store
 
 # alpha = 1, N = 64 at p = 1e-2: about 1,400 iterations, under a second on Reference.
 POINT = StatePoint(1.0, 64, 1, pressure=1e-2, phi_start=0.5)
@@ -80,6 +81,38 @@ def test_the_saved_configuration_is_the_evaluation_the_callback_saw():
     energy = sim.context.getState(getEnergy=True).getPotentialEnergy().value_in_unit(openmm.unit.kilojoule_per_mole)
     assert energy == pytest.approx(state.energy, rel=1e-10, abs=0)
     assert not np.allclose(state.box, random_rods(64, 1.0, 0.5, 1, allow_small_box=True).box)
+
+
+def test_the_saved_residuals_are_those_of_the_saved_configuration():
+    state = _interrupted(57)
+    sim = RodSimulation(random_rods(64, 1.0, 0.5, 1, allow_small_box=True))
+    place_state(sim.context, sim.topology, state)
+    forces, torques = rod_residuals(sim.context.getState(getPositions=True, getForces=True), sim.topology)
+    assert state.max_force == pytest.approx(np.max(np.linalg.norm(forces, axis=1)), rel=1e-8, abs=0)
+    assert state.max_torque == pytest.approx(np.max(np.linalg.norm(torques, axis=1)), rel=1e-8, abs=0)
+    assert state.measured_pressure == pytest.approx(sim.pressure(), rel=1e-8, abs=0)
+    # On the current mean contact force (the minimiser's own f_c was 20 times smaller here: that of the start).
+    x = np.asarray(sim.positions())
+    current = relative_residual(forces, torques, rod_reach(sim.topology, x),
+                                mean_contact_force(sim.force, x, np.asarray(sim.box)))
+    assert current > 1e-3 and state.relative_residual == pytest.approx(current, rel=1e-8, abs=0)
+
+
+def test_a_checkpoint_saved_without_residuals_reads_them_as_nan(tmp_path):
+    state = _interrupted(5)
+    path = tmp_path / "old.h5"
+    write_checkpoint(path, "old", state)
+    import h5py
+
+    with h5py.File(path, "a") as h5:  # a file of session 11: the residual attributes did not exist
+        for name in ("max_force", "max_torque", "relative_residual", "measured_pressure"):
+            del h5["checkpoints/old"].attrs[name]
+    stored, _ = read_checkpoint(path, "old")
+    assert stored.evaluations == state.evaluations and np.isnan(stored.relative_residual)
+    assert np.isnan(stored.max_force) and np.isnan(stored.max_torque) and np.isnan(stored.measured_pressure)
+    write_checkpoint(path, "new", state)
+    fresh, _ = read_checkpoint(path, "new")
+    assert fresh.relative_residual == state.relative_residual and fresh.max_force == state.max_force
 
 
 def test_a_resumed_minimisation_starts_at_the_saved_configuration_and_box():
@@ -164,6 +197,10 @@ def test_killed_task_is_archived_restored_and_resumed(tmp_path, monkeypatch):
     saved = _killed_task(store, monkeypatch)
     state, detail, _ = task_state(task_path(store, POINT), POINT, SETTINGS)
     assert state == "unfinished" and "checkpoint" in detail
+    _, problems = read_store(store, warn=False)  # the report's excluded.csv says how far the minimisation is
+    assert len(problems) == 1 and problems[0][1].startswith("task running: ")
+    assert f"checkpoint at {saved.evaluations:,} evaluations" in problems[0][1]
+    assert f"relative residual {saved.relative_residual:.2g}" in problems[0][1] and saved.relative_residual > 0
     assert len(archive_store(store, archive)) == 1
     assert read_checkpoint(archive / task_path(store, POINT).name, POINT.name)[0].evaluations == saved.evaluations
     assert len(restore_store(archive, fresh)) == 1
