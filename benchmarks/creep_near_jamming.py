@@ -2,8 +2,8 @@
 
 An alpha = 40, N = 8144 packing at p = 1e-6 ran 930,717 rigid-body L-BFGS
 evaluations (4.3 h over 6 pieces) without meeting its criterion. This script
-resumes such a task's checkpoint (from the archive ``data/reproduction`` or a
-store) for ``--seconds`` of wall time and records, every ``--every``
+resumes such a task's checkpoint (``data/reproduction-alpha40-n8144``, or a
+task file of a store) for ``--seconds`` of wall time and records, every ``--every``
 iterations, the energy ``E``, the enthalpy ``H = E + P V``, the virial pressure
 ``p`` and the relative residual ``max_i max(|F_i|, |tau_i| / r_i) / f_c`` on the
 current mean contact force ``f_c`` (a contact search of its own at each record).
@@ -20,7 +20,7 @@ coordinates takes about 5 minutes and 7.5 GiB.
 
 Usage::
 
-    python benchmarks/creep_near_jamming.py --task data/reproduction/alpha40_p1e-06_n8144_seed0.h5 \\
+    python benchmarks/creep_near_jamming.py --task data/reproduction-alpha40-n8144/alpha40_p1e-06_n8144_seed0.h5 \\
         --seconds 240 --inertia --out benchmarks/results/creep_alpha40_p1e-06_seed0.json
 
 The result is a record of one machine's run, not a timed test.

@@ -54,6 +54,12 @@ LONG_ROD_PHI_ALPHA = 10.0
 # the line through these in ln(alpha), extrapolated (10.4 at alpha = 40; alpha = 20 keeps 10 / alpha).
 DENSEST_PHI_ALPHA = {10.0: 5.08, 15.0: 6.50, 20.0: 7.71}
 EXTRAPOLATION_MARGIN = 1.25
+# The beyond points' N: the same rule, but at the phi such a packing can reach. phi falls as p falls, so the phi
+# measured at the alpha's p = 1e-4 grid point (alpha = 40: 0.1052, three seeds, session 11) bounds it from above; with a
+# margin of 1.1 the box of alpha = 40 at 1e-6 (N = 2944 instead of the grid's 8144, whose rule serves p = 1e-2 at
+# phi of about 0.31) is still 1.05 times the minimum-image limit at the phi = 0.1003 its N = 8144 packings reached.
+# Session 12 measured why this matters: at N = 8144 a packing at 1e-6 had not converged after 930,717 evaluations.
+BEYOND_PHI = {40.0: 1.1 * 0.1052}
 N_MULTIPLE = 16
 DIAMETERS = (1.0, 1.4)
 NEMATIC_LIMIT = 0.1
@@ -172,6 +178,10 @@ class ReproductionConfig:
         The N rule's minimum box edge.
     n : dict, optional
         ``{alpha: N}`` overriding the rule (tiny test runs).
+    beyond_phi : dict
+        ``{alpha: phi}``: the beyond points of this alpha take N from the
+        rule at this volume fraction instead of the grid's estimate
+        (:data:`BEYOND_PHI`; the grid's N at alphas not in it).
     settings : TaskSettings
         Minimiser (``method``: the project's default ``"rigid-lbfgs"``; any name
         :func:`openmm_sc.minimize.minimize` accepts, e.g. ``"fire"``),
@@ -193,15 +203,27 @@ class ReproductionConfig:
     beyond: dict = field(default_factory=lambda: dict(BEYOND))
     box_rule: str = "2(l+d)"
     n: dict = field(default_factory=dict)
+    beyond_phi: dict = field(default_factory=lambda: dict(BEYOND_PHI))
     settings: TaskSettings = field(default_factory=lambda: TaskSettings(moduli=True,
                                                                         strain_per_pressure=STRAIN_PER_PRESSURE))
     stability_max_n: int = 8200
     nematic_limit: float = NEMATIC_LIMIT
 
-    def rods(self, alpha):
-        """``N`` at this alpha: the override or :func:`rods_for_box`."""
-        return int(self.n[alpha]) if alpha in self.n else rods_for_box(alpha, box_rule=self.box_rule,
-                                                                       diameters=self.settings.diameters)
+    def rods(self, alpha, pressure=None):
+        """``N`` at this alpha (and target pressure): the override, or :func:`rods_for_box`.
+
+        A beyond point of an alpha in ``beyond_phi`` takes the rule at that
+        volume fraction; every other point the rule at the grid's estimate.
+        """
+        if alpha in self.n:
+            return int(self.n[alpha])
+        phi = self.beyond_phi.get(alpha) if self.is_beyond(alpha, pressure) else None
+        return rods_for_box(alpha, phi=phi, box_rule=self.box_rule, diameters=self.settings.diameters)
+
+    def is_beyond(self, alpha, pressure):
+        """Whether ``(alpha, pressure)`` is one of the beyond-the-paper points."""
+        return pressure is not None and any(math.isclose(float(pressure), float(value), rel_tol=1e-9)
+                                            for value in self.beyond.get(alpha, ()))
 
     def task_settings(self):
         """The sweep's settings (the box rule applied)."""
@@ -212,7 +234,7 @@ class ReproductionConfig:
         pairs = [(a, p) for a in self.alphas for p in self.pressures]
         if beyond:
             pairs += [(float(a), p) for a, values in self.beyond.items() for p in values]
-        points = [StatePoint(float(a), self.rods(a), seed, pressure=float(p)) for a, p in dict.fromkeys(pairs)
+        points = [StatePoint(float(a), self.rods(a, p), seed, pressure=float(p)) for a, p in dict.fromkeys(pairs)
                   for seed in range(self.seeds)]
         return sorted(points, key=lambda q: (packing_cost(q), q.alpha, -q.pressure, q.seed))
 
@@ -414,7 +436,7 @@ def stability_hook(config, store, compute=True):
     for alpha in sorted(wanted):
         pressures = sorted({*config.pressures, *wanted[alpha]}, reverse=True)
         for pressure, seed in ((pressure, seed) for pressure in pressures for seed in range(config.seeds)):
-            point = StatePoint(alpha, config.rods(alpha), seed, pressure=pressure)
+            point = StatePoint(alpha, config.rods(alpha, pressure), seed, pressure=pressure)
             path = task_path(store, point)
             finished = task_state(path, point, settings)[0] == "complete"
             if not finished:
@@ -462,7 +484,7 @@ def smallest_dz(included):
 
 
 def box_check(included, config):
-    """The smallest box edge reached per alpha, in units of the rule's minimum (>= 1: the rule holds).
+    """The smallest box edge reached per alpha and N, in units of the rule's minimum (>= 1: the rule holds).
 
     Returns
     -------
@@ -472,8 +494,8 @@ def box_check(included, config):
     rows = []
     if not len(included):
         return rows
-    for alpha, group in included.groupby("alpha"):
-        phi_max, n = float(group["phi"].astype(float).max()), int(group["n"].iloc[0])
+    for (alpha, n), group in included.groupby(["alpha", "n"]):
+        phi_max, n = float(group["phi"].astype(float).max()), int(n)
         edge = box_edge(n, float(alpha), phi_max, config.settings.diameters)
         rows.append({"alpha": float(alpha), "n": n, "phi_max": phi_max, "edge": edge,
                      "edge_over_l_max": edge / (float(alpha) * max(config.settings.diameters)),

@@ -313,12 +313,29 @@ def _densest_text():
 def _n_rule_table(config):
     rows = []
     for alpha in sorted({*config.alphas, *config.beyond}):
-        n, phi = config.rods(alpha), jammed_phi_estimate(alpha)
-        edge = box_edge(n, alpha, phi, config.settings.diameters)
-        rows.append({"alpha": alpha, "N": n, "phi estimate": phi, "edge at phi estimate": edge,
-                     "edge / l_max": edge / (alpha * max(config.settings.diameters)),
-                     "rule minimum": minimum_box_edge(alpha, config.box_rule, config.settings.diameters)})
+        cases = [("grid", config.rods(alpha), jammed_phi_estimate(alpha))] if alpha in config.alphas else []
+        for pressure in config.beyond.get(alpha, ()):
+            if alpha in config.beyond_phi and alpha not in config.n:
+                cases.append((f"{pressure:g}", config.rods(alpha, pressure), config.beyond_phi[alpha]))
+            elif alpha not in config.alphas:
+                cases.append((f"{pressure:g}", config.rods(alpha, pressure), jammed_phi_estimate(alpha)))
+        for pressures, n, phi in cases:
+            edge = box_edge(n, alpha, phi, config.settings.diameters)
+            rows.append({"alpha": alpha, "pressures": pressures, "N": n, "phi estimate": phi,
+                         "edge at phi estimate": edge, "edge / l_max": edge / (alpha * max(config.settings.diameters)),
+                         "rule minimum": minimum_box_edge(alpha, config.box_rule, config.settings.diameters)})
     return markdown_table(rows, list(rows[0]) if rows else [])
+
+
+def _beyond_n_text(config):
+    if not any(alpha in config.beyond for alpha in config.beyond_phi):
+        return ""
+    cases = ", ".join(f"alpha = {alpha:g} at phi = {phi:.4g}" for alpha, phi in sorted(config.beyond_phi.items())
+                      if alpha in config.beyond)
+    return (f"The beyond points of some alphas take the rule at the volume fraction such a packing can reach instead "
+            f"({cases}: 1.1 times the phi measured at p = 1e-4, which bounds it since phi falls with p); the "
+            f"grid's N serves p = 1e-2, three times denser, and at alpha = 40 and p = 1e-6 its N = 8144 packings "
+            f"had not converged after 930,717 evaluations (README).")
 
 
 def _estimate_text(estimate, config):
@@ -436,6 +453,7 @@ N rule: the smallest multiple of 16 for which the cubic box at the expected jamm
 phi alpha of {_densest_text()} by a line in ln alpha, at most 0.85) is at least
 {'3 lengths of the longer rods (l_max = 1.4 alpha)' if config.box_rule == '3l' else '2 (l_max + d_max)'}.
 The pressure protocol compresses the box, so the rule is checked again at the densest packing reached (below).
+{_beyond_n_text(config)}
 
 {_n_rule_table(config)}
 

@@ -70,6 +70,28 @@ def test_paper_points_are_complete_unique_and_cheapest_first():
     assert config.settings.moduli and config.settings.method == "rigid-lbfgs"
 
 
+def test_the_alpha40_beyond_point_takes_the_rule_at_the_phi_it_can_reach():
+    from openmm_sc.reproduction import BEYOND_PHI, box_check
+
+    config = ReproductionConfig()
+    grid, beyond = config.rods(40.0, 1e-5), config.rods(40.0, 1e-6)
+    assert grid == config.rods(40.0) == 8144  # the grid keeps the N its finished tasks were made with
+    assert beyond == rods_for_box(40.0, phi=BEYOND_PHI[40.0], box_rule="2(l+d)") == 2944
+    # the rule holds at the phi bound, and at the phi = 0.1003 the N = 8144 packings at 1e-6 reached
+    assert box_edge(beyond, 40.0, BEYOND_PHI[40.0]) >= minimum_box_edge(40.0, "2(l+d)")
+    assert box_edge(beyond, 40.0, 0.1003) > 1.05 * minimum_box_edge(40.0, "2(l+d)")
+    # the bound lies above every phi measured at alpha = 40 and p = 1e-4 (docs/reproduction/summary.csv, phi_err)
+    assert BEYOND_PHI[40.0] > 0.1052 + 3 * 0.0005
+    assert config.rods(10.0, 1e-6) == config.rods(10.0)  # alpha = 10 at 1e-6 was run on the grid's N
+    names = {p.name for p in config.points() if p.pressure == 1e-6}
+    assert {f"alpha40_p1e-06_n2944_seed{seed}" for seed in range(3)} <= names
+    assert ReproductionConfig(n={40.0: 64}).rods(40.0, 1e-6) == 64  # an override wins
+    # the box check keeps the two N of one alpha apart
+    included = pd.DataFrame({"alpha": [40.0, 40.0], "n": [8144, 2944], "phi": [0.31, 0.10]})
+    rows = box_check(included, config)
+    assert [(row["n"], row["phi_max"]) for row in rows] == [(2944, 0.10), (8144, 0.31)]
+
+
 def test_stability_covers_each_alphas_lowest_grid_pressure_and_the_beyond_points():
     from openmm_sc.reproduction import _stability_pressures
 
