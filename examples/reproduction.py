@@ -15,7 +15,7 @@ stability analysis at each alpha's lowest grid pressure, at the beyond points
 and of the hypostatic packings. Kill it at any time and run the same command
 again: finished packings are skipped and unfinished ones resume after their
 last finished stage. ``report`` writes ``summary.csv``,
-``excluded.csv``, ``stability.csv``, the figures and the Markdown page from
+``excluded.csv``, ``stability.csv``, ``packings.csv``, the figures and the Markdown page from
 the store. A store belongs to one minimiser: packings made with another
 ``--method`` are refused as conflicts, so give each method its own store.
 

@@ -9,7 +9,7 @@ skipped on a rerun), cheapest state points first, then the stability analysis
 of the packings at each alpha's lowest grid pressure and beyond points, and of the hypostatic ones
 (:func:`stability_hook`).
 :func:`write_report` turns the store into ``summary.csv``, ``excluded.csv``,
-``stability.csv``, the figures (as ``openmm-sc plot`` draws them) and the
+``stability.csv``, ``packings.csv``, the figures (as ``openmm-sc plot`` draws them) and the
 Markdown page with the claim table (:mod:`openmm_sc.claims`).
 
 N rule: the smallest multiple of :data:`N_MULTIPLE` for which the cubic box

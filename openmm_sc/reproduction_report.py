@@ -5,7 +5,7 @@ splits its packings into the ones that count and the excluded ones
 (:mod:`openmm_sc.summary`), and writes into ``out``:
 
 - ``summary.csv`` (exactly :data:`openmm_sc.summary.SUMMARY_COLUMNS`, one row
-  per state point of the paper's range), ``excluded.csv``, ``stability.csv``;
+  per state point of the paper's range), ``excluded.csv``, ``stability.csv``, ``packings.csv`` (every finished packing);
 - ``figures/fig*.png``, drawn as ``openmm-sc plot STORE --out FIGURES
   --nematic-limit 0.1`` draws them (:func:`openmm_sc.plots.plot_store`);
 
@@ -43,8 +43,10 @@ from openmm_sc.reproduction import (
 )
 from openmm_sc.summary import (
     EXCLUDED_COLUMNS,
+    PACKING_COLUMNS,
     SUMMARY_COLUMNS,
     failed_entries,
+    packing_rows,
     split_packings,
     state_point_summary,
     write_csv,
@@ -75,6 +77,9 @@ class ReproductionReport:
         The claim table.
     files : dict
         ``{what: path}`` written.
+    packings : list of dict
+        Every finished packing's isotropy, rattlers and whether it counts
+        (:func:`openmm_sc.summary.packing_rows`).
     """
 
     status: str
@@ -88,6 +93,7 @@ class ReproductionReport:
     smallest: list = field(default_factory=list)
     boxes: list = field(default_factory=list)
     figures: dict = field(default_factory=dict)
+    packings: list = field(default_factory=list)
 
 
 def _read(store):
@@ -139,7 +145,7 @@ def write_report(config, store, out, doc=None, estimate=None, compute_stability=
     store : str or Path
         Its store (it may not exist yet: the page then says the run has not been done).
     out : str or Path
-        Directory of ``summary.csv``, ``excluded.csv``, ``stability.csv`` and ``figures/``.
+        Directory of ``summary.csv``, ``excluded.csv``, ``stability.csv``, ``packings.csv`` and ``figures/``.
     doc : str or Path, optional
         The Markdown page.
     estimate : dict, optional
@@ -162,8 +168,11 @@ def write_report(config, store, out, doc=None, estimate=None, compute_stability=
     stability = stability_hook(config, store, compute=compute_stability) if Path(store).is_dir() else []
     report = ReproductionReport(status, finished, expected, summary, excluded, evaluate_claims(summary),
                                 stability=stability, smallest=smallest_dz(included), boxes=box_check(included, config))
+    report.packings = packing_rows(packings, config.nematic_limit, config.settings.pressure_tolerance) \
+        if len(packings) else []
     report.files = {"summary": out / "summary.csv", "excluded": out / "excluded.csv",
-                    "stability": out / "stability.csv"}
+                    "stability": out / "stability.csv", "packings": out / "packings.csv"}
+    write_csv(report.files["packings"], report.packings, PACKING_COLUMNS)
     write_csv(report.files["summary"], summary, SUMMARY_COLUMNS)
     write_csv(report.files["excluded"], excluded, EXCLUDED_COLUMNS)
     write_csv(report.files["stability"], stability, STABILITY_COLUMNS)
@@ -409,16 +418,36 @@ decades of pressure below 1e-2), each minimised (`--method`, default `{config.se
 ({config.settings.moduli_steps} steps of {_strain_rule(config.settings)}); then the stability analysis of the packings
 at each alpha's lowest grid pressure, at the beyond points and of every hypostatic packing (dz < 0; up to
 N = {config.stability_max_n}). `report` writes
-`docs/reproduction/summary.csv`, `excluded.csv`, `stability.csv`, the figures (as `openmm-sc plot runs/reproduction
---out docs/reproduction/figures --nematic-limit {config.nematic_limit:g}` draws them) and this page. Commit those, and
-`python examples/reproduction.py archive` (the task files without their contact tables, `data/reproduction`,
-from which `run` restores a fresh checkout's store).
+`docs/reproduction/summary.csv`, `excluded.csv`, `stability.csv`, `packings.csv`, the figures (as `openmm-sc plot
+runs/reproduction --out docs/reproduction/figures --nematic-limit {config.nematic_limit:g}` draws them) and this
+page. Commit those, and `python examples/reproduction.py archive` (the task files without their contact tables,
+`data/reproduction`, from which `run` restores a fresh checkout's store).
 
 Which packings count: a packing enters its state point's means only if its minimisation converged, it holds the
 target pressure (within {config.settings.pressure_tolerance:g}) and it stayed isotropic (nematic S <
 {config.nematic_limit:g}). Everything else is listed in `excluded.csv` with the reason (not converged, unjammed,
 ordered, failed, unfinished; a modulus whose strain minimisations did not converge is left out of K or mu only).
 Every `_err` is the standard error over the included seeds, `std(ddof=1)/sqrt(seeds)`; NaN for a single seed."""
+
+
+def _packings_text(report, config, rel):
+    """Every finished packing's nematic order and rattlers, in a few sentences (the rows are in packings.csv)."""
+    rows = report.packings
+    if not rows:
+        return "No finished packing yet."
+    link = f"[`packings.csv`]({rel(report.files['packings'])})"
+    largest = max(rows, key=lambda row: float(row["nematic_order"]))
+    ordered = [row for row in rows if not row["isotropic"]]
+    verdict = (f"all {len(rows)} finished packings stayed isotropic (S < {config.nematic_limit:g})" if not ordered else
+               f"{len(ordered)} of {len(rows)} finished packings ordered (S >= {config.nematic_limit:g}: "
+               + ", ".join(row["name"] for row in ordered) + "; excluded from the means)")
+    fractions = [float(row["rattler_fraction"]) for row in rows]
+    most = max(rows, key=lambda row: float(row["rattler_fraction"]))
+    order = float(largest["nematic_order"])
+    return (f"{link} lists every finished packing with its nematic order S, its rattlers (rods without a contact) "
+            f"and whether it counts. {verdict[0].upper()}{verdict[1:]}; the largest S is {order:.3g} "
+            f"({largest['name']}). Rattlers: from {min(fractions):.3g} to {max(fractions):.3g} of the rods, most in "
+            f"{most['name']} ({int(most['n_rattlers'])} of {int(most['n'])}).")
 
 
 def page_markdown(report, config, base, out, store, estimate=None):
@@ -486,6 +515,10 @@ Known before this run, and the first thing to look for in a disagreement about z
 near jamming. At alpha = 3 the packings fall below z_c = 8 + 2f at p below about 1.2e-3 (z = 9.73 against
 z_c = 9.92 at p = 5.2e-4, N = 300) and are still stable minima held by pre-stress (README, "Stability, and
 packings below z_c"); at alpha = 10, p = 1e-3 (N = 1000) dz = +0.61.
+
+## Every packing: isotropy and rattlers
+
+{_packings_text(report, config, rel)}
 
 ## Excluded packings
 

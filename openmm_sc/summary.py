@@ -39,6 +39,9 @@ SUMMARY_COLUMNS = ("alpha", "target_pressure", "n", "seeds", "phi", "phi_err", "
                    "mu_err", "mu_side", "nematic_order", "n_rattlers")
 EXCLUDED_COLUMNS = ("alpha", "target_pressure", "n", "seed", "name", "scope", "reason", "p", "nematic_order",
                     "converged", "file")
+PACKING_COLUMNS = ("alpha", "target_pressure", "n", "seed", "name", "counted", "reason", "converged", "p", "phi", "z",
+                   "f", "dz", "nematic_order", "isotropic", "n_rattlers", "rattler_fraction", "evaluations",
+                   "wall_time")
 AVERAGED = ("phi", "z", "z_side", "f", "z_c", "dz", "p", "mean_square_overlap", "K", "K_side", "mu", "mu_side",
             "nematic_order", "n_rattlers", "z_end_fraction", "mu_over_K")
 _MODULUS = {"K": ("K", "K_side", "bulk_converged"), "mu": ("mu", "mu_side", "shear_converged")}
@@ -133,6 +136,37 @@ def split_packings(packings, nematic_limit=0.1, pressure_tolerance=0.05):
     import pandas as pd
 
     return pd.DataFrame(included), excluded
+
+
+def packing_rows(packings, nematic_limit=0.1, pressure_tolerance=0.05):
+    """One row per finished packing (:data:`PACKING_COLUMNS`): its isotropy and rattlers, and whether it counts.
+
+    ``isotropic`` is ``S < nematic_limit`` (``S`` the largest eigenvalue of
+    ``<3/2 u u - 1/2 I>``); ``rattler_fraction`` is ``n_rattlers / N``;
+    ``counted`` says whether it enters its state point's means, with the
+    :func:`exclusion_reason` where not. ``wall_time`` is the minimisation's (s).
+
+    Parameters
+    ----------
+    packings : pandas.DataFrame
+        From :func:`openmm_sc.table.read_store`.
+    nematic_limit, pressure_tolerance : float
+        See :func:`exclusion_reason`.
+
+    Returns
+    -------
+    list of dict
+    """
+    rows = []
+    for _, row in packings.iterrows():
+        row = row.to_dict()
+        reason = exclusion_reason(row, nematic_limit, pressure_tolerance)
+        order = float(row.get("nematic_order", math.nan))
+        entry = {column: row.get(column, math.nan) for column in PACKING_COLUMNS}
+        entry.update(counted=not reason, reason=reason or "", isotropic=bool(order < nematic_limit),
+                     rattler_fraction=float(row.get("n_rattlers", math.nan)) / max(int(row.get("n", 0)), 1))
+        rows.append(entry)
+    return sorted(rows, key=lambda entry: (entry["alpha"], -entry["target_pressure"], entry["n"], entry["seed"]))
 
 
 def failed_entries(problems, parse_name=None):

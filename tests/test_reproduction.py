@@ -160,6 +160,22 @@ def test_exclusions_are_reported_and_never_averaged():
     assert list(summary["target_pressure"]) == [1e-2, 1e-3]
 
 
+def test_every_packing_is_listed_with_its_isotropy_rattlers_and_whether_it_counts():
+    from openmm_sc.summary import PACKING_COLUMNS
+    from openmm_sc.summary import packing_rows as every_packing
+
+    rows = {row["name"]: row for row in every_packing(packing_rows())}
+    assert len(rows) == len(packing_rows()) and all(set(PACKING_COLUMNS) <= set(row) for row in rows.values())
+    ordered = rows["ordered"]
+    assert not ordered["isotropic"] and not ordered["counted"] and ordered["reason"] == "ordered"
+    assert rows["unconverged"]["isotropic"] and rows["unconverged"]["reason"] == "not converged"
+    assert rows["a_1"]["counted"] and rows["a_1"]["reason"] == "" and rows["a_1"]["isotropic"]
+    assert rows["bulk"]["counted"]  # a modulus left out does not drop the packing
+    assert rows["a_0"]["rattler_fraction"] == pytest.approx(3.0 / 2272)
+    order = [(row["target_pressure"], row["seed"]) for row in every_packing(packing_rows())]
+    assert order[0] == (1e-2, 0) and order[1:4] == [(1e-3, 0), (1e-3, 1), (1e-3, 2)]
+
+
 def test_exclusion_reason_rules():
     good = dict(converged=True, p=1e-3, n_contacts=5, nematic_order=0.05, target_pressure=1e-3)
     assert exclusion_reason(good) == ""

@@ -96,6 +96,17 @@ def test_report_from_the_tiny_store(tmp_path):
     assert redone["n_negative_modes"] == 0 and redone["n_zero_modes"] >= 3
     page = (tmp_path / "reproduction.md").read_text()
     assert "Status: complete" in page and "NON-PAPER configuration" in page
+    # every finished packing's isotropy and rattlers, whether it counts or not (issue 14, item 5)
+    every = pd.read_csv(report.files["packings"])
+    assert len(every) == len(packings) and set(every["name"]) == set(packings["name"])
+    assert every["counted"].astype(str).eq("True").sum() == len(included)
+    by_name = packings.set_index("name")
+    for _, row in every.iterrows():
+        order = float(by_name.loc[row["name"], "nematic_order"])
+        assert float(row["nematic_order"]) == pytest.approx(order, rel=1e-5)
+        assert (str(row["isotropic"]) == "True") == (order < config.nematic_limit)
+        assert float(row["rattler_fraction"]) == pytest.approx(by_name.loc[row["name"], "n_rattlers"] / 64, rel=1e-5)
+    assert "packings.csv" in page and f"the largest S is {every['nematic_order'].astype(float).max():.3g}" in page
     assert "![fig3_pressure](out/figures/fig3_pressure.png)" in page
     assert (tmp_path / "out" / "figures" / "fig3_pressure.png").exists()
     # one of the two seeds of a state point lies within two seed spreads of their mean, always
