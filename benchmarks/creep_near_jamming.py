@@ -143,6 +143,8 @@ def main(argv=None):
     result = minimize_rigid_lbfgs(sim.context, criteria, max_time=args.seconds, pressure=parameters["pressure"],
                                   callback=recorder)
     rows = recorder.rows
+    if not rows:
+        raise SystemExit(f"creep_near_jamming: the minimisation stopped ({result.stop_reason}) before its first record")
     record.update(rows=rows, stop_reason=result.stop_reason, iterations=result.steps, evaluations=result.evaluations,
                   seconds=result.wall_time, ms_per_evaluation=1e3 * result.wall_time / max(result.evaluations, 1),
                   relative_residual=halves(rows, "relative_residual"),

@@ -61,9 +61,11 @@ class CheckpointState:
         and torque on the rods at this configuration; nan in a state saved
         before they were recorded.
     relative_residual : float
-        ``max_i max(|F_i|, |tau_i| / r_i) / f_c`` on the minimiser's latest
-        mean contact force ``f_c`` (:func:`openmm_sc.minimize.relative_residual`):
-        how far the minimisation is from its criterion; nan where unknown.
+        ``max_i max(|F_i|, |tau_i| / r_i) / f_c`` (:func:`openmm_sc.minimize.relative_residual`)
+        on the mean contact force ``f_c`` of this configuration (a contact
+        search of its own, where the :class:`CheckpointRecorder` has the
+        force; else the minimiser's latest ``f_c``): how far the minimisation
+        is from its criterion; nan where unknown.
     measured_pressure : float
         The virial pressure ``p`` of Eq. (6) at this configuration (k_n/d);
         nan where unknown.

@@ -26,6 +26,7 @@ import numpy as np
 
 from openmm_sc.claims import claims_markdown, evaluate_claims
 from openmm_sc.reproduction import (
+    BEYOND_PHI,
     DENSEST_PHI_ALPHA,
     EXTRAPOLATION_MARGIN,
     LONG_ROD_PHI_ALPHA,
@@ -45,8 +46,8 @@ from openmm_sc.summary import (
     EXCLUDED_COLUMNS,
     PACKING_COLUMNS,
     SUMMARY_COLUMNS,
+    every_packing,
     failed_entries,
-    packing_rows,
     split_packings,
     state_point_summary,
     write_csv,
@@ -79,7 +80,7 @@ class ReproductionReport:
         ``{what: path}`` written.
     packings : list of dict
         Every finished packing's isotropy, rattlers and whether it counts
-        (:func:`openmm_sc.summary.packing_rows`).
+        (:func:`openmm_sc.summary.every_packing`).
     """
 
     status: str
@@ -168,8 +169,7 @@ def write_report(config, store, out, doc=None, estimate=None, compute_stability=
     stability = stability_hook(config, store, compute=compute_stability) if Path(store).is_dir() else []
     report = ReproductionReport(status, finished, expected, summary, excluded, evaluate_claims(summary),
                                 stability=stability, smallest=smallest_dz(included), boxes=box_check(included, config))
-    report.packings = packing_rows(packings, config.nematic_limit, config.settings.pressure_tolerance) \
-        if len(packings) else []
+    report.packings = every_packing(packings, config.nematic_limit, config.settings.pressure_tolerance)
     report.files = {"summary": out / "summary.csv", "excluded": out / "excluded.csv",
                     "stability": out / "stability.csv", "packings": out / "packings.csv"}
     write_csv(report.files["packings"], report.packings, PACKING_COLUMNS)
@@ -320,6 +320,17 @@ def _densest_text():
 
 
 def _n_rule_table(config):
+    """The N rule per alpha as a Markdown table: the grid's N and each beyond point's own N.
+
+    Parameters
+    ----------
+    config : ReproductionConfig
+        The run.
+
+    Returns
+    -------
+    str
+    """
     rows = []
     for alpha in sorted({*config.alphas, *config.beyond}):
         cases = [("grid", config.rods(alpha), jammed_phi_estimate(alpha))] if alpha in config.alphas else []
@@ -337,14 +348,29 @@ def _n_rule_table(config):
 
 
 def _beyond_n_text(config):
-    if not any(alpha in config.beyond for alpha in config.beyond_phi):
+    """The sentence on the beyond points that take the N rule at their own phi ('' where none does).
+
+    Parameters
+    ----------
+    config : ReproductionConfig
+        Its ``beyond``, ``beyond_phi`` and ``n`` (an override wins).
+
+    Returns
+    -------
+    str
+    """
+    own = {alpha: phi for alpha, phi in sorted(config.beyond_phi.items())
+           if alpha in config.beyond and alpha not in config.n}
+    if not own:
         return ""
-    cases = ", ".join(f"alpha = {alpha:g} at phi = {phi:.4g}" for alpha, phi in sorted(config.beyond_phi.items())
-                      if alpha in config.beyond)
-    return (f"The beyond points of some alphas take the rule at the volume fraction such a packing can reach instead "
-            f"({cases}: 1.1 times the phi measured at p = 1e-4, which bounds it since phi falls with p); the "
-            f"grid's N serves p = 1e-2, three times denser, and at alpha = 40 and p = 1e-6 its N = 8144 packings "
-            f"had not converged after 930,717 evaluations (README).")
+    cases = ", ".join(f"alpha = {alpha:g} at phi = {phi:.4g}" for alpha, phi in own.items())
+    text = (f"The beyond points of some alphas take the rule at the volume fraction such a packing can reach instead "
+            f"({cases}); the grid's N serves p = 1e-2, where phi is highest.")
+    if own == {alpha: phi for alpha, phi in BEYOND_PHI.items() if alpha in own}:
+        text += (" The value is 1.1 times the phi measured at p = 1e-4, an upper bound since phi falls with p; at "
+                 "alpha = 40 and p = 1e-6 the grid's N = 8144 packings had not converged after 930,717 evaluations "
+                 "(README).")
+    return text
 
 
 def _estimate_text(estimate, config):
@@ -430,24 +456,47 @@ ordered, failed, unfinished; a modulus whose strain minimisations did not conver
 Every `_err` is the standard error over the included seeds, `std(ddof=1)/sqrt(seeds)`; NaN for a single seed."""
 
 
+def _finite_extreme(rows, key):
+    """The row with the largest finite ``row[key]``, or None when no row has one."""
+    finite = [row for row in rows if np.isfinite(float(row.get(key, np.nan)))]
+    return max(finite, key=lambda row: float(row[key])) if finite else None
+
+
 def _packings_text(report, config, rel):
-    """Every finished packing's nematic order and rattlers, in a few sentences (the rows are in packings.csv)."""
+    """Every finished packing's nematic order and rattlers, in a few sentences (the rows are in packings.csv).
+
+    Parameters
+    ----------
+    report : ReproductionReport
+        Its ``packings`` and ``files``.
+    config : ReproductionConfig
+        Its ``nematic_limit``.
+    rel : callable
+        A path relative to the page.
+
+    Returns
+    -------
+    str
+    """
     rows = report.packings
     if not rows:
         return "No finished packing yet."
     link = f"[`packings.csv`]({rel(report.files['packings'])})"
-    largest = max(rows, key=lambda row: float(row["nematic_order"]))
     ordered = [row for row in rows if not row["isotropic"]]
-    verdict = (f"all {len(rows)} finished packings stayed isotropic (S < {config.nematic_limit:g})" if not ordered else
-               f"{len(ordered)} of {len(rows)} finished packings ordered (S >= {config.nematic_limit:g}: "
-               + ", ".join(row["name"] for row in ordered) + "; excluded from the means)")
-    fractions = [float(row["rattler_fraction"]) for row in rows]
-    most = max(rows, key=lambda row: float(row["rattler_fraction"]))
-    order = float(largest["nematic_order"])
-    return (f"{link} lists every finished packing with its nematic order S, its rattlers (rods without a contact) "
-            f"and whether it counts. {verdict[0].upper()}{verdict[1:]}; the largest S is {order:.3g} "
-            f"({largest['name']}). Rattlers: from {min(fractions):.3g} to {max(fractions):.3g} of the rods, most in "
-            f"{most['name']} ({int(most['n_rattlers'])} of {int(most['n'])}).")
+    verdict = (f"All {len(rows)} finished packings stayed isotropic (S < {config.nematic_limit:g})" if not ordered else
+               f"{len(ordered)} of {len(rows)} finished packings are not isotropic (S >= {config.nematic_limit:g} or "
+               "unknown: " + ", ".join(row["name"] for row in ordered) + "; left out of the means)")
+    text = (f"{link} lists every finished packing with its nematic order S, its rattlers (rods without a contact) "
+            f"and whether it passes the exclusion rules (`counted`; beyond-the-paper packings pass them too, but "
+            f"`summary.csv` holds the paper's grid only). {verdict}.")
+    largest, most = _finite_extreme(rows, "nematic_order"), _finite_extreme(rows, "rattler_fraction")
+    if largest is not None:
+        text += f" The largest S is {float(largest['nematic_order']):.3g} ({largest['name']})."
+    if most is not None:
+        fractions = [float(row["rattler_fraction"]) for row in rows if np.isfinite(float(row["rattler_fraction"]))]
+        text += (f" Rattlers: from {min(fractions):.3g} to {max(fractions):.3g} of the rods, most in {most['name']} "
+                 f"({int(most['n_rattlers'])} of {int(most['n'])}).")
+    return text
 
 
 def page_markdown(report, config, base, out, store, estimate=None):

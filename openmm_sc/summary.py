@@ -138,12 +138,13 @@ def split_packings(packings, nematic_limit=0.1, pressure_tolerance=0.05):
     return pd.DataFrame(included), excluded
 
 
-def packing_rows(packings, nematic_limit=0.1, pressure_tolerance=0.05):
+def every_packing(packings, nematic_limit=0.1, pressure_tolerance=0.05):
     """One row per finished packing (:data:`PACKING_COLUMNS`): its isotropy and rattlers, and whether it counts.
 
     ``isotropic`` is ``S < nematic_limit`` (``S`` the largest eigenvalue of
     ``<3/2 u u - 1/2 I>``); ``rattler_fraction`` is ``n_rattlers / N``;
-    ``counted`` says whether it enters its state point's means, with the
+    ``counted`` says whether it passes the exclusion rules (and so enters its
+    state point's means where the summary holds its state point), with the
     :func:`exclusion_reason` where not. ``wall_time`` is the minimisation's (s).
 
     Parameters

@@ -78,12 +78,19 @@ def _packing_rows(path):
 
 
 def checkpoint_progress(groups):
-    """How far the unfinished minimisations of a file's checkpoints are, in words ('' without one).
+    """How far the unfinished minimisations of a file's checkpoints are, in words.
 
     Parameters
     ----------
     groups : dict
         Group path to attributes (:func:`openmm_sc.store.read_attributes`).
+
+    Returns
+    -------
+    str
+        Per checkpoint its evaluations and hours, and where recorded (since
+        session 12) the relative residual, the largest net force and the
+        virial pressure; '' without a checkpoint.
     """
     parts = []
     for key in sorted(key for key in groups if key.startswith("checkpoints/") and key.count("/") == 1):
@@ -91,8 +98,14 @@ def checkpoint_progress(groups):
         text = (f"checkpoint at {int(attributes.get('evaluations', 0)):,} evaluations, "
                 f"{float(attributes.get('wall_time', np.nan)) / 3600:.3g} h")
         relative = float(attributes.get("relative_residual", np.nan))
-        if np.isfinite(relative):
+        if np.isinf(relative):
+            text += ", relative residual inf (no contact force)"
+        elif np.isfinite(relative):
             text += f", relative residual {relative:.2g}"
+        for name, label in (("max_force", "max force"), ("measured_pressure", "p")):
+            value = float(attributes.get(name, np.nan))
+            if np.isfinite(value):
+                text += f", {label} {value:.3g}"
         parts.append(text)
     return "; ".join(parts)
 

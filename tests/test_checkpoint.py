@@ -7,7 +7,7 @@ import numpy as np
 import openmm
 import pytest
 
-from openmm_sc.checkpoint import CheckpointState, FileCheckpoint, MemoryCheckpoint, place_state
+from openmm_sc.checkpoint import CheckpointRecorder, CheckpointState, FileCheckpoint, MemoryCheckpoint, place_state
 from openmm_sc.minimize import mean_contact_force, minimize, relative_residual, rod_reach, rod_residuals
 from openmm_sc.packing import RodSimulation, random_rods
 from openmm_sc.protocol import random_packing
@@ -96,6 +96,22 @@ def test_the_saved_residuals_are_those_of_the_saved_configuration():
     current = relative_residual(forces, torques, rod_reach(sim.topology, x),
                                 mean_contact_force(sim.force, x, np.asarray(sim.box)))
     assert current > 1e-3 and state.relative_residual == pytest.approx(current, rel=1e-8, abs=0)
+
+
+def test_the_recorder_takes_a_fresh_contact_force_only_where_it_has_the_force():
+    state = _interrupted(57)
+    sim = RodSimulation(random_rods(64, 1.0, 0.5, 1, allow_small_box=True))
+    place_state(sim.context, sim.topology, state)
+    x = np.asarray(sim.positions())
+    forces, torques = rod_residuals(sim.context.getState(getPositions=True, getForces=True), sim.topology)
+    evaluation = {"x": x, "box": np.asarray(sim.box), "energy": state.energy, "forces": forces, "torques": torques,
+                  "evaluations": 1}
+    stale = 0.125  # what a minimiser would report on an old f_c
+    for force, expected in ((None, stale), (sim.force, state.relative_residual)):
+        saved = MemoryCheckpoint(0.0)
+        CheckpointRecorder(saved, 1e-2, sim.topology, force=force)(1, evaluation, stale)
+        assert saved.state.relative_residual == pytest.approx(expected, rel=1e-8, abs=0)
+    assert state.relative_residual != pytest.approx(stale, rel=0.1)
 
 
 def test_a_checkpoint_saved_without_residuals_reads_them_as_nan(tmp_path):

@@ -2,6 +2,7 @@
 
 import csv
 import math
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -80,8 +81,10 @@ def test_the_alpha40_beyond_point_takes_the_rule_at_the_phi_it_can_reach():
     # the rule holds at the phi bound, and at the phi = 0.1003 the N = 8144 packings at 1e-6 reached
     assert box_edge(beyond, 40.0, BEYOND_PHI[40.0]) >= minimum_box_edge(40.0, "2(l+d)")
     assert box_edge(beyond, 40.0, 0.1003) > 1.05 * minimum_box_edge(40.0, "2(l+d)")
-    # the bound lies above every phi measured at alpha = 40 and p = 1e-4 (docs/reproduction/summary.csv, phi_err)
-    assert BEYOND_PHI[40.0] > 0.1052 + 3 * 0.0005
+    # the bound lies above the phi measured at alpha = 40 and every pressure at or below 1e-4, by 3 standard errors
+    measured = pd.read_csv(Path(__file__).parents[1] / "docs" / "reproduction" / "summary.csv")
+    low = measured[(measured["alpha"] == 40.0) & (measured["target_pressure"] <= 1e-4)]
+    assert len(low) and (BEYOND_PHI[40.0] > low["phi"] + 3 * low["phi_err"]).all()
     assert config.rods(10.0, 1e-6) == config.rods(10.0)  # alpha = 10 at 1e-6 was run on the grid's N
     names = {p.name for p in config.points() if p.pressure == 1e-6}
     assert {f"alpha40_p1e-06_n2944_seed{seed}" for seed in range(3)} <= names
@@ -161,8 +164,7 @@ def test_exclusions_are_reported_and_never_averaged():
 
 
 def test_every_packing_is_listed_with_its_isotropy_rattlers_and_whether_it_counts():
-    from openmm_sc.summary import PACKING_COLUMNS
-    from openmm_sc.summary import packing_rows as every_packing
+    from openmm_sc.summary import PACKING_COLUMNS, every_packing
 
     rows = {row["name"]: row for row in every_packing(packing_rows())}
     assert len(rows) == len(packing_rows()) and all(set(PACKING_COLUMNS) <= set(row) for row in rows.values())
