@@ -106,7 +106,7 @@ def test_report_from_the_tiny_store(tmp_path):
         assert float(row["nematic_order"]) == pytest.approx(order, rel=1e-5)
         assert (str(row["isotropic"]) == "True") == (order < config.nematic_limit)
         assert float(row["rattler_fraction"]) == pytest.approx(by_name.loc[row["name"], "n_rattlers"] / 64, rel=1e-5)
-    assert "packings.csv" in page and f"the largest S is {every['nematic_order'].astype(float).max():.3g}" in page
+    assert "packings.csv" in page and f"The largest S is {every['nematic_order'].astype(float).max():.3g}" in page
     assert "![fig3_pressure](out/figures/fig3_pressure.png)" in page
     assert (tmp_path / "out" / "figures" / "fig3_pressure.png").exists()
     # one of the two seeds of a state point lies within two seed spreads of their mean, always
