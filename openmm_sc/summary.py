@@ -102,6 +102,13 @@ def _excluded_row(row, scope, reason):
     return entry
 
 
+def _judged(packings, nematic_limit, pressure_tolerance):
+    """Each row of ``packings`` as a dict with its :func:`exclusion_reason` ('' when it counts)."""
+    for _, row in packings.iterrows():
+        row = row.to_dict()
+        yield row, exclusion_reason(row, nematic_limit, pressure_tolerance)
+
+
 def split_packings(packings, nematic_limit=0.1, pressure_tolerance=0.05):
     """The packings that count, and the excluded ones with their reasons.
 
@@ -120,9 +127,7 @@ def split_packings(packings, nematic_limit=0.1, pressure_tolerance=0.05):
         One entry per left-out packing or modulus (:data:`EXCLUDED_COLUMNS`).
     """
     included, excluded = [], []
-    for _, row in packings.iterrows():
-        row = row.to_dict()
-        reason = exclusion_reason(row, nematic_limit, pressure_tolerance)
+    for row, reason in _judged(packings, nematic_limit, pressure_tolerance):
         if reason:
             excluded.append(_excluded_row(row, "packing", reason))
             continue
@@ -149,19 +154,15 @@ def every_packing(packings, nematic_limit=0.1, pressure_tolerance=0.05):
 
     Parameters
     ----------
-    packings : pandas.DataFrame
-        From :func:`openmm_sc.table.read_store`.
-    nematic_limit, pressure_tolerance : float
-        See :func:`exclusion_reason`.
+    packings, nematic_limit, pressure_tolerance
+        As for :func:`split_packings`.
 
     Returns
     -------
     list of dict
     """
     rows = []
-    for _, row in packings.iterrows():
-        row = row.to_dict()
-        reason = exclusion_reason(row, nematic_limit, pressure_tolerance)
+    for row, reason in _judged(packings, nematic_limit, pressure_tolerance):
         order = float(row.get("nematic_order", math.nan))
         entry = {column: row.get(column, math.nan) for column in PACKING_COLUMNS}
         entry.update(counted=not reason, reason=reason or "", isotropic=bool(order < nematic_limit),
