@@ -7,6 +7,8 @@
     python examples/reproduction.py check --packing FRESH.h5        # z, f of a fresh packing against summary.csv
     python examples/reproduction.py run --tiny --store /tmp/tiny    # the tiny test configuration
     python examples/reproduction.py archive --store runs/reproduction [--archive data/reproduction]
+    python examples/reproduction.py run --store runs/n-check --alphas 40 --pressures 1e-4 --rods 2944 --no-beyond
+                                                                    # the same points at another N
 
 ``run`` makes every packing of :class:`openmm_sc.reproduction.ReproductionConfig`
 (alpha = 10, 15, 20, 40; p = 1e-2 ... 1e-5; 3 seeds; K and mu; plus alpha =
@@ -68,6 +70,8 @@ def config_from(args):
             values[key] = tuple(getattr(args, key)) if key != "seeds" else args.seeds
     if args.box_rule is not None:
         values["box_rule"] = args.box_rule
+    if args.rods is not None:
+        values["n"] = {float(alpha): args.rods for alpha in values.get("alphas", config.alphas)}
     return replace(config, **values)
 
 
@@ -92,6 +96,8 @@ def _parser():
     parser.add_argument("--alphas", type=float, nargs="+", help="aspect ratios instead of the configuration's")
     parser.add_argument("--pressures", type=float, nargs="+", help="target pressures instead of the configuration's")
     parser.add_argument("--box-rule", choices=["3l", "2(l+d)"], help="N rule (default: box >= 3 rod lengths)")
+    parser.add_argument("--rods", type=int, help="N at every alpha instead of the N rule (a finite-size check; "
+                        "give it its own --store)")
     parser.add_argument("--workers", type=int, help="Dask workers (default: Dask's choice)")
     parser.add_argument("--no-beyond", action="store_true", help="leave out the p = 1e-6 points")
     parser.add_argument("--no-stability", action="store_true", help="skip the stability analysis")

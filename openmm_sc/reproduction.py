@@ -54,12 +54,15 @@ LONG_ROD_PHI_ALPHA = 10.0
 # the line through these in ln(alpha), extrapolated (10.4 at alpha = 40; alpha = 20 keeps 10 / alpha).
 DENSEST_PHI_ALPHA = {10.0: 5.08, 15.0: 6.50, 20.0: 7.71}
 EXTRAPOLATION_MARGIN = 1.25
-# The beyond points' N: the same rule, but at the phi such a packing can reach. phi falls as p falls, so the phi
-# measured at the alpha's p = 1e-4 grid point (alpha = 40: 0.1052, three seeds, session 11) bounds it from above; with a
-# margin of 1.1 the box of alpha = 40 at 1e-6 (N = 2944 instead of the grid's 8144, whose rule serves p = 1e-2 at
-# phi of about 0.31) is still 1.05 times the minimum-image limit at the phi = 0.1003 its N = 8144 packings reached.
-# Session 12 measured why this matters: at N = 8144 a packing at 1e-6 had not converged after 930,717 evaluations.
-BEYOND_PHI = {40.0: 1.1 * 0.1052}
+# The N of the lowest pressures: the same rule, but at the phi such a packing can reach. phi falls as p falls (or stays
+# within 0.3 %: alpha = 15 and 20 at 1e-5 against 1e-4), so the phi measured at the alpha's p = 1e-4 grid point (alpha
+# = 40: 0.1052, three seeds, session 11) bounds it from above; with a margin of 1.1 the box of alpha = 40 below 1e-4
+# (N = 2944 instead of the grid's 8144, whose rule serves p = 1e-2 at phi of about 0.31) is still 1.05 times the
+# minimum-image limit at the phi = 0.1003 its N = 8144 packings reached at 1e-6. Why it matters: at N = 8144 a packing
+# at 1e-6 had not converged after 930,717 evaluations (session 12), at N = 2944 one converged in 566,031; the grid's
+# 1e-5 point moved to N = 2944 in session 13, before any of its packings had finished (its effect on the packings is
+# measured at 1e-4, README).
+LOW_PRESSURE_PHI = {40.0: (1e-4, 1.1 * 0.1052)}
 N_MULTIPLE = 16
 DIAMETERS = (1.0, 1.4)
 NEMATIC_LIMIT = 0.1
@@ -178,10 +181,11 @@ class ReproductionConfig:
         The N rule's minimum box edge.
     n : dict, optional
         ``{alpha: N}`` overriding the rule (tiny test runs).
-    beyond_phi : dict
-        ``{alpha: phi}``: the beyond points of this alpha take N from the
-        rule at this volume fraction instead of the grid's estimate
-        (:data:`BEYOND_PHI`; the grid's N at alphas not in it).
+    low_pressure_phi : dict
+        ``{alpha: (pressure, phi)}``: this alpha's points at target pressures
+        below ``pressure`` take N from the rule at the volume fraction ``phi``
+        instead of the grid's estimate (:data:`LOW_PRESSURE_PHI`; the grid's N
+        at alphas not in it).
     settings : TaskSettings
         Minimiser (``method``: the project's default ``"rigid-lbfgs"``; any name
         :func:`openmm_sc.minimize.minimize` accepts, e.g. ``"fire"``),
@@ -203,7 +207,7 @@ class ReproductionConfig:
     beyond: dict = field(default_factory=lambda: dict(BEYOND))
     box_rule: str = "2(l+d)"
     n: dict = field(default_factory=dict)
-    beyond_phi: dict = field(default_factory=lambda: dict(BEYOND_PHI))
+    low_pressure_phi: dict = field(default_factory=lambda: dict(LOW_PRESSURE_PHI))
     settings: TaskSettings = field(default_factory=lambda: TaskSettings(moduli=True,
                                                                         strain_per_pressure=STRAIN_PER_PRESSURE))
     stability_max_n: int = 8200
@@ -212,18 +216,19 @@ class ReproductionConfig:
     def rods(self, alpha, pressure=None):
         """``N`` at this alpha (and target pressure): the override, or :func:`rods_for_box`.
 
-        A beyond point of an alpha in ``beyond_phi`` takes the rule at that
-        volume fraction; every other point the rule at the grid's estimate.
+        A point below the pressure of its alpha's entry in ``low_pressure_phi``
+        takes the rule at that entry's volume fraction; every other point the
+        rule at the grid's estimate.
         """
         if alpha in self.n:
             return int(self.n[alpha])
-        phi = self.beyond_phi.get(alpha) if self.is_beyond(alpha, pressure) else None
-        return rods_for_box(alpha, phi=phi, box_rule=self.box_rule, diameters=self.settings.diameters)
+        return rods_for_box(alpha, phi=self.low_pressure_bound(alpha, pressure), box_rule=self.box_rule,
+                            diameters=self.settings.diameters)
 
-    def is_beyond(self, alpha, pressure):
-        """Whether ``(alpha, pressure)`` is one of the beyond-the-paper points."""
-        return pressure is not None and any(math.isclose(float(pressure), float(value), rel_tol=1e-9)
-                                            for value in self.beyond.get(alpha, ()))
+    def low_pressure_bound(self, alpha, pressure):
+        """The volume fraction the N rule takes at ``(alpha, pressure)`` from ``low_pressure_phi``, or None."""
+        below, phi = self.low_pressure_phi.get(alpha, (0.0, None))
+        return phi if pressure is not None and float(pressure) < below * (1.0 - 1e-9) else None
 
     def task_settings(self):
         """The sweep's settings (the box rule applied)."""

@@ -26,10 +26,10 @@ import numpy as np
 
 from openmm_sc.claims import claims_markdown, evaluate_claims
 from openmm_sc.reproduction import (
-    BEYOND_PHI,
     DENSEST_PHI_ALPHA,
     EXTRAPOLATION_MARGIN,
     LONG_ROD_PHI_ALPHA,
+    LOW_PRESSURE_PHI,
     MEASURED_ALPHA_MAX,
     PAPER_ALPHAS,
     PAPER_PRESSURES,
@@ -320,7 +320,7 @@ def _densest_text():
 
 
 def _n_rule_table(config):
-    """The N rule per alpha as a Markdown table: the grid's N and each beyond point's own N.
+    """The N rule per alpha as a Markdown table: one row per N, with the target pressures that take it.
 
     Parameters
     ----------
@@ -333,43 +333,46 @@ def _n_rule_table(config):
     """
     rows = []
     for alpha in sorted({*config.alphas, *config.beyond}):
-        cases = [("grid", config.rods(alpha), jammed_phi_estimate(alpha))] if alpha in config.alphas else []
-        for pressure in config.beyond.get(alpha, ()):
-            if alpha in config.beyond_phi and alpha not in config.n:
-                cases.append((f"{pressure:g}", config.rods(alpha, pressure), config.beyond_phi[alpha]))
-            elif alpha not in config.alphas:
-                cases.append((f"{pressure:g}", config.rods(alpha, pressure), jammed_phi_estimate(alpha)))
-        for pressures, n, phi in cases:
+        pressures = sorted({*(config.pressures if alpha in config.alphas else ()), *config.beyond.get(alpha, ())},
+                           reverse=True)
+        groups = {}
+        for pressure in pressures:
+            groups.setdefault(config.rods(alpha, pressure), []).append(pressure)
+        for n, members in groups.items():
+            phi = config.low_pressure_bound(alpha, members[0]) if alpha not in config.n else None
+            phi = jammed_phi_estimate(alpha) if phi is None else phi
             edge = box_edge(n, alpha, phi, config.settings.diameters)
-            rows.append({"alpha": alpha, "pressures": pressures, "N": n, "phi estimate": phi,
-                         "edge at phi estimate": edge, "edge / l_max": edge / (alpha * max(config.settings.diameters)),
+            rows.append({"alpha": alpha, "pressures": ", ".join(f"{value:g}" for value in members), "N": n,
+                         "phi estimate": phi, "edge at phi estimate": edge,
+                         "edge / l_max": edge / (alpha * max(config.settings.diameters)),
                          "rule minimum": minimum_box_edge(alpha, config.box_rule, config.settings.diameters)})
     return markdown_table(rows, list(rows[0]) if rows else [])
 
 
-def _beyond_n_text(config):
-    """The sentence on the beyond points that take the N rule at their own phi ('' where none does).
+def _low_pressure_n_text(config):
+    """The sentence on the low pressures that take the N rule at their own phi ('' where none does).
 
     Parameters
     ----------
     config : ReproductionConfig
-        Its ``beyond``, ``beyond_phi`` and ``n`` (an override wins).
+        Its ``low_pressure_phi`` and ``n`` (an override wins).
 
     Returns
     -------
     str
     """
-    own = {alpha: phi for alpha, phi in sorted(config.beyond_phi.items())
-           if alpha in config.beyond and alpha not in config.n}
+    own = {alpha: bound for alpha, bound in sorted(config.low_pressure_phi.items())
+           if alpha in {*config.alphas, *config.beyond} and alpha not in config.n}
     if not own:
         return ""
-    cases = ", ".join(f"alpha = {alpha:g} at phi = {phi:.4g}" for alpha, phi in own.items())
-    text = (f"The beyond points of some alphas take the rule at the volume fraction such a packing can reach instead "
-            f"({cases}); the grid's N serves p = 1e-2, where phi is highest.")
-    if own == {alpha: phi for alpha, phi in BEYOND_PHI.items() if alpha in own}:
-        text += (" The value is 1.1 times the phi measured at p = 1e-4, an upper bound since phi falls with p; at "
-                 "alpha = 40 and p = 1e-6 the grid's N = 8144 packings had not converged after 930,717 evaluations "
-                 "(README).")
+    cases = ", ".join(f"alpha = {alpha:g} below p = {below:g} at phi = {phi:.4g}"
+                      for alpha, (below, phi) in own.items())
+    text = (f"The lowest pressures of some alphas take the rule at the volume fraction such a packing can reach "
+            f"instead ({cases}); the grid's N serves p = 1e-2, where phi is highest.")
+    if own == {alpha: bound for alpha, bound in LOW_PRESSURE_PHI.items() if alpha in own}:
+        text += (" The value is 1.1 times the phi measured at p = 1e-4, an upper bound since phi falls with p (or "
+                 "stays within 0.3 %); at alpha = 40 and p = 1e-6 the grid's N = 8144 packings had not converged after "
+                 "930,717 evaluations (README, which also measures the effect of the smaller N at p = 1e-4).")
     return text
 
 
@@ -531,7 +534,7 @@ N rule: the smallest multiple of 16 for which the cubic box at the expected jamm
 phi alpha of {_densest_text()} by a line in ln alpha, at most 0.85) is at least
 {'3 lengths of the longer rods (l_max = 1.4 alpha)' if config.box_rule == '3l' else '2 (l_max + d_max)'}.
 The pressure protocol compresses the box, so the rule is checked again at the densest packing reached (below).
-{_beyond_n_text(config)}
+{_low_pressure_n_text(config)}
 
 {_n_rule_table(config)}
 

@@ -71,24 +71,40 @@ def test_paper_points_are_complete_unique_and_cheapest_first():
     assert config.settings.moduli and config.settings.method == "rigid-lbfgs"
 
 
-def test_the_alpha40_beyond_point_takes_the_rule_at_the_phi_it_can_reach():
-    from openmm_sc.reproduction import BEYOND_PHI, box_check
+def test_alpha40_below_1e4_takes_the_rule_at_the_phi_it_can_reach():
+    from openmm_sc.reproduction import LOW_PRESSURE_PHI, box_check
 
     config = ReproductionConfig()
-    grid, beyond = config.rods(40.0, 1e-5), config.rods(40.0, 1e-6)
-    assert grid == config.rods(40.0) == 8144  # the grid keeps the N its finished tasks were made with
-    assert beyond == rods_for_box(40.0, phi=BEYOND_PHI[40.0], box_rule="2(l+d)") == 2944
+    below, phi = LOW_PRESSURE_PHI[40.0]
+    assert below == 1e-4
+    low = rods_for_box(40.0, phi=phi, box_rule="2(l+d)")
+    assert low == 2944
+    # the grid keeps the N its finished tasks were made with, down to 1e-4; 1e-5 and the beyond point take the low N
+    assert config.rods(40.0) == config.rods(40.0, 1e-2) == config.rods(40.0, 1e-4) == 8144
+    assert config.rods(40.0, 1e-5) == config.rods(40.0, 1e-6) == low
     # the rule holds at the phi bound, and at the phi = 0.1003 the N = 8144 packings at 1e-6 reached
-    assert box_edge(beyond, 40.0, BEYOND_PHI[40.0]) >= minimum_box_edge(40.0, "2(l+d)")
-    assert box_edge(beyond, 40.0, 0.1003) > 1.05 * minimum_box_edge(40.0, "2(l+d)")
+    assert box_edge(low, 40.0, phi) >= minimum_box_edge(40.0, "2(l+d)")
+    assert box_edge(low, 40.0, 0.1003) > 1.05 * minimum_box_edge(40.0, "2(l+d)")
     # the bound lies above the phi measured at alpha = 40 and every pressure at or below 1e-4, by 3 standard errors
     measured = pd.read_csv(Path(__file__).parents[1] / "docs" / "reproduction" / "summary.csv")
-    low = measured[(measured["alpha"] == 40.0) & (measured["target_pressure"] <= 1e-4)]
-    assert len(low) and (BEYOND_PHI[40.0] > low["phi"] + 3 * low["phi_err"]).all()
+    lowest = measured[(measured["alpha"] == 40.0) & (measured["target_pressure"] <= 1e-4)]
+    assert len(lowest) and (phi > lowest["phi"] + 3 * lowest["phi_err"]).all()
+    # and phi at 1e-5 exceeds phi at 1e-4 by less than the margin wherever both are measured
+    for alpha in measured["alpha"].unique():
+        rows = measured[measured["alpha"] == alpha].set_index("target_pressure")["phi"]
+        if 1e-4 in rows and 1e-5 in rows:
+            assert rows[1e-5] < 1.1 * rows[1e-4]
     assert config.rods(10.0, 1e-6) == config.rods(10.0)  # alpha = 10 at 1e-6 was run on the grid's N
-    names = {p.name for p in config.points() if p.pressure == 1e-6}
-    assert {f"alpha40_p1e-06_n2944_seed{seed}" for seed in range(3)} <= names
+    names = {p.name for p in config.points()}
+    assert {f"alpha40_p{p:g}_n2944_seed{seed}" for p in (1e-5, 1e-6) for seed in range(3)} <= names
     assert ReproductionConfig(n={40.0: 64}).rods(40.0, 1e-6) == 64  # an override wins
+    # the page's N table gives each N its own row with the pressures that take it
+    from openmm_sc.reproduction_report import _n_rule_table
+
+    table = _n_rule_table(config)
+    assert "| 40 | 0.01, 0.003, 0.001, 0.0003, 0.0001 | 8144 |" in table
+    assert "| 40 | 1e-05, 1e-06 | 2944 |" in table
+    assert "| 10 | 0.01, 0.003, 0.001, 0.0003, 0.0001, 1e-05, 1e-06 | 1120 |" in table
     # the box check keeps the two N of one alpha apart
     included = pd.DataFrame({"alpha": [40.0, 40.0], "n": [8144, 2944], "phi": [0.31, 0.10]})
     rows = box_check(included, config)

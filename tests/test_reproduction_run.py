@@ -191,3 +191,15 @@ def test_stability_hook_analyses_finite_difference_rows_again_with_the_analytic_
     for row in rows:
         stored = read_attributes(store / f"{row['name']}.h5")[f"packings/{row['name']}/analysis/stability"]
         assert row["status"] == "done" and stored["hessian"] == "analytic" and row["stable"] in (True, False)
+
+
+def test_points_at_another_n_for_a_finite_size_check():
+    listed = subprocess.run([sys.executable, str(EXAMPLE), "points", "--alphas", "40", "--pressures", "1e-4", "1e-5",
+                             "--rods", "2944", "--no-beyond"], capture_output=True, text=True, timeout=120)
+    assert listed.returncode == 0, listed.stderr
+    names = sorted(line.split()[0] for line in listed.stdout.splitlines())
+    assert names == sorted(f"alpha40_p{p}_n2944_seed{s}" for p in ("0.0001", "1e-05") for s in range(3))
+    grid = subprocess.run([sys.executable, str(EXAMPLE), "points", "--alphas", "40", "--pressures", "1e-4", "1e-5",
+                           "--no-beyond"], capture_output=True, text=True, timeout=120)
+    assert grid.returncode == 0, grid.stderr
+    assert {line.split()[0].split("_")[2] for line in grid.stdout.splitlines()} == {"n8144", "n2944"}
