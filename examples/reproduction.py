@@ -53,6 +53,9 @@ from openmm_sc.reproduction import (
 from openmm_sc.reproduction_report import read_estimate, write_report
 
 ARCHIVE = Path(__file__).resolve().parent.parent / "data" / "reproduction"
+# Finite-size checks: state points of the run at another N (openmm_sc.finite_size), archived next to the run's
+CHECKS = tuple(Path(__file__).resolve().parent.parent / "data" / name
+               for name in ("reproduction-3l", "reproduction-alpha40-n2944"))
 ESTIMATE = Path(__file__).resolve().parent.parent / "benchmarks" / "results" / "reproduction_cost.json"
 
 
@@ -167,7 +170,8 @@ def main(argv=None):
             print(f"  FAILED {task.name}: {task.error}")
         status = 0 if sweep.ok else 3
     out, doc = _outputs(args)
-    report = write_report(config, args.store, out, doc, estimate=read_estimate(ESTIMATE))
+    report = write_report(config, args.store, out, doc, estimate=read_estimate(ESTIMATE),
+                          checks=() if args.tiny else CHECKS)
     written = ", ".join(str(path) for path in report.files.values())
     print(f"{report.status}: {report.finished} of {report.expected} packings; wrote {written}")
     return status

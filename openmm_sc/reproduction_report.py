@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from openmm_sc.claims import claims_markdown, evaluate_claims
+from openmm_sc.finite_size import FINITE_SIZE_COLUMNS, check_summary, finite_size_rows
 from openmm_sc.reproduction import (
     DENSEST_PHI_ALPHA,
     EXTRAPOLATION_MARGIN,
@@ -95,6 +96,7 @@ class ReproductionReport:
     boxes: list = field(default_factory=list)
     figures: dict = field(default_factory=dict)
     packings: list = field(default_factory=list)
+    finite_size: list = field(default_factory=list)
 
 
 def _read(store):
@@ -136,7 +138,7 @@ def _figures(store, out, config, has_packings):
             **{name: f"skipped: {reason}" for name, reason in report.skipped.items()}}
 
 
-def write_report(config, store, out, doc=None, estimate=None, compute_stability=False):
+def write_report(config, store, out, doc=None, estimate=None, compute_stability=False, checks=None):
     """Write the CSV files, the figures and (with ``doc``) the Markdown page of a reproduction store.
 
     Parameters
@@ -153,6 +155,9 @@ def write_report(config, store, out, doc=None, estimate=None, compute_stability=
         The wall-time estimate (:func:`openmm_sc.reproduction_report.read_estimate`).
     compute_stability : bool
         Analyse packings that lack a stability group (otherwise only report the stored ones).
+    checks : sequence of str or Path, optional
+        Stores (or archives) of finite-size checks: state points of the run at another N
+        (:mod:`openmm_sc.finite_size`); missing ones are skipped.
 
     Returns
     -------
@@ -170,8 +175,11 @@ def write_report(config, store, out, doc=None, estimate=None, compute_stability=
     report = ReproductionReport(status, finished, expected, summary, excluded, evaluate_claims(summary),
                                 stability=stability, smallest=smallest_dz(included), boxes=box_check(included, config))
     report.packings = every_packing(packings, config.nematic_limit, config.settings.pressure_tolerance)
+    report.finite_size = _finite_size(summary, checks or (), config)
     report.files = {"summary": out / "summary.csv", "excluded": out / "excluded.csv",
-                    "stability": out / "stability.csv", "packings": out / "packings.csv"}
+                    "stability": out / "stability.csv", "packings": out / "packings.csv",
+                    "finite_size": out / "finite_size.csv"}
+    write_csv(report.files["finite_size"], report.finite_size, FINITE_SIZE_COLUMNS)
     write_csv(report.files["packings"], report.packings, PACKING_COLUMNS)
     write_csv(report.files["summary"], summary, SUMMARY_COLUMNS)
     write_csv(report.files["excluded"], excluded, EXCLUDED_COLUMNS)
@@ -181,6 +189,36 @@ def write_report(config, store, out, doc=None, estimate=None, compute_stability=
         Path(doc).write_text(page_markdown(report, config, Path(doc).parent, out, store, estimate))
         report.files["doc"] = Path(doc)
     return report
+
+
+def _finite_size(summary, checks, config):
+    rows = []
+    for check in checks:
+        if Path(check).is_dir():
+            checked = check_summary(check, config.nematic_limit, config.settings.pressure_tolerance)
+            rows += finite_size_rows(Path(check).name, summary, checked)
+    return rows
+
+
+def _finite_size_text(report, rel):
+    """The finite-size section: each check's state points against the run's rows."""
+    if not report.finite_size:
+        return "No finite-size check in this report."
+    table = markdown_table(report.finite_size, ["check", "alpha", "target_pressure", "quantity", "n_run", "seeds_run",
+                                                "run", "run_err", "n_check", "seeds_check", "check_value",
+                                                "check_err", "relative_difference", "sigmas"])
+    beyond = [row for row in report.finite_size if abs(row["sigmas"]) > 2]
+    named = ", ".join(f"{row['quantity']} at alpha = {row['alpha']:g}, p = {row['target_pressure']:g}"
+                      for row in beyond)
+    verdict = (f"{len(beyond)} of {len(report.finite_size)} differences exceed 2 standard errors ({named})" if beyond
+               else f"None of the {len(report.finite_size)} differences exceeds 2 standard errors")
+    worst = max(report.finite_size, key=lambda row: abs(row["relative_difference"])
+                if math.isfinite(row["relative_difference"]) else -1.0)
+    return (f"[`finite_size.csv`]({rel(report.files['finite_size'])}): the same state points at another N, their "
+            f"seed means against the run's; `sigmas` is the difference over its standard error "
+            f"(`openmm_sc.finite_size`). {verdict}; the largest relative difference is "
+            f"{worst['relative_difference']:.3g} ({worst['quantity']}, alpha = {worst['alpha']:g}, "
+            f"p = {worst['target_pressure']:g}, {worst['check']}).\n\n{table}")
 
 
 # --- the measured wall time -----------------------------------------------------------------------------------
@@ -581,6 +619,10 @@ packings below z_c"); at alpha = 10, p = 1e-3 (N = 1000) dz = +0.61.
 ## Box size reached
 
 {boxes}
+
+## Finite-size checks
+
+{_finite_size_text(report, rel)}
 
 ## Beyond the paper: closer to jamming
 
