@@ -258,3 +258,18 @@ def test_densest_phi_extrapolation_goes_through_the_measured_points_and_keeps_al
     assert jammed_phi_estimate(40) >= EXTRAPOLATION_MARGIN * extrapolated_densest_phi(40) > 10.0 / 40
     # alpha = 20 keeps the N its finished tasks were made with
     assert ReproductionConfig().rods(20) == 3360
+
+
+def test_the_page_names_unstable_verdicts_that_rest_only_on_the_zero_band():
+    import numpy as np
+
+    from openmm_sc.reproduction_report import _zero_band_text
+
+    row = {"status": "done", "name": "a", "stable": np.False_, "n_negative_modes": 0, "n_zero_modes": 3562,
+           "n_expected_zero_modes": 3561}
+    negative = {**row, "name": "b", "n_negative_modes": 2}
+    stable = {**row, "name": "c", "stable": np.True_, "n_zero_modes": 3561}
+    unknown = {**row, "name": "d", "stable": "unknown"}
+    text = _zero_band_text([row, negative, stable, unknown])
+    assert "a (1 extra)" in text and "b (" not in text and "c (" not in text and "d (" not in text
+    assert _zero_band_text([negative, stable]) == ""
