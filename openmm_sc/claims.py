@@ -27,7 +27,13 @@ above ``dz* ~ alpha^-3`` and the collapse ``alpha^-a F(dz alpha^b)`` with
 ``dz`` (taken as 0.001 to 0.002); ``mu alpha^2 ~ dz`` (prefactor taken as
 0.5 to 2, exponent 1); ``mu/K ~ dz`` near jamming (below ``dz*``). "Large dz" means the upper half of the
 state points in ``dz alpha^3`` (above ``dz*``), "near jamming" the two
-lowest-dz state points of each alpha.
+lowest-dz state points of each alpha. ``f_0`` is the intercept at ``dz = 0`` of the line ``f(dz)`` through
+each alpha's :data:`F0_FIT_POINTS` lowest-dz state points (the fewest a fit with an error takes).
+
+One rule was changed after the data came in, and says so on the page: until session 13 ``f_0`` was the
+intercept of the line through all of an alpha's state points. ``f(dz)`` is concave at alpha = 40 (0.10 at
+dz = -0.1, 0.52 at dz = 14), and that line put ``f_0`` at 0.158 +- 0.025, above every ``f`` measured below
+dz = 0.8. The claim's text keeps the all-points exponent beside the near-jamming one.
 """
 
 import math
@@ -36,6 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 MIN_POINTS = 3
+F0_FIT_POINTS = 3  # f_0 from the line f(dz) through each alpha's 3 lowest-dz state points
 SIGMAS = 2.0
 P_EXPONENT = 1.25  # the middle of the paper's 1 <= t <= 1.5, for extrapolating z(p) to p = 0
 INSUFFICIENT = "insufficient data"
@@ -271,11 +278,28 @@ def claim_end_fraction(summary):
                        {"alpha": alphas, "z_end_fraction": means})
 
 
-def f0_by_alpha(summary):
-    """``f_0(alpha)`` and its error: the intercept at ``dz = 0`` of a weighted line ``f(dz)`` per alpha."""
+def f0_by_alpha(summary, points=F0_FIT_POINTS):
+    """``f_0(alpha)`` and its error: the intercept at ``dz = 0`` of a weighted line ``f(dz)`` per alpha.
+
+    Parameters
+    ----------
+    summary : pandas.DataFrame
+        State points with ``alpha``, ``dz``, ``f`` and ``f_err``.
+    points : int or None
+        The line goes through each alpha's ``points`` lowest-dz state points
+        (with a finite ``dz``); None: through all of them.
+
+    Returns
+    -------
+    dict
+        ``{alpha: (f_0, error)}`` for the alphas with a fit of at least :data:`MIN_POINTS` points.
+    """
     result = {}
     for alpha, rows in _by_alpha(summary):
-        fit = line_fit(_column(rows, "dz"), _column(rows, "f"), _column(rows, "f_err"))
+        dz = _column(rows, "dz")
+        chosen = np.argsort(np.where(np.isfinite(dz), dz, np.inf))[: len(rows) if points is None else points]
+        near = rows.iloc[np.sort(chosen)]
+        fit = line_fit(_column(near, "dz"), _column(near, "f"), _column(near, "f_err"))
         if _enough(fit):
             result[alpha] = (fit.intercept, fit.intercept_error)
     return result
@@ -293,10 +317,12 @@ def _exponent_in_alpha(per_alpha):
 
 
 def claim_f0(summary):
-    """``f_0 ~ alpha^-2``: a power fit of the per-alpha ``f_0``."""
+    """``f_0 ~ alpha^-2``: a power fit of the per-alpha ``f_0`` (beside it, that of the all-points ``f_0``)."""
     f0 = f0_by_alpha(summary)
     alphas, value, error = _exponent_in_alpha(f0)
-    return ClaimResult("f_0 ∝ α^-2", f"f_0 ∝ α^b, b = {_pm(value, error)} ({len(alphas)} α with f_0)",
+    _, every, every_error = _exponent_in_alpha(f0_by_alpha(summary, points=None))
+    return ClaimResult("f_0 ∝ α^-2", f"f_0 ∝ α^b, b = {_pm(value, error)} ({len(alphas)} α with f_0 from the "
+                       f"{F0_FIT_POINTS} lowest-δz points; from all points b = {_pm(every, every_error)})",
                        verdict_equal(value, error, -2.0), "agree if |b + 2| ≤ 2σ", value, error,
                        {"f0": {a: f0[a] for a in alphas}})
 

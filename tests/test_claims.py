@@ -108,3 +108,16 @@ def test_verdict_rules():
 def test_claims_markdown_has_one_row_per_claim(rng):
     text = claims.claims_markdown(claims.evaluate_claims(paper_summary(rng)))
     assert len(text.splitlines()) == 2 + len(claims.CLAIMS)
+
+
+def test_f0_comes_from_the_lowest_dz_points_where_f_of_dz_is_concave():
+    # f = f_0 + 0.1 sqrt(dz + 0.2) - 0.1 sqrt(0.2): concave, like alpha = 40; f(0) = f_0 = 0.1
+    dz = np.array([-0.1, 0.7, 2.8, 6.4, 14.4])
+    f = 0.1 + 0.1 * np.sqrt(dz + 0.2) - 0.1 * np.sqrt(0.2)
+    summary = pd.DataFrame({"alpha": 40.0, "dz": dz[::-1], "f": f[::-1], "f_err": 0.001})
+    near, every = claims.f0_by_alpha(summary)[40.0], claims.f0_by_alpha(summary, points=None)[40.0]
+    assert abs(near[0] - 0.1) < 0.02 < abs(every[0] - 0.1)
+    # a line is recovered by either choice
+    line = summary.assign(f=0.1 + 0.01 * summary["dz"])
+    for points in (claims.F0_FIT_POINTS, None):
+        assert claims.f0_by_alpha(line, points=points)[40.0][0] == pytest.approx(0.1, abs=1e-9)
