@@ -66,6 +66,10 @@ LOW_PRESSURE_PHI = {40.0: (1e-4, 1.1 * 0.1052)}
 N_MULTIPLE = 16
 DIAMETERS = (1.0, 1.4)
 NEMATIC_LIMIT = 0.1
+# The stability analysis's zero band (the default of openmm_sc.stability), and the narrower ones at which a verdict
+# that rests only on extra zero modes is counted again (the Hessian's noise is about 1e-10 away from band pairs).
+ZERO_BAND = 1e-7
+NARROWER_ZERO_BANDS = (1e-8, 1e-9)
 # The moduli's strain step over the target pressure: 1e-7 at p = 1e-3, where the main job's packing (alpha = 10,
 # N = 1000) kept its contacts in steps of 1e-7 and gained one in steps of 1e-6 (README, main job).
 STRAIN_PER_PRESSURE = 1e-4
@@ -197,6 +201,13 @@ class ReproductionConfig:
         inertia only). 8200 takes alpha = 40 under the ``2(l+d)`` rule
         (N = 8144); the sparse route was measured at N = 4480 (alpha = 10 tiled:
         410 force evaluations, 2.6 GB, about 8 CPU-minutes).
+    zero_band : float
+        The stability analysis's zero band (``zero_tolerance``, ``k_n`` units).
+    narrower_zero_bands : tuple of float
+        Where a packing is unstable by that band only through extra zero modes
+        (no negative mode), its modes are counted again at these bands: pre-stress
+        modes have eigenvalues of the order of the contact forces, about ``p``, so
+        near jamming they can fall into a band fixed for larger pressures.
     nematic_limit : float
         ``S`` at or above which a packing counts as ordered.
     """
@@ -211,6 +222,8 @@ class ReproductionConfig:
     settings: TaskSettings = field(default_factory=lambda: TaskSettings(moduli=True,
                                                                         strain_per_pressure=STRAIN_PER_PRESSURE))
     stability_max_n: int = 8200
+    zero_band: float = ZERO_BAND
+    narrower_zero_bands: tuple = NARROWER_ZERO_BANDS
     nematic_limit: float = NEMATIC_LIMIT
 
     def rods(self, alpha, pressure=None):
@@ -371,7 +384,7 @@ def _copy_task_files(source_dir, target_dir, copy, wanted):
 
 STABILITY_COLUMNS = ("alpha", "target_pressure", "n", "seed", "name", "status", "dz", "n_degrees_of_freedom",
                      "n_contacts", "n_zero_modes", "n_expected_zero_modes", "n_negative_modes", "n_prestress_modes",
-                     "stable", "method", "inertia_check", "hessian")
+                     "stable", "method", "inertia_check", "hessian", "narrower_bands")
 
 
 def _stability_pressures(config):
@@ -382,28 +395,75 @@ def _stability_pressures(config):
     return {alpha: sorted(values, reverse=True) for alpha, values in pressures.items()}
 
 
-def _stability_row(point, status, attributes=None, dz=math.nan):
+def _stability_row(point, status, attributes=None, dz=math.nan, bands=None):
     """One row of ``stability.csv``.
 
     ``stable`` is "unknown" where the counts were flagged inconsistent or the Hessian was not the analytic one
-    (rows stored before it, ``hessian`` missing: finite differences).
+    (rows stored before it, ``hessian`` missing: finite differences). ``narrower_bands`` holds the counts at the
+    narrower zero bands (:func:`narrower_band_text`), "" where none were taken.
     """
     row = {"alpha": point.alpha, "target_pressure": point.pressure, "n": point.n, "seed": point.seed,
            "name": point.name, "status": status, "dz": dz}
-    for key in STABILITY_COLUMNS[7:]:
+    for key in STABILITY_COLUMNS[7:-1]:
         row[key] = (attributes or {}).get(key, math.nan)
+    row["narrower_bands"] = narrower_band_text(bands)
     if attributes is not None and "hessian" not in attributes:
         row["hessian"] = "finite-difference"
     from openmm_sc.stability import INERTIA_INCONSISTENT
 
-    if row["inertia_check"] == INERTIA_INCONSISTENT or (attributes is not None and not _current(attributes)):
+    if row["inertia_check"] == INERTIA_INCONSISTENT or (attributes is not None and not _analytic(attributes)):
         row["stable"] = "unknown"
     return row
 
 
-def _current(attributes):
+def narrower_band_text(bands):
+    """The mode counts at narrower zero bands as text: ``"1e-08: 3561 zero, 0 negative; ..."`` ('' for None)."""
+    if not bands:
+        return ""
+    counts = zip(np.atleast_1d(bands["zero_tolerance"]), np.atleast_1d(bands["n_zero_modes"]),
+                 np.atleast_1d(bands["n_negative_modes"]), strict=True)
+    return "; ".join(f"{band:g}: {int(zero)} zero, {int(negative)} negative" for band, zero, negative in counts)
+
+
+def _analytic(attributes):
     """Whether a stored stability result used the analytic Hessian (finite differences are noise-bound at large L)."""
     return attributes.get("hessian") == "analytic"
+
+
+def _current(attributes, zero_band=ZERO_BAND):
+    """Whether a stored stability result used the analytic Hessian and the run's zero band."""
+    band = float(attributes.get("zero_tolerance", math.nan))
+    return _analytic(attributes) and math.isclose(band, zero_band, rel_tol=1e-9)
+
+
+def _only_extra_zero_modes(attributes):
+    """Unstable by the zero band only through zero modes beyond the expected ones, with no negative mode."""
+    return (attributes.get("n_negative_modes") == 0
+            and attributes.get("n_zero_modes", 0) > attributes.get("n_expected_zero_modes", 0))
+
+
+def _narrower_bands(config, path, name, attributes, stored, compute):
+    """The counts at ``config.narrower_zero_bands`` of a packing unstable only through extra zero modes.
+
+    Read from ``/packings/<name>/analysis/stability/bands`` where stored, else computed (with ``compute``) and
+    stored (:func:`openmm_sc.store.write_zero_band_counts`); None where not needed or not available.
+    """
+    if not config.narrower_zero_bands or not _only_extra_zero_modes(attributes):
+        return None
+    if stored is not None:
+        return stored
+    if not compute:
+        return None
+    from openmm_sc.stability import stability_analysis
+    from openmm_sc.store import read_packing, write_zero_band_counts
+
+    packing = read_packing(path, name)
+    results = [stability_analysis(packing, zero_tolerance=band, method="auto") for band in config.narrower_zero_bands]
+    counts = {"zero_tolerance": [float(band) for band in config.narrower_zero_bands],
+              "n_zero_modes": [r.n_zero_modes for r in results],
+              "n_negative_modes": [r.n_negative_modes for r in results]}
+    write_zero_band_counts(path, name, counts)
+    return counts
 
 
 def stability_hook(config, store, compute=True):
@@ -414,8 +474,10 @@ def stability_hook(config, store, compute=True):
 
     Results go to ``/packings/<name>/analysis/stability`` of the task's file
     (:func:`openmm_sc.store.write_stability`); a packing that already has one
-    from the analytic Hessian is not analysed again, so a rerun resumes (one
-    from the finite differences is analysed again). Packings with more than
+    from the analytic Hessian at the run's zero band is not analysed again, so a
+    rerun resumes (one from the finite differences is analysed again). A
+    packing unstable only through extra zero modes is counted again at the
+    narrower bands (``config.narrower_zero_bands``; ``.../stability/bands``). Packings with more than
     ``config.stability_max_n`` rods are skipped (the sparse route's
     factorisation grows much faster than N), and so are unfinished tasks.
 
@@ -455,16 +517,22 @@ def stability_hook(config, store, compute=True):
             if pressure not in wanted[alpha] and not dz < 0:
                 continue
             stored = groups.get(f"{group}/stability")
-            if stored is not None and _current(stored):
-                rows.append(_stability_row(point, "done", stored, dz))
+            if stored is not None and _current(stored, config.zero_band):
+                bands = _narrower_bands(config, path, point.name, stored, groups.get(f"{group}/stability/bands"),
+                                        compute)
+                rows.append(_stability_row(point, "done", stored, dz, bands))
             elif point.n > config.stability_max_n:
                 rows.append(_stability_row(point, f"skipped: N > {config.stability_max_n}", dz=dz))
             elif compute:
-                result = stability_analysis(read_packing(path, point.name), method="auto")
+                result = stability_analysis(read_packing(path, point.name), zero_tolerance=config.zero_band,
+                                            method="auto")
                 write_stability(path, point.name, result)
-                rows.append(_stability_row(point, "done", result.attributes(), dz))
+                bands = _narrower_bands(config, path, point.name, result.attributes(), None, compute)
+                rows.append(_stability_row(point, "done", result.attributes(), dz, bands))
             elif stored is not None:
-                rows.append(_stability_row(point, "stale: finite-difference Hessian", stored, dz))
+                stale = (f"zero band {stored.get('zero_tolerance')}" if _analytic(stored)
+                         else "finite-difference Hessian")
+                rows.append(_stability_row(point, f"stale: {stale}", stored, dz))
             else:
                 rows.append(_stability_row(point, "not analysed", dz=dz))
     return rows

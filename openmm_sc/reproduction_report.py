@@ -191,19 +191,21 @@ def write_report(config, store, out, doc=None, estimate=None, compute_stability=
     return report
 
 
-def _zero_band_text(stability):
+def _zero_band_text(stability, zero_band):
     """A sentence on the unstable verdicts that rest only on extra modes inside the zero band ('' if none)."""
     marginal = [row for row in stability if row.get("status") == "done" and row.get("stable") in (False, 0)
                 and row.get("n_negative_modes") == 0
                 and row.get("n_zero_modes", 0) > row.get("n_expected_zero_modes", 0)]
     if not marginal:
         return ""
-    names = ", ".join(f"{row['name']} ({int(row['n_zero_modes'] - row['n_expected_zero_modes'])} extra)"
-                      for row in marginal)
+    names = "; ".join(f"{row['name']} ({int(row['n_zero_modes'] - row['n_expected_zero_modes'])} extra of "
+                      f"{int(row['n_expected_zero_modes'])} expected; at narrower bands "
+                      f"{row.get('narrower_bands') or 'not counted'})" for row in marginal)
     return (f"Not stable by the rule, but with no negative mode: {names}. Their verdict rests on modes counted inside "
-            "the zero band |lambda| < 1e-7, which was fixed for the grid; pre-stress modes have eigenvalues of the "
-            "order of the contact forces, about p, so at p = 1e-6 they can fall into it. The README gives such "
-            "packings' counts at narrower bands.")
+            f"the zero band |lambda| < {zero_band:g}, fixed for the grid; pre-stress modes have eigenvalues of the "
+            "order of the contact forces, about p, so near jamming they can fall into it. Where a narrower band "
+            "finds exactly the expected zero modes and no negative one, the extra modes are pre-stress modes with "
+            "eigenvalues between the bands (`stability.csv`, column `narrower_bands`).")
 
 
 def _finite_size(summary, checks, config):
@@ -650,7 +652,7 @@ pressure of the paper's grid, at the beyond points, and of the hypostatic packin
 
 {stability}
 
-{_zero_band_text(report.stability)}
+{_zero_band_text(report.stability, config.zero_band)}
 
 The analysis runs up to N = {config.stability_max_n}, on the Hessian in closed form from the contact geometry
 (`openmm_sc.contact_hessian`; `hessian` above): all eigenvalues of the dense matrix up to 600 rods, above that the

@@ -26,6 +26,7 @@ Layout of one file (all floating-point data float64)::
                     stage_evaluations; see openmm_sc.protocol.random_packing ...)
     /packings/<name>/analysis        :func:`write_analysis`
     /packings/<name>/analysis/stability   :func:`write_stability`
+    /packings/<name>/analysis/stability/bands   :func:`write_zero_band_counts`
     /packings/<name>/moduli/bulk, /packings/<name>/moduli/shear   :func:`write_moduli`
     /checkpoints/<name>              :func:`write_checkpoint`: the last saved state of the
                                      packing's unfinished enthalpy minimisation
@@ -563,6 +564,25 @@ def write_stability(path, name, result):
     """
     write_results(path, f"packings/{name}/analysis/stability", {"eigenvalues": result.eigenvalues},
                   result.attributes())
+
+
+def write_zero_band_counts(path, name, counts):
+    """Write a packing's mode counts at narrower zero bands to ``/packings/<name>/analysis/stability/bands``.
+
+    The group lies inside the stability group, so a new stability analysis
+    (:func:`write_stability`) removes it (crash-safe).
+
+    Parameters
+    ----------
+    path, name : str or Path, str
+        The HDF5 file and the packing.
+    counts : dict
+        Attributes ``zero_tolerance`` (the bands, ``k_n`` units), ``n_zero_modes`` and
+        ``n_negative_modes``, one entry per band.
+    """
+    attributes = {key: np.asarray(counts[key], dtype=float if key == "zero_tolerance" else np.int64)
+                  for key in ("zero_tolerance", "n_zero_modes", "n_negative_modes")}
+    write_results(path, f"packings/{name}/analysis/stability/bands", attributes=attributes)
 
 
 def _modulus_group(result):

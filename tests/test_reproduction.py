@@ -266,10 +266,11 @@ def test_the_page_names_unstable_verdicts_that_rest_only_on_the_zero_band():
     from openmm_sc.reproduction_report import _zero_band_text
 
     row = {"status": "done", "name": "a", "stable": np.False_, "n_negative_modes": 0, "n_zero_modes": 3562,
-           "n_expected_zero_modes": 3561}
+           "n_expected_zero_modes": 3561, "narrower_bands": "1e-08: 3561 zero, 0 negative"}
     negative = {**row, "name": "b", "n_negative_modes": 2}
     stable = {**row, "name": "c", "stable": np.True_, "n_zero_modes": 3561}
     unknown = {**row, "name": "d", "stable": "unknown"}
-    text = _zero_band_text([row, negative, stable, unknown])
-    assert "a (1 extra)" in text and "b (" not in text and "c (" not in text and "d (" not in text
-    assert _zero_band_text([negative, stable]) == ""
+    text = _zero_band_text([row, negative, stable, unknown], 1e-7)
+    assert "a (1 extra of 3561 expected; at narrower bands 1e-08: 3561 zero, 0 negative)" in text
+    assert "b (" not in text and "c (" not in text and "d (" not in text and "< 1e-07" in text
+    assert _zero_band_text([negative, stable], 1e-7) == ""

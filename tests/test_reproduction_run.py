@@ -203,3 +203,40 @@ def test_points_at_another_n_for_a_finite_size_check():
                            "--no-beyond"], capture_output=True, text=True, timeout=120)
     assert grid.returncode == 0, grid.stderr
     assert {line.split()[0].split("_")[2] for line in grid.stdout.splitlines()} == {"n8144", "n2944"}
+
+
+@pytest.mark.skipif(not FIXTURE.is_dir(), reason="the tiny reproduction store is not in tests/data")
+def test_stability_hook_counts_again_at_narrower_bands_where_only_extra_zero_modes_make_a_packing_unstable(tmp_path):
+    import numpy as np
+
+    from openmm_sc.reproduction import stability_hook
+    from openmm_sc.stability import stability_analysis
+    from openmm_sc.store import read_packing
+
+    store = tmp_path / "store"
+    shutil.copytree(FIXTURE, store)
+    # A band of 1.2e-3 takes in the lowest non-zero eigenvalue of a tiny packing whose first one lies below it
+    # (9.3e-4 for seed 0 of the fixture): unstable by that band through one extra zero mode, no negative one.
+    config = tiny_config(zero_band=1.2e-3, narrower_zero_bands=(1e-7, 1e-9))
+    rows = {row["name"]: row for row in stability_hook(config, store)}
+    marginal = 0
+    for name, row in rows.items():
+        spectrum = np.sort(np.abs(stability_analysis(read_packing(store / f"{name}.h5", name)).eigenvalues))
+        extra = int(np.count_nonzero(spectrum < 1.2e-3)) - row["n_expected_zero_modes"]
+        assert row["n_zero_modes"] - row["n_expected_zero_modes"] == extra
+        if extra > 0 and row["n_negative_modes"] == 0:
+            marginal += 1
+            assert row["stable"] in (False, 0)
+            expected = row["n_expected_zero_modes"]
+            assert row["narrower_bands"] == f"1e-07: {expected} zero, 0 negative; 1e-09: {expected} zero, 0 negative"
+            stored = read_attributes(store / f"{name}.h5")[f"packings/{name}/analysis/stability/bands"]
+            assert list(stored["n_zero_modes"]) == [expected, expected]
+        else:
+            assert row["narrower_bands"] == ""
+    assert marginal >= 1
+    # a rerun reads the stored counts back without analysing again; the default band makes the rows stale
+    again = {row["name"]: row for row in stability_hook(config, store, compute=False)}
+    assert {name: row["narrower_bands"] for name, row in again.items()} == \
+        {name: row["narrower_bands"] for name, row in rows.items()}
+    stale = stability_hook(tiny_config(), store, compute=False)
+    assert stale and all(row["status"] == "stale: zero band 0.0012" for row in stale)
