@@ -8,7 +8,7 @@
     python examples/reproduction.py run --tiny --store /tmp/tiny    # the tiny test configuration
     python examples/reproduction.py archive --store runs/reproduction [--archive data/reproduction]
     python examples/reproduction.py run --store runs/n-check --alphas 40 --pressures 1e-4 --rods 2944 --no-beyond
-                                                                    # the same points at another N
+                                    # the same points at another N: a finite-size check (see below)
 
 ``run`` makes every packing of :class:`openmm_sc.reproduction.ReproductionConfig`
 (alpha = 10, 15, 20, 40; p = 1e-2 ... 1e-5; 3 seeds; K and mu; plus alpha =
@@ -17,7 +17,7 @@ stability analysis at each alpha's lowest grid pressure, at the beyond points
 and of the hypostatic packings. Kill it at any time and run the same command
 again: finished packings are skipped and unfinished ones resume after their
 last finished stage. ``report`` writes ``summary.csv``,
-``excluded.csv``, ``stability.csv``, ``packings.csv``, the figures and the Markdown page from
+``excluded.csv``, ``stability.csv``, ``packings.csv``, ``finite_size.csv``, the figures and the Markdown page from
 the store. A store belongs to one minimiser: packings made with another
 ``--method`` are refused as conflicts, so give each method its own store.
 
@@ -33,7 +33,10 @@ instead of from the random start.
 
 ``--tiny`` runs alpha = 1 with N = 64 at p = 1e-2 and 3e-3, two seeds (the tests' configuration);
 its report goes to ``<store>/report`` unless told otherwise, never to
-``docs/`` by default.
+``docs/`` by default. So does a finite-size check (``--rods N`` or ``--box-rule``), which
+also restores nothing unless ``--archive`` is given: archive it into its own directory
+(``data/reproduction-alpha40-n2944``, ``data/reproduction-3l``), which the main report
+compares with the run's rows (:mod:`openmm_sc.finite_size`).
 """
 
 import argparse
@@ -98,9 +101,10 @@ def _parser():
     parser.add_argument("--seeds", type=int, help="packings per state point (default 3)")
     parser.add_argument("--alphas", type=float, nargs="+", help="aspect ratios instead of the configuration's")
     parser.add_argument("--pressures", type=float, nargs="+", help="target pressures instead of the configuration's")
-    parser.add_argument("--box-rule", choices=["3l", "2(l+d)"], help="N rule (default: box >= 3 rod lengths)")
-    parser.add_argument("--rods", type=int, help="N at every alpha instead of the N rule (a finite-size check; "
-                        "give it its own --store)")
+    parser.add_argument("--box-rule", choices=["3l", "2(l+d)"],
+                        help="N rule (default 2(l+d): box >= 2 (l_max + d_max); 3l: >= 3 rod lengths)")
+    parser.add_argument("--rods", type=int, help="N at each of --alphas instead of the N rule (a finite-size "
+                        "check; give it its own --store)")
     parser.add_argument("--workers", type=int, help="Dask workers (default: Dask's choice)")
     parser.add_argument("--no-beyond", action="store_true", help="leave out the p = 1e-6 points")
     parser.add_argument("--no-stability", action="store_true", help="skip the stability analysis")
@@ -108,9 +112,15 @@ def _parser():
     return parser
 
 
+def _own_outputs(args):
+    """Whether the run is not the main one (tiny, or a finite-size check): its report stays in its store."""
+    return args.tiny or args.rods is not None or args.box_rule is not None
+
+
 def _outputs(args):
-    out = Path(args.out) if args.out else (Path(args.store) / "report" if args.tiny else Path("docs/reproduction"))
-    doc = Path(args.doc) if args.doc else (out / "reproduction.md" if args.tiny else Path("docs/reproduction.md"))
+    own = _own_outputs(args)
+    out = Path(args.out) if args.out else (Path(args.store) / "report" if own else Path("docs/reproduction"))
+    doc = Path(args.doc) if args.doc else (out / "reproduction.md" if own else Path("docs/reproduction.md"))
     return out, doc
 
 
@@ -152,10 +162,10 @@ def main(argv=None):
         return 0
     if args.action == "check":
         return check_packing(args.packing, _outputs(args)[0] / "summary.csv")
-    archive = Path(args.archive) if args.archive else (None if args.tiny else ARCHIVE)
+    archive = Path(args.archive) if args.archive else (None if _own_outputs(args) else ARCHIVE)
     if args.action == "archive":
         if archive is None:
-            raise SystemExit("archive: --archive DIR is needed with --tiny")
+            raise SystemExit("archive: --archive DIR is needed with --tiny, --rods or --box-rule")
         written = archive_store(args.store, archive)
         print(f"archived {len(written)} task files into {archive}")
         return 0
@@ -171,7 +181,7 @@ def main(argv=None):
         status = 0 if sweep.ok else 3
     out, doc = _outputs(args)
     report = write_report(config, args.store, out, doc, estimate=read_estimate(ESTIMATE),
-                          checks=() if args.tiny else CHECKS)
+                          checks=() if _own_outputs(args) else CHECKS)
     written = ", ".join(str(path) for path in report.files.values())
     print(f"{report.status}: {report.finished} of {report.expected} packings; wrote {written}")
     return status

@@ -33,7 +33,9 @@ each alpha's :data:`F0_FIT_POINTS` lowest-dz state points (the fewest a fit with
 One rule was changed after the data came in, and says so on the page: until session 13 ``f_0`` was the
 intercept of the line through all of an alpha's state points. ``f(dz)`` is concave at alpha = 40 (0.10 at
 dz = -0.1, 0.52 at dz = 14), and that line put ``f_0`` at 0.158 +- 0.025, above every ``f`` measured below
-dz = 0.8. The claim's text keeps the all-points exponent beside the near-jamming one.
+dz = 0.8. The claim's text keeps the all-points exponent beside the near-jamming one. The claim that ``p``
+vanishes at ``z_c = 8 + 2 f_0`` uses the same ``f_0`` and moved with it (alpha = 40 offset from -0.47 to -0.38,
+the combined offset from -0.086 to -0.080; the same verdict).
 """
 
 import math
@@ -287,7 +289,8 @@ def f0_by_alpha(summary, points=F0_FIT_POINTS):
         State points with ``alpha``, ``dz``, ``f`` and ``f_err``.
     points : int or None
         The line goes through each alpha's ``points`` lowest-dz state points
-        (with a finite ``dz``); None: through all of them.
+        (with finite ``dz`` and ``f``, and among them those with a finite
+        ``f_err`` where at least :data:`MIN_POINTS` have one); None: through all of them.
 
     Returns
     -------
@@ -296,8 +299,12 @@ def f0_by_alpha(summary, points=F0_FIT_POINTS):
     """
     result = {}
     for alpha, rows in _by_alpha(summary):
-        dz = _column(rows, "dz")
-        chosen = np.argsort(np.where(np.isfinite(dz), dz, np.inf))[: len(rows) if points is None else points]
+        dz, f, f_err = _column(rows, "dz"), _column(rows, "f"), _column(rows, "f_err")
+        usable = np.isfinite(dz) & np.isfinite(f)
+        with_error = usable & np.isfinite(f_err) & (f_err > 0)
+        # points with a seed spread where there are enough of them (a single-seed point would unweight the fit)
+        candidates = np.flatnonzero(with_error if np.count_nonzero(with_error) >= MIN_POINTS else usable)
+        chosen = candidates[np.argsort(dz[candidates])][: len(candidates) if points is None else points]
         near = rows.iloc[np.sort(chosen)]
         fit = line_fit(_column(near, "dz"), _column(near, "f"), _column(near, "f_err"))
         if _enough(fit):

@@ -87,8 +87,9 @@ def finite_size_rows(label, summary, checked, quantities=COMPARED):
     if not len(summary) or not len(checked):
         return rows
     for _, check in checked.iterrows():
-        same = (np.isclose(summary["alpha"].astype(float), float(check["alpha"]), rtol=1e-12)
-                & np.isclose(summary["target_pressure"].astype(float), float(check["target_pressure"]), rtol=1e-9)
+        same = (np.isclose(summary["alpha"].astype(float), float(check["alpha"]), rtol=1e-12, atol=0)
+                & np.isclose(summary["target_pressure"].astype(float), float(check["target_pressure"]), rtol=1e-9,
+                             atol=0)
                 & (summary["n"].astype(int) != int(check["n"])))
         for _, run in summary[same].iterrows():
             rows.extend(_difference_row(label, run, check, quantity) for quantity in quantities)

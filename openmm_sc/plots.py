@@ -302,7 +302,12 @@ def figure_end_fraction(summary):
 
 
 def f0_by_alpha(summary):
-    """``f_0(alpha)``: the intercept at ``dz = 0`` of a straight line ``f(dz)`` through each alpha's points.
+    """``f_0(alpha)`` as the claims take it, for the figures.
+
+    :func:`openmm_sc.claims.f0_by_alpha` (the intercept at ``dz = 0`` of the
+    line ``f(dz)`` through each alpha's lowest-dz state points) over the
+    jammed points (``z > 0``); an alpha with too few points for that fit
+    takes the line through its two points, or its one ``f``.
 
     Parameters
     ----------
@@ -312,17 +317,21 @@ def f0_by_alpha(summary):
     Returns
     -------
     dict
-        ``{alpha: f_0}`` for every alpha with a finite ``f`` (one point: its ``f``).
+        ``{alpha: f_0}`` for every alpha with a finite ``f``.
     """
-    result = {}
-    for alpha in _alphas(summary):
-        rows = summary[_column(summary, "alpha") == alpha]
+    from openmm_sc.claims import f0_by_alpha as claimed_f0
+
+    jammed = summary[np.nan_to_num(_column(summary, "z")) > 0]
+    result = {float(alpha): float(value) for alpha, (value, _) in claimed_f0(jammed).items()}
+    for alpha in _alphas(jammed):
+        rows = jammed[_column(jammed, "alpha") == alpha]
         dz, f = _column(rows, "dz"), _column(rows, "f")
-        keep = np.isfinite(dz) & np.isfinite(f) & (np.nan_to_num(_column(rows, "z")) > 0)
+        keep = np.isfinite(dz) & np.isfinite(f)
+        if float(alpha) in result or not keep.any():
+            continue
         if np.count_nonzero(keep) >= 2 and np.ptp(dz[keep]) > 0:
-            slope, intercept = np.polyfit(dz[keep], f[keep], 1)
-            result[float(alpha)] = float(intercept)
-        elif keep.any():
+            result[float(alpha)] = float(np.polyfit(dz[keep], f[keep], 1)[1])
+        else:
             result[float(alpha)] = float(f[keep][0])
     return result
 

@@ -395,11 +395,12 @@ def _stability_pressures(config):
     return {alpha: sorted(values, reverse=True) for alpha, values in pressures.items()}
 
 
-def _stability_row(point, status, attributes=None, dz=math.nan, bands=None):
+def _stability_row(point, status, attributes=None, dz=math.nan, bands=None, current=True):
     """One row of ``stability.csv``.
 
-    ``stable`` is "unknown" where the counts were flagged inconsistent or the Hessian was not the analytic one
-    (rows stored before it, ``hessian`` missing: finite differences). ``narrower_bands`` holds the counts at the
+    ``stable`` is "unknown" where the counts were flagged inconsistent, the Hessian was not the analytic one
+    (rows stored before it, ``hessian`` missing: finite differences) or the row is not ``current`` (another zero
+    band). ``narrower_bands`` holds the counts at the
     narrower zero bands (:func:`narrower_band_text`), "" where none were taken.
     """
     row = {"alpha": point.alpha, "target_pressure": point.pressure, "n": point.n, "seed": point.seed,
@@ -411,7 +412,8 @@ def _stability_row(point, status, attributes=None, dz=math.nan, bands=None):
         row["hessian"] = "finite-difference"
     from openmm_sc.stability import INERTIA_INCONSISTENT
 
-    if row["inertia_check"] == INERTIA_INCONSISTENT or (attributes is not None and not _analytic(attributes)):
+    stale = attributes is not None and (not current or not _analytic(attributes))
+    if row["inertia_check"] == INERTIA_INCONSISTENT or stale:
         row["stable"] = "unknown"
     return row
 
@@ -442,27 +444,31 @@ def _only_extra_zero_modes(attributes):
             and attributes.get("n_zero_modes", 0) > attributes.get("n_expected_zero_modes", 0))
 
 
-def _narrower_bands(config, path, name, attributes, stored, compute):
-    """The counts at ``config.narrower_zero_bands`` of a packing unstable only through extra zero modes.
+def _narrower_bands(config, path, point, attributes, stored, compute):
+    """The counts at ``config.narrower_zero_bands`` of a point unstable only through extra zero modes.
 
-    Read from ``/packings/<name>/analysis/stability/bands`` where stored, else computed (with ``compute``) and
-    stored (:func:`openmm_sc.store.write_zero_band_counts`); None where not needed or not available.
+    ``point`` is the packing's ``StatePoint``. The counts are read from
+    ``/packings/<name>/analysis/stability/bands`` where stored at these bands,
+    else computed (with ``compute``, up to ``config.stability_max_n`` rods) and
+    stored (:func:`openmm_sc.store.write_zero_band_counts`); None where not
+    needed or not available.
     """
     if not config.narrower_zero_bands or not _only_extra_zero_modes(attributes):
         return None
-    if stored is not None:
+    wanted = [float(band) for band in config.narrower_zero_bands]
+    if stored is not None and np.allclose(np.atleast_1d(stored["zero_tolerance"]), wanted, rtol=1e-9, atol=0):
         return stored
-    if not compute:
+    if not compute or point.n > config.stability_max_n:
         return None
     from openmm_sc.stability import stability_analysis
     from openmm_sc.store import read_packing, write_zero_band_counts
 
-    packing = read_packing(path, name)
+    packing = read_packing(path, point.name)
     results = [stability_analysis(packing, zero_tolerance=band, method="auto") for band in config.narrower_zero_bands]
-    counts = {"zero_tolerance": [float(band) for band in config.narrower_zero_bands],
+    counts = {"zero_tolerance": wanted,
               "n_zero_modes": [r.n_zero_modes for r in results],
               "n_negative_modes": [r.n_negative_modes for r in results]}
-    write_zero_band_counts(path, name, counts)
+    write_zero_band_counts(path, point.name, counts)
     return counts
 
 
@@ -518,8 +524,7 @@ def stability_hook(config, store, compute=True):
                 continue
             stored = groups.get(f"{group}/stability")
             if stored is not None and _current(stored, config.zero_band):
-                bands = _narrower_bands(config, path, point.name, stored, groups.get(f"{group}/stability/bands"),
-                                        compute)
+                bands = _narrower_bands(config, path, point, stored, groups.get(f"{group}/stability/bands"), compute)
                 rows.append(_stability_row(point, "done", stored, dz, bands))
             elif point.n > config.stability_max_n:
                 rows.append(_stability_row(point, f"skipped: N > {config.stability_max_n}", dz=dz))
@@ -527,12 +532,12 @@ def stability_hook(config, store, compute=True):
                 result = stability_analysis(read_packing(path, point.name), zero_tolerance=config.zero_band,
                                             method="auto")
                 write_stability(path, point.name, result)
-                bands = _narrower_bands(config, path, point.name, result.attributes(), None, compute)
+                bands = _narrower_bands(config, path, point, result.attributes(), None, compute)
                 rows.append(_stability_row(point, "done", result.attributes(), dz, bands))
             elif stored is not None:
                 stale = (f"zero band {stored.get('zero_tolerance')}" if _analytic(stored)
                          else "finite-difference Hessian")
-                rows.append(_stability_row(point, f"stale: {stale}", stored, dz))
+                rows.append(_stability_row(point, f"stale: {stale}", stored, dz, current=False))
             else:
                 rows.append(_stability_row(point, "not analysed", dz=dz))
     return rows

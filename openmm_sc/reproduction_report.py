@@ -5,7 +5,8 @@ splits its packings into the ones that count and the excluded ones
 (:mod:`openmm_sc.summary`), and writes into ``out``:
 
 - ``summary.csv`` (exactly :data:`openmm_sc.summary.SUMMARY_COLUMNS`, one row
-  per state point of the paper's range), ``excluded.csv``, ``stability.csv``, ``packings.csv`` (every finished packing);
+  per state point of the paper's range), ``excluded.csv``, ``stability.csv``, ``packings.csv`` (every finished packing),
+  ``finite_size.csv`` (the finite-size checks, :mod:`openmm_sc.finite_size`);
 - ``figures/fig*.png``, drawn as ``openmm-sc plot STORE --out FIGURES
   --nematic-limit 0.1`` draws them (:func:`openmm_sc.plots.plot_store`);
 
@@ -110,11 +111,12 @@ def _read(store):
 
 
 def _in_range(frame, config, beyond):
-    """Rows of the paper's range (``beyond=False``) or of the beyond-the-paper points (``True``)."""
+    """Rows of the paper's range at the run's N (``beyond=False``) or all others (``True``)."""
     if not len(frame):
         return frame
-    paper = {(float(a), float(p)) for a in config.alphas for p in config.pressures}
-    keys = zip(frame["alpha"].astype(float), frame["target_pressure"].astype(float), strict=True)
+    paper = {(float(a), float(p), config.rods(a, p)) for a in config.alphas for p in config.pressures}
+    keys = zip(frame["alpha"].astype(float), frame["target_pressure"].astype(float), frame["n"].astype(int),
+               strict=True)
     mask = np.array([(k in paper) != beyond for k in keys], dtype=bool)
     return frame[mask]
 
@@ -148,7 +150,8 @@ def write_report(config, store, out, doc=None, estimate=None, compute_stability=
     store : str or Path
         Its store (it may not exist yet: the page then says the run has not been done).
     out : str or Path
-        Directory of ``summary.csv``, ``excluded.csv``, ``stability.csv``, ``packings.csv`` and ``figures/``.
+        Directory of ``summary.csv``, ``excluded.csv``, ``stability.csv``, ``packings.csv``, ``finite_size.csv``
+        and ``figures/``.
     doc : str or Path, optional
         The Markdown page.
     estimate : dict, optional
@@ -192,20 +195,20 @@ def write_report(config, store, out, doc=None, estimate=None, compute_stability=
 
 
 def _zero_band_text(stability, zero_band):
-    """A sentence on the unstable verdicts that rest only on extra modes inside the zero band ('' if none)."""
+    """A paragraph on the unstable verdicts that rest only on extra modes inside the zero band ('' if none)."""
     marginal = [row for row in stability if row.get("status") == "done" and row.get("stable") in (False, 0)
                 and row.get("n_negative_modes") == 0
                 and row.get("n_zero_modes", 0) > row.get("n_expected_zero_modes", 0)]
     if not marginal:
         return ""
-    names = "; ".join(f"{row['name']} ({int(row['n_zero_modes'] - row['n_expected_zero_modes'])} extra of "
-                      f"{int(row['n_expected_zero_modes'])} expected; at narrower bands "
-                      f"{row.get('narrower_bands') or 'not counted'})" for row in marginal)
-    return (f"Not stable by the rule, but with no negative mode: {names}. Their verdict rests on modes counted inside "
-            f"the zero band |lambda| < {zero_band:g}, fixed for the grid; pre-stress modes have eigenvalues of the "
-            "order of the contact forces, about p, so near jamming they can fall into it. Where a narrower band "
-            "finds exactly the expected zero modes and no negative one, the extra modes are pre-stress modes with "
-            "eigenvalues between the bands (`stability.csv`, column `narrower_bands`).")
+    items = "\n".join(f"- {row['name']}: {int(row['n_zero_modes'] - row['n_expected_zero_modes'])} extra of "
+                      f"{int(row['n_expected_zero_modes'])} expected; at narrower bands: "
+                      f"{row.get('narrower_bands') or 'not counted'}" for row in marginal)
+    return (f"Not stable by the rule, but with no negative mode, because of modes counted inside the zero band "
+            f"|lambda| <= {zero_band:g} (fixed for the grid); pre-stress modes have eigenvalues of the order of the "
+            "contact forces, about p, so near jamming they can fall into it. Where a narrower band finds exactly "
+            "the expected zero modes and no negative one, the extra modes are pre-stress modes with eigenvalues "
+            f"between the bands (`stability.csv`, column `narrower_bands`):\n\n{items}")
 
 
 def _finite_size(summary, checks, config):
@@ -225,17 +228,20 @@ def _finite_size_text(report, rel):
                                                 "run", "run_err", "n_check", "seeds_check", "check_value",
                                                 "check_err", "relative_difference", "sigmas"])
     beyond = [row for row in report.finite_size if abs(row["sigmas"]) > 2]
-    named = ", ".join(f"{row['quantity']} at alpha = {row['alpha']:g}, p = {row['target_pressure']:g}"
+    named = ", ".join(f"{row['quantity']} at alpha = {row['alpha']:g}, p = {row['target_pressure']:g} ({row['check']})"
                       for row in beyond)
     verdict = (f"{len(beyond)} of {len(report.finite_size)} differences exceed 2 standard errors ({named})" if beyond
                else f"None of the {len(report.finite_size)} differences exceeds 2 standard errors")
-    worst = max(report.finite_size, key=lambda row: abs(row["relative_difference"])
-                if math.isfinite(row["relative_difference"]) else -1.0)
+    # dz sits near zero and changes sign near jamming: its relative difference says little
+    relative = [row for row in report.finite_size
+                if row["quantity"] != "dz" and math.isfinite(row["relative_difference"])]
+    worst = max(relative, key=lambda row: abs(row["relative_difference"])) if relative else None
+    largest = (f"; the largest relative difference (dz aside) is {worst['relative_difference']:.3g} "
+               f"({worst['quantity']}, alpha = {worst['alpha']:g}, p = {worst['target_pressure']:g}, {worst['check']})"
+               if worst else "")
     return (f"[`finite_size.csv`]({rel(report.files['finite_size'])}): the same state points at another N, their "
             f"seed means against the run's; `sigmas` is the difference over its standard error "
-            f"(`openmm_sc.finite_size`). {verdict}; the largest relative difference is "
-            f"{worst['relative_difference']:.3g} ({worst['quantity']}, alpha = {worst['alpha']:g}, "
-            f"p = {worst['target_pressure']:g}, {worst['check']}).\n\n{table}")
+            f"(`openmm_sc.finite_size`). {verdict}{largest}.\n\n{table}")
 
 
 # --- the measured wall time -----------------------------------------------------------------------------------
@@ -502,10 +508,10 @@ decades of pressure below 1e-2), each minimised (`--method`, default `{config.se
 ({config.settings.moduli_steps} steps of {_strain_rule(config.settings)}); then the stability analysis of the packings
 at each alpha's lowest grid pressure, at the beyond points and of every hypostatic packing (dz < 0; up to
 N = {config.stability_max_n}). `report` writes
-`docs/reproduction/summary.csv`, `excluded.csv`, `stability.csv`, `packings.csv`, the figures (as `openmm-sc plot
-runs/reproduction --out docs/reproduction/figures --nematic-limit {config.nematic_limit:g}` draws them) and this
-page. Commit those, and `python examples/reproduction.py archive` (the task files without their contact tables,
-`data/reproduction`, from which `run` restores a fresh checkout's store).
+`docs/reproduction/summary.csv`, `excluded.csv`, `stability.csv`, `packings.csv`, `finite_size.csv`, the figures
+(as `openmm-sc plot runs/reproduction --out docs/reproduction/figures --nematic-limit {config.nematic_limit:g}` draws
+them) and this page. Commit those, and `python examples/reproduction.py archive` (the task files without their
+contact tables, `data/reproduction`, from which `run` restores a fresh checkout's store).
 
 Which packings count: a packing enters its state point's means only if its minimisation converged, it holds the
 target pressure (within {config.settings.pressure_tolerance:g}) and it stayed isotropic (nematic S <
@@ -615,7 +621,7 @@ agree when the paper's value is within 2 standard errors (or its range overlaps 
 points per fit, else *insufficient data*. One rule was changed after the data came in (session 13): f_0 is the
 intercept of the line f(dz) through each alpha's three lowest-dz state points, no longer through all of them, because
 f(dz) is concave at alpha = 40, where the all-points line put f_0 at 0.158 +- 0.025 on session 12's data, above every
-f measured below dz = 0.8. The f_0 row gives the exponent of both.
+f measured below dz = 0.8. The f_0 row gives the exponent of both; the z_c row uses the same f_0.
 
 {claims}
 

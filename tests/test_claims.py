@@ -121,3 +121,16 @@ def test_f0_comes_from_the_lowest_dz_points_where_f_of_dz_is_concave():
     line = summary.assign(f=0.1 + 0.01 * summary["dz"])
     for points in (claims.F0_FIT_POINTS, None):
         assert claims.f0_by_alpha(line, points=points)[40.0][0] == pytest.approx(0.1, abs=1e-9)
+
+
+def test_f0_skips_points_without_f_and_prefers_points_with_a_seed_spread():
+    dz = np.array([-0.2, -0.1, 0.2, 0.5, 1.0])
+    summary = pd.DataFrame({"alpha": 40.0, "dz": dz, "f": 0.1 + 0.01 * dz, "f_err": np.full(5, 0.001)})
+    summary.loc[0, "f"] = np.nan  # an unusable point among the lowest
+    summary.loc[1, "f_err"] = np.nan  # a single-seed point: no spread
+    summary.loc[1, "f"] = 0.5  # far off the line: chosen, it would pull the intercept away
+    value, error = claims.f0_by_alpha(summary)[40.0]
+    assert value == pytest.approx(0.1, abs=1e-9) and np.isfinite(error)
+    # with too few points that have a spread, the single-seed ones are used too
+    sparse = summary.assign(f_err=[np.nan, np.nan, 0.001, 0.001, np.nan])
+    assert claims.f0_by_alpha(sparse)[40.0][0] != pytest.approx(0.1, abs=1e-3)

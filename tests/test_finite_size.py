@@ -34,3 +34,10 @@ def test_a_single_seed_gives_no_sigma():
     check = pd.DataFrame([_row(2944, 1, 0.1060, math.nan)])
     (row,) = finite_size_rows("n-check", run, check, quantities=("phi",))
     assert math.isnan(row["sigmas"]) and row["check_value"] == 0.1060
+
+
+def test_pressures_are_matched_relatively_even_when_tiny():
+    run = pd.DataFrame([_row(8144, 3, 0.1, 0.001, pressure=1e-9)])
+    check = pd.DataFrame([_row(2944, 3, 0.1, 0.001, pressure=5e-9), _row(2944, 3, 0.2, 0.001, pressure=1e-9)])
+    (row,) = finite_size_rows("n-check", run, check, quantities=("phi",))
+    assert row["target_pressure"] == 1e-9 and row["check_value"] == 0.2

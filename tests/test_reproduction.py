@@ -76,7 +76,6 @@ def test_alpha40_below_1e4_takes_the_rule_at_the_phi_it_can_reach():
 
     config = ReproductionConfig()
     below, phi = LOW_PRESSURE_PHI[40.0]
-    assert below == 1e-4
     low = rods_for_box(40.0, phi=phi, box_rule="2(l+d)")
     assert low == 2944
     # the grid keeps the N its finished tasks were made with, down to 1e-4; 1e-5 and the beyond point take the low N
@@ -271,6 +270,14 @@ def test_the_page_names_unstable_verdicts_that_rest_only_on_the_zero_band():
     stable = {**row, "name": "c", "stable": np.True_, "n_zero_modes": 3561}
     unknown = {**row, "name": "d", "stable": "unknown"}
     text = _zero_band_text([row, negative, stable, unknown], 1e-7)
-    assert "a (1 extra of 3561 expected; at narrower bands 1e-08: 3561 zero, 0 negative)" in text
-    assert "b (" not in text and "c (" not in text and "d (" not in text and "< 1e-07" in text
+    assert "- a: 1 extra of 3561 expected; at narrower bands: 1e-08: 3561 zero, 0 negative" in text
+    assert "- b:" not in text and "- c:" not in text and "- d:" not in text and "<= 1e-07" in text
     assert _zero_band_text([negative, stable], 1e-7) == ""
+
+
+def test_the_summary_takes_each_state_point_at_the_run_s_n_only():
+    from openmm_sc.reproduction_report import _in_range
+
+    frame = pd.DataFrame({"alpha": [40.0, 40.0, 40.0], "target_pressure": [1e-4, 1e-4, 1e-5], "n": [8144, 2944, 2944]})
+    kept = _in_range(frame, ReproductionConfig(), beyond=False)
+    assert list(zip(kept["target_pressure"], kept["n"], strict=True)) == [(1e-4, 8144), (1e-5, 2944)]

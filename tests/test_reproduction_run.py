@@ -239,4 +239,31 @@ def test_stability_hook_counts_again_at_narrower_bands_where_only_extra_zero_mod
     assert {name: row["narrower_bands"] for name, row in again.items()} == \
         {name: row["narrower_bands"] for name, row in rows.items()}
     stale = stability_hook(tiny_config(), store, compute=False)
-    assert stale and all(row["status"] == "stale: zero band 0.0012" for row in stale)
+    assert stale and all(row["status"] == "stale: zero band 0.0012" and row["stable"] == "unknown" for row in stale)
+    # a row stored without the counts (as before they existed) reads "" until the hook may compute them
+    from openmm_sc.store import write_stability
+
+    name = next(name for name, row in rows.items() if row["narrower_bands"])
+    path = store / f"{name}.h5"
+    write_stability(path, name, stability_analysis(read_packing(path, name), zero_tolerance=1.2e-3))
+    assert f"packings/{name}/analysis/stability/bands" not in read_attributes(path)  # the new analysis drops them
+    assert {row["name"]: row for row in stability_hook(config, store, compute=False)}[name]["narrower_bands"] == ""
+    redone = {row["name"]: row for row in stability_hook(config, store)}[name]
+    assert redone["narrower_bands"] == rows[name]["narrower_bands"]
+
+
+def test_a_finite_size_check_keeps_its_report_and_restores_nothing_by_default():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("reproduction_example", EXAMPLE)
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    parse = example._parser().parse_args
+    check = parse(["run", "--store", "runs/check", "--alphas", "40", "--rods", "2944"])
+    assert example._outputs(check) == (Path("runs/check/report"), Path("runs/check/report/reproduction.md"))
+    assert example.config_from(check).n == {40.0: 2944}
+    main = parse(["run", "--store", "runs/reproduction"])
+    assert example._outputs(main) == (Path("docs/reproduction"), Path("docs/reproduction.md"))
+    assert example._own_outputs(parse(["run", "--box-rule", "3l"])) and not example._own_outputs(main)
+    with pytest.raises(SystemExit, match="--archive DIR is needed"):
+        example.main(["archive", "--store", "runs/check", "--rods", "2944"])
