@@ -463,6 +463,22 @@ def _summary_table(summary):
     return markdown_table(summary.to_dict("records"), columns) if len(summary) else "(no state point yet)"
 
 
+def _mixed_n_text(summary):
+    """A sentence naming the alphas whose state points differ in N ('' if none)."""
+    if not len(summary):
+        return ""
+    cases = []
+    for alpha, rows in summary.groupby("alpha", sort=True):
+        if rows["n"].nunique() > 1:
+            parts = [f"N = {int(n)} at p = {', '.join(f'{p:g}' for p in group['target_pressure'])}"
+                     for n, group in rows.groupby("n", sort=False)]
+            cases.append(f"alpha = {alpha:g}: {'; '.join(parts)}")
+    if not cases:
+        return ""
+    return ("State points of one alpha at different N (" + " / ".join(cases) + "): compare them with the "
+            "finite-size section below, which measures what the change of N does at one pressure.")
+
+
 def _figure_lines(report, base):
     lines = []
     for name in FIGURES:
@@ -613,6 +629,8 @@ The pressure protocol compresses the box, so the rule is checked again at the de
 `{', '.join(SUMMARY_COLUMNS)}`.
 
 {_summary_table(report.summary)}
+
+{_mixed_n_text(report.summary)}
 
 ## The paper's claims
 

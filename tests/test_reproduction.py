@@ -281,3 +281,13 @@ def test_the_summary_takes_each_state_point_at_the_run_s_n_only():
     frame = pd.DataFrame({"alpha": [40.0, 40.0, 40.0], "target_pressure": [1e-4, 1e-4, 1e-5], "n": [8144, 2944, 2944]})
     kept = _in_range(frame, ReproductionConfig(), beyond=False)
     assert list(zip(kept["target_pressure"], kept["n"], strict=True)) == [(1e-4, 8144), (1e-5, 2944)]
+
+
+def test_the_page_names_alphas_whose_state_points_differ_in_n():
+    from openmm_sc.reproduction_report import _mixed_n_text
+
+    summary = pd.DataFrame({"alpha": [10.0, 40.0, 40.0, 40.0], "target_pressure": [1e-4, 1e-3, 1e-4, 1e-5],
+                            "n": [1120, 8144, 8144, 2944]})
+    text = _mixed_n_text(summary)
+    assert "alpha = 40: N = 8144 at p = 0.001, 0.0001; N = 2944 at p = 1e-05" in text and "alpha = 10" not in text
+    assert _mixed_n_text(summary[summary["n"] != 2944]) == ""
