@@ -44,6 +44,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 MIN_POINTS = 3
+MIN_SEEDS = 2  # state points with fewer seeds (no standard error) are left out of the claims (claim_points)
 F0_FIT_POINTS = 3  # f_0 from the line f(dz) through each alpha's 3 lowest-dz state points
 SIGMAS = 2.0
 P_EXPONENT = 1.25  # the middle of the paper's 1 <= t <= 1.5, for extrapolating z(p) to p = 0
@@ -546,14 +547,32 @@ CLAIMS = (claim_end_fraction, claim_f0, claim_isostatic_point, claim_pressure_ex
           claim_overlap_collapse, claim_plateau, claim_bulk_large_dz, claim_shear, claim_shear_over_bulk)
 
 
+def claim_points(summary):
+    """The state points the claims use: those with at least :data:`MIN_SEEDS` seeds, where any has that many.
+
+    A state point of one seed has no standard error, so it cannot be weighted
+    beside the others, and a fit falls back to unweighted when one of its
+    points lacks an error: one unfinished state point would move every
+    verdict. Without a ``seeds`` column, or where no point has enough seeds,
+    all are used.
+    """
+    if "seeds" not in summary.columns:
+        return summary
+    enough = summary["seeds"].astype(float) >= MIN_SEEDS
+    return summary[enough] if enough.any() else summary
+
+
 def evaluate_claims(summary):
     """Every claim of :data:`CLAIMS` on a state-point summary (:func:`openmm_sc.summary.state_point_summary`).
+
+    The claims see the points of :func:`claim_points`.
 
     Returns
     -------
     list of ClaimResult
     """
-    return [claim(summary) for claim in CLAIMS]
+    points = claim_points(summary)
+    return [claim(points) for claim in CLAIMS]
 
 
 def claims_markdown(results):

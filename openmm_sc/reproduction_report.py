@@ -636,7 +636,8 @@ The pressure protocol compresses the box, so the rule is checked again at the de
 
 Rules fixed in `openmm_sc/claims.py` before any data: fits over state points, weighted by the standard errors;
 agree when the paper's value is within 2 standard errors (or its range overlaps value +- 2 errors); at least 3
-points per fit, else *insufficient data*. One rule was changed after the data came in (session 13): f_0 is the
+points per fit, else *insufficient data*; a state point enters once it has two seeds (one seed gives no standard error
+to weight it by; such points are in the table above, not in the fits). One rule was changed after the data came in (session 13): f_0 is the
 intercept of the line f(dz) through each alpha's three lowest-dz state points, no longer through all of them, because
 f(dz) is concave at alpha = 40, where the all-points line put f_0 at 0.158 +- 0.025 on session 12's data, above every
 f measured below dz = 0.8. The f_0 row gives the exponent of both; the z_c row uses the same f_0.

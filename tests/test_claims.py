@@ -134,3 +134,14 @@ def test_f0_skips_points_without_f_and_prefers_points_with_a_seed_spread():
     # with too few points that have a spread, the single-seed ones are used too
     sparse = summary.assign(f_err=[np.nan, np.nan, 0.001, 0.001, np.nan])
     assert claims.f0_by_alpha(sparse)[40.0][0] != pytest.approx(0.1, abs=1e-3)
+
+
+def test_a_single_seed_state_point_does_not_move_the_verdicts(rng):
+    summary = paper_summary(rng).assign(seeds=3)
+    before = [(r.verdict, r.value) for r in claims.evaluate_claims(summary)]
+    lone = summary.iloc[[0]].assign(seeds=1, z_end_fraction=1.0, z_end_fraction_err=np.nan, f=5.0, f_err=np.nan)
+    after = [(r.verdict, r.value) for r in claims.evaluate_claims(pd.concat([summary, lone], ignore_index=True))]
+    assert after == before
+    # without enough seeds anywhere, every point is used
+    single = summary.assign(seeds=1)
+    assert len(claims.claim_points(single)) == len(single)
