@@ -194,6 +194,34 @@ def write_report(config, store, out, doc=None, estimate=None, compute_stability=
     return report
 
 
+def _rattler_dz_text(packings, stability):
+    """The hypostatic packings analysed, with ``dz`` over the rods that have a contact ('' if none).
+
+    ``dz_nonrattler`` (:func:`openmm_sc.summary.nonrattler_dz`) against the
+    pre-stress modes the analysis counts; the constraint deficit it implies is
+    ``(N - N_r)(-dz_nr)/2`` contacts.
+    """
+    by_name = {row["name"]: row for row in packings}
+    rows = [(row, by_name[row["name"]]) for row in stability if row.get("status") == "done"
+            and row["name"] in by_name and float(row.get("dz", math.nan)) < 0]
+    if not rows:
+        return ""
+    above = [(s, p) for s, p in rows if p["dz_nonrattler"] >= 0]
+    quiet = sum(int(s.get("n_prestress_modes", -1) == 0) for s, _ in above)
+    below = [(s, p) for s, p in rows if p["dz_nonrattler"] < 0]
+    items = "\n".join(f"- {p['name']}: dz = {p['dz']:.3g}, over the rods with contacts {p['dz_nonrattler']:.3g} "
+                      f"(a deficit of {(p['n'] - p['n_rattlers']) * -p['dz_nonrattler'] / 2:.1f} contacts), "
+                      f"{int(s['n_prestress_modes'])} pre-stress modes" for s, p in below)
+    text = (f"The paper's z = 2 N_c / N counts the rattlers in N, while f and the constraint count behind z_c = 8 + 2f "
+            f"leave them out. Over the rods with a contact (`dz_nonrattler` in `packings.csv`), {len(above)} of the "
+            f"{len(rows)} analysed packings with dz < 0 are at or above z_c, {quiet} of them with no pre-stress mode: "
+            "their deficit is the rattlers'.")
+    if below:
+        only = ", and only these have pre-stress modes" if quiet == len(above) else ""
+        text += f" {len(below)} stay below z_c{only}:\n\n{items}"
+    return text
+
+
 def _zero_band_text(stability, zero_band):
     """A paragraph on the unstable verdicts that rest only on extra modes inside the zero band ('' if none)."""
     marginal = [row for row in stability if row.get("status") == "done" and row.get("stable") in (False, 0)
@@ -637,10 +665,11 @@ The pressure protocol compresses the box, so the rule is checked again at the de
 Rules fixed in `openmm_sc/claims.py` before any data: fits over state points, weighted by the standard errors;
 agree when the paper's value is within 2 standard errors (or its range overlaps value +- 2 errors); at least 3
 points per fit, else *insufficient data*; a state point enters once it has two seeds (one seed gives no standard error
-to weight it by; such points are in the table above, not in the fits). One rule was changed after the data came in (session 13): f_0 is the
-intercept of the line f(dz) through each alpha's three lowest-dz state points, no longer through all of them, because
-f(dz) is concave at alpha = 40, where the all-points line put f_0 at 0.158 +- 0.025 on session 12's data, above every
-f measured below dz = 0.8. The f_0 row gives the exponent of both; the z_c row uses the same f_0.
+to weight it by; such points are in the table above, not in the fits). One rule was changed after the data came in
+(session 13): f_0 is the intercept of the line f(dz) through each alpha's three lowest-dz state points, no longer
+through all of them, because f(dz) is concave at alpha = 40, where the all-points line put f_0 at 0.158 +- 0.025 on
+session 12's data, above every f measured below dz = 0.8. The f_0 row gives the exponent of both; the z_c row uses
+the same f_0.
 
 {claims}
 
@@ -678,6 +707,8 @@ pressure of the paper's grid, at the beyond points, and of the hypostatic packin
 {stability}
 
 {_zero_band_text(report.stability, config.zero_band)}
+
+{_rattler_dz_text(report.packings, report.stability)}
 
 The analysis runs up to N = {config.stability_max_n}, on the Hessian in closed form from the contact geometry
 (`openmm_sc.contact_hessian`; `hessian` above): all eigenvalues of the dense matrix up to 600 rods, above that the

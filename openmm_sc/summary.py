@@ -40,8 +40,8 @@ SUMMARY_COLUMNS = ("alpha", "target_pressure", "n", "seeds", "phi", "phi_err", "
 EXCLUDED_COLUMNS = ("alpha", "target_pressure", "n", "seed", "name", "scope", "reason", "p", "nematic_order",
                     "converged", "file")
 PACKING_COLUMNS = ("alpha", "target_pressure", "n", "seed", "name", "counted", "reason", "converged", "p", "phi", "z",
-                   "f", "dz", "nematic_order", "isotropic", "n_rattlers", "rattler_fraction", "evaluations",
-                   "wall_time")
+                   "f", "dz", "dz_nonrattler", "nematic_order", "isotropic", "n_rattlers", "rattler_fraction",
+                   "evaluations", "wall_time")
 AVERAGED = ("phi", "z", "z_side", "f", "z_c", "dz", "p", "mean_square_overlap", "K", "K_side", "mu", "mu_side",
             "nematic_order", "n_rattlers", "z_end_fraction", "mu_over_K")
 _MODULUS = {"K": ("K", "K_side", "bulk_converged"), "mu": ("mu", "mu_side", "shear_converged")}
@@ -143,6 +143,33 @@ def split_packings(packings, nematic_limit=0.1, pressure_tolerance=0.05):
     return pd.DataFrame(included), excluded
 
 
+def nonrattler_dz(z, dz, n, n_rattlers):
+    """``dz`` with the contact number taken over the rods that have a contact.
+
+    The paper's ``z = 2 N_c / N`` counts the rattlers in ``N``, while
+    ``f = N_ec / (N - N_r)`` and the constraint count behind
+    ``z_c = 8 + 2 f`` do not; over the ``N - N_r`` rods with contacts
+
+        ``dz_nr = z N / (N - N_r) - z_c``,  ``z_c = z - dz``.
+
+    Parameters
+    ----------
+    z, dz : float
+        The packing's contacts per rod and ``z - z_c``.
+    n, n_rattlers : int
+        Rods, and rods without a contact.
+
+    Returns
+    -------
+    float
+        NaN where ``n_rattlers`` is unknown or every rod is a rattler.
+    """
+    z, dz, n, n_rattlers = float(z), float(dz), float(n), float(n_rattlers)
+    if not math.isfinite(n_rattlers) or not n > n_rattlers:
+        return math.nan
+    return z * n / (n - n_rattlers) - (z - dz)
+
+
 def every_packing(packings, nematic_limit=0.1, pressure_tolerance=0.05):
     """One row per finished packing (:data:`PACKING_COLUMNS`): its isotropy and rattlers, and whether it counts.
 
@@ -151,6 +178,7 @@ def every_packing(packings, nematic_limit=0.1, pressure_tolerance=0.05):
     ``counted`` says whether it passes the exclusion rules (and so enters its
     state point's means where the summary holds its state point), with the
     :func:`exclusion_reason` where not. ``wall_time`` is the minimisation's (s).
+    ``dz_nonrattler`` is :func:`nonrattler_dz`.
 
     Parameters
     ----------
@@ -166,7 +194,9 @@ def every_packing(packings, nematic_limit=0.1, pressure_tolerance=0.05):
         order = float(row.get("nematic_order", math.nan))
         entry = {column: row.get(column, math.nan) for column in PACKING_COLUMNS}
         entry.update(counted=not reason, reason=reason or "", isotropic=bool(order < nematic_limit),
-                     rattler_fraction=float(row.get("n_rattlers", math.nan)) / max(int(row.get("n", 0)), 1))
+                     rattler_fraction=float(row.get("n_rattlers", math.nan)) / max(int(row.get("n", 0)), 1),
+                     dz_nonrattler=nonrattler_dz(row.get("z", math.nan), row.get("dz", math.nan),
+                                                 row.get("n", 0), row.get("n_rattlers", math.nan)))
         rows.append(entry)
     return sorted(rows, key=lambda entry: (entry["alpha"], -entry["target_pressure"], entry["n"], entry["seed"]))
 

@@ -87,7 +87,8 @@ def test_alpha40_below_1e4_takes_the_rule_at_the_phi_it_can_reach():
     # the bound lies above the phi measured at alpha = 40 and every pressure at or below 1e-4, by 3 standard errors
     measured = pd.read_csv(Path(__file__).parents[1] / "docs" / "reproduction" / "summary.csv")
     lowest = measured[(measured["alpha"] == 40.0) & (measured["target_pressure"] <= 1e-4)]
-    assert len(lowest) and (phi > lowest["phi"] + 3 * lowest["phi_err"]).all()
+    # (a single-seed row has no standard error: its phi itself must lie below the bound)
+    assert len(lowest) and (phi > lowest["phi"] + 3 * lowest["phi_err"].fillna(0.0)).all()
     # and phi at 1e-5 exceeds phi at 1e-4 by less than the margin wherever both are measured
     for alpha in measured["alpha"].unique():
         rows = measured[measured["alpha"] == alpha].set_index("target_pressure")["phi"]
@@ -291,3 +292,25 @@ def test_the_page_names_alphas_whose_state_points_differ_in_n():
     text = _mixed_n_text(summary)
     assert "alpha = 40: N = 8144 at p = 0.001, 0.0001; N = 2944 at p = 1e-05" in text and "alpha = 10" not in text
     assert _mixed_n_text(summary[summary["n"] != 2944]) == ""
+
+
+def test_dz_over_the_rods_with_contacts_and_the_page_s_account_of_it():
+    from openmm_sc.reproduction_report import _rattler_dz_text
+    from openmm_sc.summary import nonrattler_dz
+
+    # z = 7.6 over 2944 rods of which 224 rattle is z = 8.2259 over the 2720 others; z_c = 7.6 + 0.593
+    assert nonrattler_dz(7.6, -0.593, 2944, 224) == pytest.approx(7.6 * 2944 / 2720 - 8.193)
+    assert math.isnan(nonrattler_dz(7.6, -0.593, 2944, math.nan)) and math.isnan(nonrattler_dz(0.0, -8, 10, 10))
+    packings = [{"name": "a", "dz": -0.6, "dz_nonrattler": 0.03, "n": 2944, "n_rattlers": 224},
+                {"name": "b", "dz": -0.6, "dz_nonrattler": -0.025, "n": 2944, "n_rattlers": 212},
+                {"name": "c", "dz": 0.2, "dz_nonrattler": 0.3, "n": 2944, "n_rattlers": 100}]
+    stability = [{"name": "a", "status": "done", "dz": -0.6, "n_prestress_modes": 0},
+                 {"name": "b", "status": "done", "dz": -0.6, "n_prestress_modes": 31},
+                 {"name": "c", "status": "done", "dz": 0.2, "n_prestress_modes": 0}]
+    text = _rattler_dz_text(packings, stability)
+    assert "1 of the 2 analysed packings with dz < 0 are at or above z_c, 1 of them with no pre-stress mode" in text
+    assert "- b: dz = -0.6, over the rods with contacts -0.025 (a deficit of 34.1 contacts), 31 pre-stress" in text
+    assert "only these" in text and "- a:" not in text
+    stability[0]["n_prestress_modes"] = 1
+    assert "only these" not in _rattler_dz_text(packings, stability)
+    assert _rattler_dz_text(packings, stability[2:]) == ""
