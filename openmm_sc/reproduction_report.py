@@ -198,27 +198,33 @@ def _rattler_dz_text(packings, stability):
     """The hypostatic packings analysed, with ``dz`` over the rods that have a contact ('' if none).
 
     ``dz_nonrattler`` (:func:`openmm_sc.summary.nonrattler_dz`) against the
-    pre-stress modes the analysis counts; the constraint deficit it implies is
-    ``(N - N_r)(-dz_nr)/2`` contacts.
+    stability analysis; the constraint deficit it implies is
+    ``(N - N_r)(-dz_nr)/2`` contacts. Rows without a verdict (``stable``
+    unknown) or without the numbers are left out.
     """
     by_name = {row["name"]: row for row in packings}
     rows = [(row, by_name[row["name"]]) for row in stability if row.get("status") == "done"
-            and row["name"] in by_name and float(row.get("dz", math.nan)) < 0]
+            and row.get("stable") in (True, False, 0, 1) and row["name"] in by_name
+            and float(row.get("dz", math.nan)) < 0 and math.isfinite(float(by_name[row["name"]]["dz_nonrattler"]))
+            and math.isfinite(float(row.get("n_prestress_modes", math.nan)))]
     if not rows:
         return ""
     above = [(s, p) for s, p in rows if p["dz_nonrattler"] >= 0]
-    quiet = sum(int(s.get("n_prestress_modes", -1) == 0) for s, _ in above)
     below = [(s, p) for s, p in rows if p["dz_nonrattler"] < 0]
+    stable_below = sum(int(s["stable"] in (True, 1)) for s, _ in below)
     items = "\n".join(f"- {p['name']}: dz = {p['dz']:.3g}, over the rods with contacts {p['dz_nonrattler']:.3g} "
                       f"(a deficit of {(p['n'] - p['n_rattlers']) * -p['dz_nonrattler'] / 2:.1f} contacts), "
-                      f"{int(s['n_prestress_modes'])} pre-stress modes" for s, p in below)
+                      f"{int(s['n_prestress_modes'])} pre-stress modes, stable: {_format(s['stable'])}"
+                      for s, p in below)
     text = (f"The paper's z = 2 N_c / N counts the rattlers in N, while f and the constraint count behind z_c = 8 + 2f "
             f"leave them out. Over the rods with a contact (`dz_nonrattler` in `packings.csv`), {len(above)} of the "
-            f"{len(rows)} analysed packings with dz < 0 are at or above z_c, {quiet} of them with no pre-stress mode: "
-            "their deficit is the rattlers'.")
+            f"{len(rows)} analysed packings with dz < 0 are at or above z_c: the rattlers make them look hypostatic. "
+            "(The count of pre-stress modes, n_dof - n_zero - N_c, is set by the same contact counts: where the zero "
+            "modes are the expected ones it is the deficit less 3 translations plus the rods with one end contact, "
+            "so it is no independent check; the Hessian's part is the zero and negative modes.)")
     if below:
-        only = ", and only these have pre-stress modes" if quiet == len(above) else ""
-        text += f" {len(below)} stay below z_c{only}:\n\n{items}"
+        text += (f" {len(below)} stay below z_c over the rods with contacts, {stable_below} of them stable by the "
+                 f"rule, i.e. held by pre-stress:\n\n{items}")
     return text
 
 
@@ -491,6 +497,21 @@ def _summary_table(summary):
     return markdown_table(summary.to_dict("records"), columns) if len(summary) else "(no state point yet)"
 
 
+def _left_out_text(summary):
+    """A sentence naming the state points the claims leave out for too few seeds ('' if none)."""
+    from openmm_sc.claims import claim_points
+
+    if not len(summary):
+        return ""
+    used = claim_points(summary)
+    left = summary.drop(used.index)
+    if not len(left):
+        return ""
+    names = ", ".join(f"alpha = {row.alpha:g} at p = {row.target_pressure:g} ({int(row.seeds)} seed)"
+                      for row in left.itertuples())
+    return f"Left out of the claims' fits until they have two seeds: {names}."
+
+
 def _mixed_n_text(summary):
     """A sentence naming the alphas whose state points differ in N ('' if none)."""
     if not len(summary):
@@ -658,7 +679,7 @@ The pressure protocol compresses the box, so the rule is checked again at the de
 
 {_summary_table(report.summary)}
 
-{_mixed_n_text(report.summary)}
+{_mixed_n_text(report.summary)} {_left_out_text(report.summary)}
 
 ## The paper's claims
 

@@ -304,13 +304,26 @@ def test_dz_over_the_rods_with_contacts_and_the_page_s_account_of_it():
     packings = [{"name": "a", "dz": -0.6, "dz_nonrattler": 0.03, "n": 2944, "n_rattlers": 224},
                 {"name": "b", "dz": -0.6, "dz_nonrattler": -0.025, "n": 2944, "n_rattlers": 212},
                 {"name": "c", "dz": 0.2, "dz_nonrattler": 0.3, "n": 2944, "n_rattlers": 100}]
-    stability = [{"name": "a", "status": "done", "dz": -0.6, "n_prestress_modes": 0},
-                 {"name": "b", "status": "done", "dz": -0.6, "n_prestress_modes": 31},
-                 {"name": "c", "status": "done", "dz": 0.2, "n_prestress_modes": 0}]
+    stability = [{"name": "a", "status": "done", "dz": -0.6, "n_prestress_modes": 0, "stable": True},
+                 {"name": "b", "status": "done", "dz": -0.6, "n_prestress_modes": 31, "stable": True},
+                 {"name": "c", "status": "done", "dz": 0.2, "n_prestress_modes": 0, "stable": True}]
     text = _rattler_dz_text(packings, stability)
-    assert "1 of the 2 analysed packings with dz < 0 are at or above z_c, 1 of them with no pre-stress mode" in text
+    assert "1 of the 2 analysed packings with dz < 0 are at or above z_c" in text
     assert "- b: dz = -0.6, over the rods with contacts -0.025 (a deficit of 34.1 contacts), 31 pre-stress" in text
-    assert "only these" in text and "- a:" not in text
-    stability[0]["n_prestress_modes"] = 1
-    assert "only these" not in _rattler_dz_text(packings, stability)
+    assert "1 stay below z_c over the rods with contacts, 1 of them stable" in text and "- a:" not in text
+    # rows without a verdict, or without the numbers, are left out of the count
+    unknown = [stability[0], dict(stability[1], stable="unknown"), stability[2]]
+    assert "1 of the 1 analysed" in _rattler_dz_text(packings, unknown) and "stay below" not in \
+        _rattler_dz_text(packings, unknown)
+    missing = [dict(stability[0], n_prestress_modes=math.nan), *stability[1:]]
+    assert "0 of the 1 analysed" in _rattler_dz_text(packings, missing)
     assert _rattler_dz_text(packings, stability[2:]) == ""
+
+
+def test_the_page_names_the_state_points_left_out_of_the_claims():
+    from openmm_sc.reproduction_report import _left_out_text
+
+    summary = pd.DataFrame({"alpha": [40.0, 40.0], "target_pressure": [1e-4, 1e-5], "seeds": [3, 1]})
+    expected = "Left out of the claims' fits until they have two seeds: alpha = 40 at p = 1e-05 (1 seed)."
+    assert _left_out_text(summary) == expected
+    assert _left_out_text(summary.assign(seeds=3)) == ""
