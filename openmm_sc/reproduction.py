@@ -384,7 +384,7 @@ def _copy_task_files(source_dir, target_dir, copy, wanted):
 
 STABILITY_COLUMNS = ("alpha", "target_pressure", "n", "seed", "name", "status", "dz", "n_degrees_of_freedom",
                      "n_contacts", "n_zero_modes", "n_expected_zero_modes", "n_negative_modes", "n_prestress_modes",
-                     "stable", "method", "inertia_check", "hessian", "narrower_bands")
+                     "stable", "method", "inertia_check", "hessian", "narrower_bands", "stable_at_narrowest_band")
 
 
 def _stability_pressures(config):
@@ -401,13 +401,15 @@ def _stability_row(point, status, attributes=None, dz=math.nan, bands=None, curr
     ``stable`` is "unknown" where the counts were flagged inconsistent, the Hessian was not the analytic one
     (rows stored before it, ``hessian`` missing: finite differences) or the row is not ``current`` (another zero
     band). ``narrower_bands`` holds the counts at the
-    narrower zero bands (:func:`narrower_band_text`), "" where none were taken.
+    narrower zero bands (:func:`narrower_band_text`), "" where none were taken, and ``stable_at_narrowest_band``
+    the verdict at the narrowest of them.
     """
     row = {"alpha": point.alpha, "target_pressure": point.pressure, "n": point.n, "seed": point.seed,
            "name": point.name, "status": status, "dz": dz}
-    for key in STABILITY_COLUMNS[7:-1]:
+    for key in STABILITY_COLUMNS[7:-2]:
         row[key] = (attributes or {}).get(key, math.nan)
     row["narrower_bands"] = narrower_band_text(bands)
+    row["stable_at_narrowest_band"] = _stable_at_narrowest(bands, row["n_expected_zero_modes"])
     if attributes is not None and "hessian" not in attributes:
         row["hessian"] = "finite-difference"
     from openmm_sc.stability import INERTIA_INCONSISTENT
@@ -416,6 +418,15 @@ def _stability_row(point, status, attributes=None, dz=math.nan, bands=None, curr
     if row["inertia_check"] == INERTIA_INCONSISTENT or stale:
         row["stable"] = "unknown"
     return row
+
+
+def _stable_at_narrowest(bands, expected):
+    """At the narrowest of the narrower bands: no negative mode and no zero mode beyond ``expected`` ('' if none)."""
+    if not bands:
+        return ""
+    order = int(np.argmin(np.atleast_1d(bands["zero_tolerance"])))
+    zero, negative = np.atleast_1d(bands["n_zero_modes"])[order], np.atleast_1d(bands["n_negative_modes"])[order]
+    return bool(negative == 0 and zero <= expected)
 
 
 def narrower_band_text(bands):

@@ -235,14 +235,20 @@ def _zero_band_text(stability, zero_band):
                 and row.get("n_zero_modes", 0) > row.get("n_expected_zero_modes", 0)]
     if not marginal:
         return ""
+    outcome = {True: "stable at the narrowest band: the extra modes are pre-stress modes between the bands",
+               False: "not resolved: the extra zero modes stay at the narrowest band (soft modes at the level of the "
+                      "spectrum's error, or floppy ones)"}
     items = "\n".join(f"- {row['name']}: {int(row['n_zero_modes'] - row['n_expected_zero_modes'])} extra of "
                       f"{int(row['n_expected_zero_modes'])} expected; at narrower bands: "
-                      f"{row.get('narrower_bands') or 'not counted'}" for row in marginal)
+                      f"{row.get('narrower_bands') or 'not counted'}"
+                      + (f"; {outcome[row['stable_at_narrowest_band']]}"
+                         if row.get("stable_at_narrowest_band") in (True, False) else "")
+                      for row in marginal)
     return (f"Not stable by the rule, but with no negative mode, because of modes counted inside the zero band "
             f"|lambda| <= {zero_band:g} (fixed for the grid); pre-stress modes have eigenvalues of the order of the "
-            "contact forces, about p, so near jamming they can fall into it. Where a narrower band finds exactly "
-            "the expected zero modes and no negative one, the extra modes are pre-stress modes with eigenvalues "
-            f"between the bands (`stability.csv`, column `narrower_bands`):\n\n{items}")
+            "contact forces, about p, so near jamming they can fall into it. The hook counts such packings again at "
+            "narrower bands (`stability.csv`, columns `narrower_bands` and `stable_at_narrowest_band`, whose "
+            f"spectra carry an error bound `spectrum_error_bound` of about 1e-10 to 1e-9):\n\n{items}")
 
 
 def _finite_size(summary, checks, config):

@@ -266,12 +266,16 @@ def test_the_page_names_unstable_verdicts_that_rest_only_on_the_zero_band():
     from openmm_sc.reproduction_report import _zero_band_text
 
     row = {"status": "done", "name": "a", "stable": np.False_, "n_negative_modes": 0, "n_zero_modes": 3562,
-           "n_expected_zero_modes": 3561, "narrower_bands": "1e-08: 3561 zero, 0 negative"}
+           "n_expected_zero_modes": 3561, "narrower_bands": "1e-08: 3561 zero, 0 negative",
+           "stable_at_narrowest_band": True}
     negative = {**row, "name": "b", "n_negative_modes": 2}
     stable = {**row, "name": "c", "stable": np.True_, "n_zero_modes": 3561}
     unknown = {**row, "name": "d", "stable": "unknown"}
     text = _zero_band_text([row, negative, stable, unknown], 1e-7)
-    assert "- a: 1 extra of 3561 expected; at narrower bands: 1e-08: 3561 zero, 0 negative" in text
+    assert "- a: 1 extra of 3561 expected; at narrower bands: 1e-08: 3561 zero, 0 negative; stable at the" in text
+    unresolved = dict(row, name="e", stable_at_narrowest_band=False)
+    assert "- e: 1 extra of 3561 expected" in _zero_band_text([unresolved], 1e-7)
+    assert "not resolved" in _zero_band_text([unresolved], 1e-7)
     assert "- b:" not in text and "- c:" not in text and "- d:" not in text and "<= 1e-07" in text
     assert _zero_band_text([negative, stable], 1e-7) == ""
 
@@ -327,3 +331,14 @@ def test_the_page_names_the_state_points_left_out_of_the_claims():
     expected = "Left out of the claims' fits until they have two seeds: alpha = 40 at p = 1e-05 (1 seed)."
     assert _left_out_text(summary) == expected
     assert _left_out_text(summary.assign(seeds=3)) == ""
+
+
+def test_the_verdict_at_the_narrowest_band():
+    from openmm_sc.reproduction import _stable_at_narrowest
+
+    bands = {"zero_tolerance": np.array([1e-8, 1e-9]), "n_zero_modes": np.array([3407, 3408]),
+             "n_negative_modes": np.array([0, 0])}
+    assert _stable_at_narrowest(bands, 3407) is False  # the narrowest (1e-9) still has an extra zero mode
+    assert _stable_at_narrowest(dict(bands, n_zero_modes=np.array([3408, 3407])), 3407) is True
+    assert _stable_at_narrowest(dict(bands, n_negative_modes=np.array([0, 1])), 3408) is False
+    assert _stable_at_narrowest(None, 3407) == ""

@@ -229,10 +229,11 @@ def test_stability_hook_counts_again_at_narrower_bands_where_only_extra_zero_mod
             assert row["stable"] in (False, 0)
             expected = row["n_expected_zero_modes"]
             assert row["narrower_bands"] == f"1e-07: {expected} zero, 0 negative; 1e-09: {expected} zero, 0 negative"
+            assert row["stable_at_narrowest_band"] is True
             stored = read_attributes(store / f"{name}.h5")[f"packings/{name}/analysis/stability/bands"]
             assert list(stored["n_zero_modes"]) == [expected, expected]
         else:
-            assert row["narrower_bands"] == ""
+            assert row["narrower_bands"] == "" and row["stable_at_narrowest_band"] == ""
     assert marginal >= 1
     # a rerun reads the stored counts back without analysing again; the default band makes the rows stale
     again = {row["name"]: row for row in stability_hook(config, store, compute=False)}
