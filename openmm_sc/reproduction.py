@@ -449,7 +449,7 @@ def _current(attributes, zero_band=ZERO_BAND):
     return _analytic(attributes) and math.isclose(band, zero_band, rel_tol=1e-9)
 
 
-def _only_extra_zero_modes(attributes):
+def only_extra_zero_modes(attributes):
     """Unstable by the zero band only through zero modes beyond the expected ones, with no negative mode."""
     return (attributes.get("n_negative_modes") == 0
             and attributes.get("n_zero_modes", 0) > attributes.get("n_expected_zero_modes", 0))
@@ -464,7 +464,7 @@ def _narrower_bands(config, path, point, attributes, stored, compute):
     stored (:func:`openmm_sc.store.write_zero_band_counts`); None where not
     needed or not available.
     """
-    if not config.narrower_zero_bands or not _only_extra_zero_modes(attributes):
+    if not config.narrower_zero_bands or not only_extra_zero_modes(attributes):
         return None
     wanted = [float(band) for band in config.narrower_zero_bands]
     if stored is not None and np.allclose(np.atleast_1d(stored["zero_tolerance"]), wanted, rtol=1e-9, atol=0):

@@ -41,6 +41,7 @@ from openmm_sc.reproduction import (
     box_edge,
     jammed_phi_estimate,
     minimum_box_edge,
+    only_extra_zero_modes,
     smallest_dz,
     stability_hook,
 )
@@ -231,8 +232,7 @@ def _rattler_dz_text(packings, stability):
 def _zero_band_text(stability, zero_band):
     """A paragraph on the unstable verdicts that rest only on extra modes inside the zero band ('' if none)."""
     marginal = [row for row in stability if row.get("status") == "done" and row.get("stable") in (False, 0)
-                and row.get("n_negative_modes") == 0
-                and row.get("n_zero_modes", 0) > row.get("n_expected_zero_modes", 0)]
+                and only_extra_zero_modes(row)]
     if not marginal:
         return ""
     outcome = {True: "stable at the narrowest band: the extra modes are pre-stress modes between the bands",
