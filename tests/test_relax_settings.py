@@ -25,6 +25,8 @@ STORED_KEYS = ["alpha", "n", "seed", "phi", "pressure", "phi_start", "diameters"
     (dict(polish="yes"), "RelaxSettings: polish = 'yes'"),
     (dict(precision="quad"), "RelaxSettings: precision = 'quad'"),
     (dict(criteria="both"), "RelaxSettings: criteria = 'both' must be a ConvergenceCriteria"),
+    (dict(preconditioner="jacobi"), "RelaxSettings: preconditioner = 'jacobi'"),
+    (dict(method="fire", preconditioner="rod-blocks"), "RelaxSettings: preconditioner = 'rod-blocks' is for method"),
 ])
 def test_bad_settings_are_refused_in_one_line_naming_the_field(changes, message):
     with pytest.raises(ValueError, match=message.replace("(", r"\(")) as error:
@@ -75,6 +77,9 @@ def test_stored_task_parameters_keep_their_flat_layout():
     assert list(extra)[:len(STORED_KEYS)] == STORED_KEYS
     assert extra["relative_tolerance"] == 1e-4 and extra["check_interval"] == 50
     assert "volume_tolerance" not in extra and "fire_parameters" not in extra
+    assert "preconditioner" not in extra
+    blocks = task_parameters(point, TaskSettings(relax=RelaxSettings(preconditioner="rod-blocks")))
+    assert list(blocks)[:len(STORED_KEYS)] == STORED_KEYS and blocks["preconditioner"] == "rod-blocks"
 
 
 def test_a_changed_tolerance_is_a_conflict_and_a_changed_check_interval_is_not(tmp_path):

@@ -14,7 +14,7 @@ import openmm
 from openmm_sc.model.packing import BoxTooSmallError
 from openmm_sc.protocols.compression import CompressionSettings, check_state_point_fits
 from openmm_sc.relax.criteria import ConvergenceCriteria
-from openmm_sc.relax.settings import RelaxSettings
+from openmm_sc.relax.settings import PRECONDITIONERS, RelaxSettings
 
 MINIMIZER_METHODS = ["rigid-lbfgs", "fire", "lbfgs"]
 CRITERIA = ["both", "residual", "relative", "paper"]
@@ -62,6 +62,9 @@ MINIMIZER_OPTIONS = [
     (("--platform",), dict(default="Reference", type=platform_name, help="OpenMM platform")),
     (("--precision",), dict(choices=PRECISIONS, help="GPU precision")),
     (("--method",), dict(choices=MINIMIZER_METHODS, default="rigid-lbfgs", help="minimiser")),
+    (("--preconditioner",), dict(choices=PRECONDITIONERS, default="none",
+                                 help="rigid-lbfgs: the per-rod contact-stiffness blocks (rod-blocks) or the scalar "
+                                      "L-BFGS scaling alone (none, the default)")),
     (("--criterion",), dict(choices=CRITERIA, default="both",
                                    help="convergence criterion (both: the absolute residual and the one relative "
                                         "to the mean contact force)")),
@@ -129,7 +132,7 @@ def relax_settings_from(args, progress=False):
     """The :class:`~openmm_sc.relax.settings.RelaxSettings` of the parsed minimiser options (and ``--max-time``)."""
     return RelaxSettings(method=args.method, criteria=criteria_from(args), platform=args.platform,
                          precision=args.precision, max_steps=args.max_steps, max_time=getattr(args, "max_time", None),
-                         polish=args.polish, progress=progress)
+                         polish=args.polish, progress=progress, preconditioner=args.preconditioner)
 
 
 def compression_settings_from(args, pressure_method=None):

@@ -20,7 +20,7 @@ from openmm_sc.protocols.quench import UNJAMMED_PRESSURE, mark_quench
 # The parameters that change the packing ``pack`` makes, stored as JSON in its ``pack_parameters`` attribute.
 PACK_PARAMETERS = ("n", "alpha", "phi", "seed", "pressure", "pressure_method", "pressure_tolerance", "box_lengths",
                    "allow_small_box", "method", "criterion", "force_tolerance", "torque_tolerance", "max_steps",
-                   "max_time", "platform", "precision", "polish")
+                   "max_time", "platform", "precision", "polish", "preconditioner")
 
 NAME = "pack"
 HELP = "make a random packing at (alpha, phi) or at a pressure, relax it, write it to HDF5"

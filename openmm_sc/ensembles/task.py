@@ -51,10 +51,10 @@ _PACKING_KEYS = ("alpha", "phi", "pressure", "n", "seed", "phi_start", "diameter
                  "pressure_tolerance", "max_pressure_rounds", "method", "criterion", "force_tolerance",
                  "torque_tolerance", "spring_constant", "parallel_threshold", "minimiser")
 # Settings recorded only where they differ from their defaults (a stored task without the key had the default);
-# the first five make an existing packing invalid too.
+# the first six make an existing packing invalid too.
 _OPTIONAL_KEYS = ("energy_tolerance", "kinetic_tolerance", "relative_tolerance", "volume_tolerance",
-                  "fire_parameters", "check_interval", "stall_steps")
-_PACKING_OPTIONAL_KEYS = _OPTIONAL_KEYS[:5]
+                  "fire_parameters", "preconditioner", "check_interval", "stall_steps")
+_PACKING_OPTIONAL_KEYS = _OPTIONAL_KEYS[:6]
 _ANALYSIS_KEYS = ("spring_constant", "parallel_threshold")
 _MODULI_KEYS = ("strain_step", "moduli_steps", "strain_per_pressure")
 
@@ -286,7 +286,7 @@ def task_parameters(point, settings):
     measured pressure), ``moduli_steps``, ``polish``,
     ``strain_per_pressure`` and ``checkpoint_interval``. The settings of
     :data:`_OPTIONAL_KEYS` (the other tolerances of the criteria, the FIRE
-    parameters, the check interval and the stall limit) and ``minimiser``
+    parameters, the preconditioner, the check interval and the stall limit) and ``minimiser``
     are added only where they differ from their defaults, so a task made
     with the defaults has the keys every stored task has.
     """

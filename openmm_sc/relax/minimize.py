@@ -46,6 +46,7 @@ from openmm_sc.relax.criteria import (
     check_start,
 )
 from openmm_sc.relax.rigid_lbfgs import minimize_rigid_lbfgs
+from openmm_sc.relax.rod_preconditioner import RodPreconditioning
 from openmm_sc.relax.settings import RelaxSettings
 
 GPU_PLATFORMS = ("OpenCL", "CUDA", "HIP")
@@ -111,7 +112,7 @@ def minimize(context, settings=None, pressure=None, raise_on_failure=False, call
     check_start(context)
     polishing = settings.polish and needs_polish_platform(context)
     run = _MinimizationRun(method, criteria, settings.max_steps, settings.max_time, settings.check_interval,
-                           settings.progress, pressure, {} if callback is None else {"callback": callback},
+                           settings.progress, pressure, _quasi_newton_options(settings, callback),
                            stall_steps if polishing else None)
     result = run.on(context)
     if polishing and criteria.criterion != "paper" and (result.converged or result.stop_reason in FLOOR_REASONS):
@@ -119,6 +120,14 @@ def minimize(context, settings=None, pressure=None, raise_on_failure=False, call
     if raise_on_failure and not result.converged:
         raise MinimizationError(result)
     return result
+
+
+def _quasi_newton_options(settings, callback):
+    """The keywords of :func:`minimize_rigid_lbfgs` that the settings and the callback set."""
+    options = {} if callback is None else {"callback": callback}
+    if settings.preconditioner == "rod-blocks":
+        options["preconditioner"] = RodPreconditioning()
+    return options
 
 
 @dataclass(frozen=True)

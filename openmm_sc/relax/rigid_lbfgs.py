@@ -82,6 +82,7 @@ from openmm_sc.relax.rigid_objective import (
     compiled_rigid_body_forces,
     report_fallback,
 )
+from openmm_sc.relax.rod_preconditioner import BlockMap, IdentityMap
 
 NM = openmm.unit.nanometer
 KJ = openmm.unit.kilojoule_per_mole
@@ -646,7 +647,8 @@ def _energy_resolution(context):
 
 
 def minimize_rigid_lbfgs(context, criteria, max_iterations=1_000_000, max_time=None, pressure=None, memory=20,
-                         max_move=0.3, rotation_scale=2.0, progress=False, callback=None, objective="compiled"):
+                         max_move=0.3, rotation_scale=2.0, progress=False, callback=None, objective="compiled",
+                         preconditioner=None):
     """Relax the rods of a Context by L-BFGS in their rigid-body coordinates.
 
     Parameters
@@ -688,6 +690,10 @@ def minimize_rigid_lbfgs(context, criteria, max_iterations=1_000_000, max_time=N
         rigid-body objective where it applies (the System's only force, a
         platform that has it), else the particle route, said once;
         ``"particles"``: always the Context's particle forces.
+    preconditioner : RodPreconditioning, optional
+        Run the L-BFGS in the coordinates of the per-rod contact-stiffness
+        blocks (:mod:`openmm_sc.relax.rod_preconditioner`), rebuilt every
+        ``refresh`` iterations; None: the scalar ``s.y / y.y`` alone.
 
     Returns
     -------
@@ -699,11 +705,11 @@ def minimize_rigid_lbfgs(context, criteria, max_iterations=1_000_000, max_time=N
         raise ValueError(f"minimize_rigid_lbfgs: objective = {objective!r} must be 'compiled' or 'particles'")
     with threadpool_limits(limits=BLAS_THREADS, user_api="blas"):
         return _minimize_rigid_lbfgs(context, criteria, max_iterations, max_time, pressure, memory, max_move,
-                                     rotation_scale, progress, callback, objective == "compiled")
+                                     rotation_scale, progress, callback, objective == "compiled", preconditioner)
 
 
 def _minimize_rigid_lbfgs(context, criteria, max_iterations, max_time, pressure, memory, max_move, rotation_scale,
-                          progress, callback, compiled):
+                          progress, callback, compiled, preconditioning):
     if criteria.criterion == "paper":
         raise ValueError("minimize_rigid_lbfgs: criterion = 'paper' needs kinetic energy; use 'residual', "
                          "'relative' or 'both'")
@@ -719,6 +725,9 @@ def _minimize_rigid_lbfgs(context, criteria, max_iterations, max_time, pressure,
     value, gradient, evaluation = objective(coordinates)
     state.evaluations = 1
     curvature = CurvatureMemory(memory)
+    coordinate_map = (IdentityMap() if preconditioning is None
+                      else BlockMap(objective, preconditioning))
+    reduced = None
     failures = 0
     while True:
         reason, max_force, max_torque, relative = residual_state(objective, evaluation, criteria, state)
@@ -735,7 +744,13 @@ def _minimize_rigid_lbfgs(context, criteria, max_iterations, max_time, pressure,
                      force=f"{max_force:.2e}", torque=f"{max_torque:.2e}", relative=f"{relative:.2e}")
         if reason is not None:
             break
-        step = _quasi_newton_step(objective, coordinates, value, gradient, curvature, max_move, resolution, state)
+        if coordinate_map.update(state.iterations, coordinates, evaluation):
+            curvature.clear()
+            reduced = None
+        if reduced is None:
+            reduced = coordinate_map.reduce_gradient(gradient)
+        step = _quasi_newton_step(objective, coordinates, value, gradient, reduced, curvature, coordinate_map,
+                                  max_move, resolution, state)
         state.iterations += 1
         if step is None:
             failures += 1
@@ -745,7 +760,7 @@ def _minimize_rigid_lbfgs(context, criteria, max_iterations, max_time, pressure,
                 break
             continue
         failures = 0
-        coordinates, value, gradient, evaluation = step
+        coordinates, value, gradient, evaluation, reduced = step
     if bar is not None:
         bar.close(met=reason == criteria.criterion)
     if np.isnan(state.contact_force) or state.contact_force_iteration != state.iterations:
@@ -758,13 +773,18 @@ def _minimize_rigid_lbfgs(context, criteria, max_iterations, max_time, pressure,
                               state.contact_force, relative, float("nan") if pressure is None else float(pressure))
 
 
-def _quasi_newton_step(objective, coordinates, value, gradient, curvature, max_move, resolution, state):
-    """One L-BFGS iteration: direction, line search, curvature pair. Returns the new point or None."""
-    direction = objective.project(curvature.direction(gradient))
+def _quasi_newton_step(objective, coordinates, value, gradient, reduced, curvature, coordinate_map, max_move,
+                       resolution, state):
+    """One L-BFGS iteration: direction, line search, curvature pair. Returns the new point or None.
+
+    ``reduced`` is the gradient in the preconditioned coordinates of ``coordinate_map``
+    (the gradient itself without a preconditioner), where the curvature pairs live.
+    """
+    direction = objective.project(coordinate_map.expand_direction(curvature.direction(reduced)))
     slope = float(gradient @ direction)
     if not slope < 0:
         curvature.clear()
-        direction = objective.project(-gradient)
+        direction = objective.project(coordinate_map.expand_direction(-reduced))
         slope = float(gradient @ direction)
         if not slope < 0:
             return None
@@ -782,8 +802,9 @@ def _quasi_newton_step(objective, coordinates, value, gradient, curvature, max_m
     if accepted is None:
         return None
     trial, trial_gradient, evaluation = accepted.evaluation
-    curvature.add(accepted.t * direction, trial_gradient - gradient, trial_gradient)
-    return objective.rebase(trial, evaluation), accepted.value, trial_gradient, evaluation
+    trial_reduced = coordinate_map.reduce_gradient(trial_gradient)
+    curvature.add(coordinate_map.reduce_step(accepted.t * direction), trial_reduced - reduced, trial_reduced)
+    return objective.rebase(trial, evaluation), accepted.value, trial_gradient, evaluation, trial_reduced
 
 
 def _limit_reached(state, max_iterations, max_time, clock):

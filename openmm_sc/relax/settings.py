@@ -21,6 +21,9 @@ from openmm_sc.relax.criteria import ConvergenceCriteria
 
 METHODS = ("fire", "lbfgs", "rigid-lbfgs")
 PRECISIONS = (None, "single", "mixed", "double")
+PRECONDITIONERS = ("none", "rod-blocks")
+"""The rigid-body quasi-Newton method's preconditioners: the scalar ``s.y / y.y`` alone, or the per-rod
+contact-stiffness blocks (:mod:`openmm_sc.relax.rod_preconditioner`)."""
 
 
 @dataclass(frozen=True)
@@ -62,6 +65,10 @@ class RelaxSettings:
         Steps (iterations) without progress after which a minimisation that
         may be polished stops as ``"stalled"`` (None: the method's
         :data:`~openmm_sc.relax.minimize.STALL_STEPS`).
+    preconditioner : {"none", "rod-blocks"}
+        The rigid-body quasi-Newton method's preconditioner (:data:`PRECONDITIONERS`;
+        ``"rod-blocks"`` with :class:`~openmm_sc.relax.rod_preconditioner.RodPreconditioning`'s
+        defaults); other methods take ``"none"`` only.
     """
 
     method: str = "rigid-lbfgs"
@@ -75,6 +82,7 @@ class RelaxSettings:
     progress: bool = False
     check_interval: int = 200
     stall_steps: int | None = None
+    preconditioner: str = "none"
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -89,6 +97,11 @@ class RelaxSettings:
             _check_positive_integer("stall_steps", self.stall_steps)
         if self.max_time is not None and not self.max_time >= 0:
             raise ValueError(f"RelaxSettings: max_time = {self.max_time!r} must be at least 0 s")
+        if self.preconditioner not in PRECONDITIONERS:
+            raise ValueError(f"RelaxSettings: preconditioner = {self.preconditioner!r}; use one of {PRECONDITIONERS}")
+        if self.preconditioner != "none" and self.method != "rigid-lbfgs":
+            raise ValueError(f"RelaxSettings: preconditioner = {self.preconditioner!r} is for method = "
+                             f"'rigid-lbfgs', not {self.method!r}")
         if not isinstance(self.polish, bool | np.bool_):
             raise ValueError(f"RelaxSettings: polish = {self.polish!r}; use True or False")
 
