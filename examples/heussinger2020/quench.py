@@ -52,9 +52,12 @@ QUENCH_LADDERS = {
 }
 """The rungs per alpha, in the order the alphas run (alpha = 40 before 20: the claims over alpha need its lever arm)."""
 QUENCH_SEEDS = 3
-RUNG_SEEDS = {(40.0, 0.105): 5}
+RUNG_SEEDS = {(40.0, 0.105): 5, (10.0, 0.422): 6, (20.0, 0.233): 12, (20.0, 0.23): 12, (40.0, 0.096): 6}
 """Rungs with more seeds than :data:`QUENCH_SEEDS`: the fresh-packing check's rung
-(:data:`heussinger2020.quench_checks.FRESH`), whose row's seed spread is the check's yardstick."""
+(:data:`heussinger2020.quench_checks.FRESH`), whose row's seed spread is the check's yardstick, and the
+rungs nearest jamming where only some of three starts jam (two of three at alpha = 10, phi = 0.422 and
+alpha = 40, phi = 0.096; one of three at alpha = 20, phi = 0.233 and 0.23), so that their rows hold at
+least three jammed packings."""
 LADDER_RECORD = "ladders.json"
 # A quench task's minimisation stops after this wall time (s) and is reported as not converged; measured at
 # alpha = 40, phi = 0.105, N = 2672: 124 s.
