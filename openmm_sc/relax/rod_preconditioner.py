@@ -129,7 +129,7 @@ class RodBlockPreconditioner:
         ``eps``: each block gets ``eps`` times the mean block trace / 6 on its diagonal.
     """
 
-    def __init__(self, n_rods, with_volume, regularisation=1e-2):
+    def __init__(self, n_rods, with_volume, regularisation=0.1):
         if not regularisation > 0:
             raise ValueError(f"RodBlockPreconditioner: regularisation = {regularisation!r} must be positive")
         self.n, self.with_volume, self.regularisation = int(n_rods), bool(with_volume), float(regularisation)
@@ -200,8 +200,8 @@ class RodPreconditioning:
         Iterations between two builds (each a contact search and a restart of the curvature pairs).
     """
 
-    regularisation: float = 1e-2
-    refresh: int = 200
+    regularisation: float = 0.1
+    refresh: int = 1000
 
     def __post_init__(self):
         if not self.regularisation > 0:
