@@ -21,6 +21,7 @@ from openmm_sc.relax.rigid_lbfgs import (
     _quasi_newton_step,
     minimize_rigid_lbfgs,
 )
+from openmm_sc.relax.rod_preconditioner import IdentityMap
 from openmm_sc.relax.settings import RelaxSettings
 
 SMALL_BOX = CompressionSettings(allow_small_box=True)
@@ -54,10 +55,10 @@ def bowl_descent(bowl, x0, gradient_tolerance, memory=20, max_iterations=1000):
     for iteration in range(max_iterations):
         if np.max(np.abs(gradient)) < gradient_tolerance:
             return x, iteration, state.evaluations, True
-        step = _quasi_newton_step(bowl, x, value, gradient, curvature, np.inf, 1e-12, state)
+        step = _quasi_newton_step(bowl, x, value, gradient, gradient, curvature, IdentityMap(), np.inf, 1e-12, state)
         if step is None:
             break
-        x, value, gradient, _ = step
+        x, value, gradient, _, _ = step
     return x, max_iterations, state.evaluations, False
 
 

@@ -55,6 +55,8 @@ _PACKING_KEYS = ("alpha", "phi", "pressure", "n", "seed", "phi_start", "diameter
 _OPTIONAL_KEYS = ("energy_tolerance", "kinetic_tolerance", "relative_tolerance", "volume_tolerance",
                   "fire_parameters", "preconditioner", "check_interval", "stall_steps")
 _PACKING_OPTIONAL_KEYS = _OPTIONAL_KEYS[:6]
+# What a stored task without the key was made with, where that is fixed whatever the settings' default is now.
+_STORED_DEFAULTS = {"preconditioner": "none"}
 _ANALYSIS_KEYS = ("spring_constant", "parallel_threshold")
 _MODULI_KEYS = ("strain_step", "moduli_steps", "strain_per_pressure")
 
@@ -308,7 +310,7 @@ def task_parameters(point, settings):
     defaults, default_criteria = RelaxSettings(), ConvergenceCriteria()
     for key in _OPTIONAL_KEYS:
         owner, default = (criteria, default_criteria) if hasattr(criteria, key) else (relax, defaults)
-        if getattr(owner, key) != getattr(default, key):
+        if getattr(owner, key) != _STORED_DEFAULTS.get(key, getattr(default, key)):
             values[key] = getattr(owner, key)
     return values
 
