@@ -31,6 +31,7 @@ from openmm_sc.relax.rigid_lbfgs import minimize_rigid_lbfgs  # noqa: E402
 from openmm_sc.relax.rod_preconditioner import RodPreconditioning  # noqa: E402
 
 N, ALPHA, PHI = 2944, 40.0, 0.0923
+BENCHMARK = "per-rod block preconditioner: enthalpy minimisations to criterion both, with it and without, same starts"
 
 
 def preconditioning(mode):
@@ -67,8 +68,7 @@ def main():
     args = parser.parse_args()
     out = Path(args.out or Path(__file__).parent / "results" / f"rod_preconditioner_alpha{args.alpha:g}.json")
     record = json.loads(out.read_text()) if out.exists() else {
-        "benchmark": "per-rod block preconditioner near jamming: enthalpy minimisations to criterion both, "
-                     "with and without it, same starts",
+        "benchmark": BENCHMARK,
         "machine": machine_name(), "platform": "CPU", "threads": 1, "runs": []}
     for row in record["runs"]:  # rows of the first runs, all of the default case, name no case
         row.setdefault("n", N)

@@ -66,13 +66,17 @@ def test_minimize_refuses_what_only_rigid_lbfgs_takes():
 
 def test_stored_task_parameters_keep_their_flat_layout():
     point = StatePoint(2.0, 100, 1, pressure=1e-3)
-    parameters = task_parameters(point, TaskSettings())
+    parameters = task_parameters(point, TaskSettings(relax=TaskSettings().relax.replace(preconditioner="none")))
     assert list(parameters) == STORED_KEYS
+    # The default rigid-lbfgs runs with the rod blocks, so a default task records them; FIRE takes none.
+    assert task_parameters(point, TaskSettings())["preconditioner"] == "rod-blocks"
+    assert "preconditioner" not in task_parameters(point, TaskSettings(relax=TaskSettings().relax.replace(
+        method="fire")))
     assert parameters["criterion"] == "both" and parameters["method"] == "rigid-lbfgs"
     assert parameters["diameters"] == [1.0, 1.4]
     # a setting off its default that the layout has no key for is added, and only then
-    looser = TaskSettings(relax=RelaxSettings(criteria=ConvergenceCriteria("both", relative_tolerance=1e-4),
-                                              check_interval=50))
+    looser = TaskSettings(relax=TaskSettings().relax.replace(
+        criteria=ConvergenceCriteria("both", relative_tolerance=1e-4), check_interval=50, preconditioner="none"))
     extra = task_parameters(point, looser)
     assert list(extra)[:len(STORED_KEYS)] == STORED_KEYS
     assert extra["relative_tolerance"] == 1e-4 and extra["check_interval"] == 50
@@ -80,6 +84,8 @@ def test_stored_task_parameters_keep_their_flat_layout():
     assert "preconditioner" not in extra
     blocks = task_parameters(point, TaskSettings(relax=RelaxSettings(preconditioner="rod-blocks")))
     assert list(blocks)[:len(STORED_KEYS)] == STORED_KEYS and blocks["preconditioner"] == "rod-blocks"
+    assert RelaxSettings().effective_preconditioner == "rod-blocks"
+    assert RelaxSettings(method="lbfgs").effective_preconditioner == "none"
 
 
 def test_a_changed_tolerance_is_a_conflict_and_a_changed_check_interval_is_not(tmp_path):

@@ -83,6 +83,10 @@ NARROWER_ZERO_BANDS = (1e-8, 1e-9)
 # The moduli's strain step over the target pressure: 1e-7 at p = 1e-3, where the main job's packing (alpha = 10,
 # N = 1000) kept its contacts in steps of 1e-7 and gained one in steps of 1e-6 (benchmarks/results/main_job.json).
 STRAIN_PER_PRESSURE = 1e-4
+ARCHIVE_PRECONDITIONER = "none"
+"""The rigid-body quasi-Newton method's preconditioner of every reproduction task: the scalar L-BFGS scaling alone,
+with which the archived packings were made (the library's default is now the per-rod blocks, which reach other
+minima from the same start)."""
 
 
 def jammed_phi_estimate(alpha, margin=PHI_MARGIN):
@@ -229,8 +233,9 @@ class ReproductionConfig:
     box_rule: str = "2(l+d)"
     n: dict = field(default_factory=dict)
     low_pressure_phi: dict = field(default_factory=lambda: dict(LOW_PRESSURE_PHI))
-    settings: TaskSettings = field(default_factory=lambda: TaskSettings(moduli=True,
-                                                                        strain_per_pressure=STRAIN_PER_PRESSURE))
+    settings: TaskSettings = field(default_factory=lambda: TaskSettings(
+        relax=TaskSettings().relax.replace(preconditioner=ARCHIVE_PRECONDITIONER), moduli=True,
+        strain_per_pressure=STRAIN_PER_PRESSURE))
     stability_max_n: int = 8200
     zero_band: float = ZERO_BAND
     narrower_zero_bands: tuple = NARROWER_ZERO_BANDS

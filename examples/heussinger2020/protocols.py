@@ -221,8 +221,15 @@ def minimiser_statement(checks, packings):
 
 
 def _rung_seeds_text():
+    from heussinger2020.quench_checks import FRESH
+
+    def why(alpha, phi):
+        if (alpha, phi) == FRESH[:2]:
+            return "the fresh-packing check's row"
+        return "near jamming, where only some starts jam"
+
     more = QuenchConfig().rung_seeds
-    return "; ".join(f"{n} at alpha = {a:g}, phi = {phi:g}, the fresh-packing check's row" for (a, phi), n in
+    return "; ".join(f"{n} at alpha = {a:g}, phi = {phi:g}, {why(a, phi)}" for (a, phi), n in
                      more.items()) or "every rung alike"
 
 

@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from heussinger2020.config import STRAIN_PER_PRESSURE, rods_for_box
+from heussinger2020.config import ARCHIVE_PRECONDITIONER, STRAIN_PER_PRESSURE, rods_for_box
 from openmm_sc import CompressionSettings
 from openmm_sc.ensembles import StatePoint, TaskSettings, run_task, task_path
 from openmm_sc.io.store import packing_attributes
@@ -74,7 +74,8 @@ def quench_task_settings(minimiser="rigid-lbfgs"):
     """
     base = TaskSettings()
     return TaskSettings(compression=CompressionSettings(allow_small_box=True),
-                        relax=base.relax.replace(max_time=QUENCH_MAX_TIME), moduli=True,
+                        relax=base.relax.replace(max_time=QUENCH_MAX_TIME, preconditioner=ARCHIVE_PRECONDITIONER),
+                        moduli=True,
                         strain_per_pressure=STRAIN_PER_PRESSURE, minimiser=minimiser)
 
 

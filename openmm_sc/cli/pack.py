@@ -52,8 +52,13 @@ def default_name(args):
 
 
 def pack_parameters(args):
-    """The parameters of this packing (:data:`PACK_PARAMETERS`), with ``phi`` the start's volume fraction."""
-    return {key: getattr(args, key) for key in PACK_PARAMETERS}
+    """The parameters of this packing (:data:`PACK_PARAMETERS`), with ``phi`` the start's volume fraction.
+
+    ``preconditioner`` is the one that runs (:attr:`~openmm_sc.relax.settings.RelaxSettings.effective_preconditioner`).
+    """
+    parameters = {key: getattr(args, key) for key in PACK_PARAMETERS}
+    parameters["preconditioner"] = relax_settings_from(args).effective_preconditioner
+    return parameters
 
 
 def _described(parameters):

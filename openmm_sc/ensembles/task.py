@@ -310,8 +310,9 @@ def task_parameters(point, settings):
     defaults, default_criteria = RelaxSettings(), ConvergenceCriteria()
     for key in _OPTIONAL_KEYS:
         owner, default = (criteria, default_criteria) if hasattr(criteria, key) else (relax, defaults)
-        if getattr(owner, key) != _STORED_DEFAULTS.get(key, getattr(default, key)):
-            values[key] = getattr(owner, key)
+        value = relax.effective_preconditioner if key == "preconditioner" else getattr(owner, key)
+        if value != _STORED_DEFAULTS.get(key, getattr(default, key)):
+            values[key] = value
     return values
 
 

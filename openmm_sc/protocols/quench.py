@@ -58,7 +58,7 @@ def quench_relax_settings(minimiser="rigid-lbfgs", relax=None):
         raise ValueError(f"quench: minimiser = {minimiser!r}; use one of {QUENCH_MINIMISERS}")
     criteria = relax.criteria
     if minimiser == "fire-paper":
-        return relax.replace(method="fire", criteria=ConvergenceCriteria(
+        return relax.replace(method="fire", preconditioner=None, criteria=ConvergenceCriteria(
             "paper", criteria.force_tolerance, criteria.torque_tolerance))
     return relax.replace(method="rigid-lbfgs", criteria=ConvergenceCriteria(
         "both", criteria.force_tolerance, criteria.torque_tolerance))

@@ -125,7 +125,7 @@ def minimize(context, settings=None, pressure=None, raise_on_failure=False, call
 def _quasi_newton_options(settings, callback):
     """The keywords of :func:`minimize_rigid_lbfgs` that the settings and the callback set."""
     options = {} if callback is None else {"callback": callback}
-    if settings.preconditioner == "rod-blocks":
+    if settings.effective_preconditioner == "rod-blocks":
         options["preconditioner"] = RodPreconditioning()
     return options
 

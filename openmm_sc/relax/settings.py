@@ -65,10 +65,13 @@ class RelaxSettings:
         Steps (iterations) without progress after which a minimisation that
         may be polished stops as ``"stalled"`` (None: the method's
         :data:`~openmm_sc.relax.minimize.STALL_STEPS`).
-    preconditioner : {"none", "rod-blocks"}
+    preconditioner : {None, "none", "rod-blocks"}
         The rigid-body quasi-Newton method's preconditioner (:data:`PRECONDITIONERS`;
         ``"rod-blocks"`` with :class:`~openmm_sc.relax.rod_preconditioner.RodPreconditioning`'s
-        defaults); other methods take ``"none"`` only.
+        defaults). None: the method's own, ``"rod-blocks"`` for ``"rigid-lbfgs"`` (at alpha = 40,
+        N = 2944 and p = 1e-4 it took 15,700 to 16,800 evaluations from three random starts where
+        the scalar scaling alone took 23,900 to 90,000; ``benchmarks/results/rod_preconditioner_alpha40.json``)
+        and ``"none"`` for the others, which take no other (:attr:`effective_preconditioner`).
     """
 
     method: str = "rigid-lbfgs"
@@ -82,7 +85,7 @@ class RelaxSettings:
     progress: bool = False
     check_interval: int = 200
     stall_steps: int | None = None
-    preconditioner: str = "none"
+    preconditioner: str | None = None
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -97,13 +100,20 @@ class RelaxSettings:
             _check_positive_integer("stall_steps", self.stall_steps)
         if self.max_time is not None and not self.max_time >= 0:
             raise ValueError(f"RelaxSettings: max_time = {self.max_time!r} must be at least 0 s")
-        if self.preconditioner not in PRECONDITIONERS:
+        if self.preconditioner is not None and self.preconditioner not in PRECONDITIONERS:
             raise ValueError(f"RelaxSettings: preconditioner = {self.preconditioner!r}; use one of {PRECONDITIONERS}")
-        if self.preconditioner != "none" and self.method != "rigid-lbfgs":
+        if self.preconditioner not in (None, "none") and self.method != "rigid-lbfgs":
             raise ValueError(f"RelaxSettings: preconditioner = {self.preconditioner!r} is for method = "
                              f"'rigid-lbfgs', not {self.method!r}")
         if not isinstance(self.polish, bool | np.bool_):
             raise ValueError(f"RelaxSettings: polish = {self.polish!r}; use True or False")
+
+    @property
+    def effective_preconditioner(self):
+        """The preconditioner that runs: :attr:`preconditioner`, or where it is None the method's own."""
+        if self.preconditioner is not None:
+            return self.preconditioner
+        return "rod-blocks" if self.method == "rigid-lbfgs" else "none"
 
     def replace(self, **changes):
         """These settings with ``changes`` (field names and values), checked again."""
