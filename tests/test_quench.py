@@ -72,7 +72,7 @@ def test_cli_pack_without_pressure_is_the_quench_and_names_an_unjammed_packing(t
 
 def test_a_ladder_runs_cheapest_first_stops_below_jamming_and_resumes(tmp_path):
     """Rungs 0.72 (jammed), 0.4 (unjammed), 0.3: the ladder ends at 0.4, records it, and a rerun redoes nothing."""
-    from heussinger2020.quench import QuenchConfig, quench_packings, read_ladders, run_ladders
+    from heussinger2020.quench import QuenchConfig, quench_packings, read_ladders, run_ladders, update_ladder_record
     from openmm_sc.ensembles import TaskSettings
     from openmm_sc.io.table import read_store
 
@@ -91,6 +91,13 @@ def test_a_ladder_runs_cheapest_first_stops_below_jamming_and_resumes(tmp_path):
     again = []
     run_ladders(config, tmp_path, log=again.append)
     assert all("skipped" in line for line in again)
+    # A record clobbered by another process (a stale copy of other alphas) is rebuilt from the task files alone.
+    (tmp_path / "ladders.json").write_text('{"1": {"finished": [], "rungs": [], "jammed_fraction": {}}, "9": {}}')
+    rebuilt = update_ladder_record(config, tmp_path)
+    assert rebuilt["1"] == entry and rebuilt["9"] == {}
+    # A rung with an unfinished task ends the record there.
+    (tmp_path / "alpha1_phi0.4_n{}_seed1.h5".format(config.point(1.0, 0.4, 1).n)).unlink()
+    assert update_ladder_record(config, tmp_path)["1"]["finished"] == [0.72]
 
 
 def test_the_minimiser_statement_counts_shifts_beyond_the_seed_spread():

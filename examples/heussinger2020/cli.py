@@ -58,7 +58,7 @@ from heussinger2020.config import (
     run_reproduction,
     tiny_config,
 )
-from heussinger2020.quench import QuenchConfig, quench_task_settings, run_ladders
+from heussinger2020.quench import QuenchConfig, quench_task_settings, run_ladders, update_ladder_record
 from heussinger2020.quench_checks import run_checks
 from heussinger2020.report import read_estimate, write_report
 from heussinger2020.strain_check import run_strain_check
@@ -177,12 +177,14 @@ def check_packing(packing, summary_csv):
 def _quench(args):
     """``run`` or ``archive`` of the quench ladders (restored from and archived into this package's data/quench)."""
     archive = Path(args.archive) if args.archive else QUENCH_ARCHIVES[args.minimiser]
+    config = QuenchConfig(settings=quench_task_settings(args.minimiser))
     if args.action == "archive":
         print(f"archived {len(archive_store(args.store, archive))} task files into {archive}")
+        update_ladder_record(config, archive)
+        print(f"wrote the ladder record of {archive} from its task files")
         return 0
     if archive.is_dir():
         print(f"restored {len(restore_store(archive, args.store))} task files from {archive}")
-    config = QuenchConfig(settings=quench_task_settings(args.minimiser))
     record = run_ladders(config, args.store, alphas=args.alphas)
     for alpha, entry in record.items():
         print(f"alpha = {alpha}: rungs {entry.get('finished')} of {entry.get('rungs')}; jammed fraction "

@@ -40,7 +40,7 @@ import numpy as np
 
 from heussinger2020.config import ARCHIVE_PRECONDITIONER, STRAIN_PER_PRESSURE, rods_for_box
 from openmm_sc import CompressionSettings
-from openmm_sc.ensembles import StatePoint, TaskSettings, run_task, task_path
+from openmm_sc.ensembles import StatePoint, TaskSettings, run_task, task_path, task_state
 from openmm_sc.io.store import packing_attributes
 from openmm_sc.protocols.quench import UNJAMMED_PRESSURE, is_jammed
 
@@ -163,11 +163,7 @@ def run_ladders(config, store, alphas=None, log=print):
     """
     store = Path(store)
     store.mkdir(parents=True, exist_ok=True)
-    record = read_ladders(store)
-    for alpha, rungs in config.ladders.items():
-        if alphas is not None and float(alpha) not in {float(a) for a in alphas}:
-            continue
-        entry = {"rungs": list(rungs), "finished": [], "jammed_fraction": {}, "stopped": None}
+    for alpha, rungs in _chosen_ladders(config, alphas):
         for phi in rungs:
             for seed in range(config.seeds_at(alpha, phi)):
                 point = config.point(alpha, phi, seed)
@@ -176,16 +172,57 @@ def run_ladders(config, store, alphas=None, log=print):
                 if log is not None:
                     log(f"{point.name}: {report.status}{' ' + report.error if report.error else ''} "
                         f"({time.perf_counter() - start:.0f} s)")
-            jammed = [quench_jammed(store, config.point(alpha, phi, s)) for s in range(config.seeds_at(alpha, phi))]
-            entry["finished"].append(phi)
-            entry["jammed_fraction"][f"{phi:g}"] = float(np.mean([bool(j) for j in jammed]))
-            record[f"{alpha:g}"] = entry
-            if not any(jammed):
-                entry["stopped"] = f"no jammed packing at phi = {phi:g}; the lower rungs were not run"
-                _write_ladders(store, record)
+            entry = _store_entry(store, alpha, ladder_entry(config, store, alpha))
+            if entry["stopped"]:
                 break
-            _write_ladders(store, record)
-    return record
+    return read_ladders(store)
+
+
+def ladder_entry(config, store, alpha):
+    """One alpha's ladder record from what ``store`` holds: the rungs whose every task has finished, in order.
+
+    A finished task is converged (jammed or not) or failed for good (:func:`quench_jammed` None after it ran:
+    counted as not jammed). The rungs stop at the first with an unfinished task, or after the first with no
+    jammed packing (``stopped`` says so; the ladder runs no lower rung).
+    """
+    rungs = config.ladders[alpha]
+    entry = {"rungs": list(rungs), "finished": [], "jammed_fraction": {}, "stopped": None}
+    for phi in rungs:
+        points = [config.point(alpha, phi, s) for s in range(config.seeds_at(alpha, phi))]
+        if not all(_task_finished(store, point) for point in points):
+            break
+        jammed = [bool(quench_jammed(store, point)) for point in points]
+        entry["finished"].append(phi)
+        entry["jammed_fraction"][f"{phi:g}"] = float(np.mean(jammed))
+        if not any(jammed):
+            entry["stopped"] = f"no jammed packing at phi = {phi:g}; the lower rungs were not run"
+            break
+    return entry
+
+
+def update_ladder_record(config, store, alphas=None):
+    """Write the ladder record of ``store`` afresh from its task files (every alpha of ``config``, or ``alphas``)."""
+    for alpha, _ in _chosen_ladders(config, alphas):
+        _store_entry(store, alpha, ladder_entry(config, store, alpha))
+    return read_ladders(store)
+
+
+def _chosen_ladders(config, alphas):
+    chosen = None if alphas is None else {float(a) for a in alphas}
+    return [(alpha, rungs) for alpha, rungs in config.ladders.items() if chosen is None or float(alpha) in chosen]
+
+
+def _task_finished(store, point):
+    state = task_state(task_path(store, point), point)[0]
+    return state in ("complete", "failed")
+
+
+def _store_entry(store, alpha, entry):
+    """Put one alpha's entry into the record on disk, read afresh (ladders of other alphas may run beside)."""
+    record = read_ladders(store)
+    record[f"{alpha:g}"] = entry
+    _write_ladders(store, record)
+    return entry
 
 
 def quench_packings(packings):
