@@ -5,7 +5,8 @@ long rod held by side contacts only is stiff across its axis and in rotation,
 but free to slide along it. This module builds, per rod, the 6 x 6 block of
 the contacts' stiffness in the minimiser's coordinates ``(q, c a w)``
 (:class:`openmm_sc.relax.rigid_lbfgs.RigidRodObjective`: centre, and rotation
-vector ``w`` scaled by ``c a``, ``a`` the half length, ``c`` the rotation scale)
+vector ``w`` scaled by ``c a``, ``a`` the radius of gyration, half the real particles'
+separation, ``c`` the rotation scale)
 and, with a target pressure, the volume coordinate's own curvature.
 
 A contact of rods ``i`` and ``j`` with unit normal ``n`` (from ``j`` to ``i``),
