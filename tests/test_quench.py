@@ -96,7 +96,7 @@ def test_a_ladder_runs_cheapest_first_stops_below_jamming_and_resumes(tmp_path):
     rebuilt = update_ladder_record(config, tmp_path)
     assert rebuilt["1"] == entry and rebuilt["9"] == {}
     # A rung with an unfinished task ends the record there.
-    (tmp_path / "alpha1_phi0.4_n{}_seed1.h5".format(config.point(1.0, 0.4, 1).n)).unlink()
+    (tmp_path / f"alpha1_phi0.4_n{config.point(1.0, 0.4, 1).n}_seed1.h5").unlink()
     assert update_ladder_record(config, tmp_path)["1"]["finished"] == [0.72]
 
 

@@ -52,7 +52,7 @@ QUENCH_LADDERS = {
 }
 """The rungs per alpha, in the order the alphas run (alpha = 40 before 20: the claims over alpha need its lever arm)."""
 QUENCH_SEEDS = 3
-RUNG_SEEDS = {(40.0, 0.105): 5, (10.0, 0.422): 6, (20.0, 0.233): 12, (20.0, 0.23): 12, (40.0, 0.096): 6}
+RUNG_SEEDS = {(40.0, 0.105): 5, (10.0, 0.422): 6, (20.0, 0.233): 12, (20.0, 0.23): 6, (40.0, 0.096): 6}
 """Rungs with more seeds than :data:`QUENCH_SEEDS`: the fresh-packing check's rung
 (:data:`heussinger2020.quench_checks.FRESH`), whose row's seed spread is the check's yardstick, and the
 rungs nearest jamming where only some of three starts jam (two of three at alpha = 10, phi = 0.422 and

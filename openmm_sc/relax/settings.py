@@ -24,6 +24,12 @@ PRECISIONS = (None, "single", "mixed", "double")
 PRECONDITIONERS = ("none", "rod-blocks")
 """The rigid-body quasi-Newton method's preconditioners: the scalar ``s.y / y.y`` alone, or the per-rod
 contact-stiffness blocks (:mod:`openmm_sc.relax.rod_preconditioner`)."""
+RIGID_LBFGS_PRECONDITIONER = "none"
+"""The rigid-body quasi-Newton method's default preconditioner. The per-rod blocks took 1.5 to 6 times fewer
+evaluations at alpha = 40, N = 2944, p = 1e-4 (three random starts), but closer to jamming, at p = 1e-5, they
+took 98,679 to 308,554 where the scalar scaling took 85,473 to 123,154
+(``benchmarks/results/rod_preconditioner_alpha40.json``, ``pressure_continuation_alpha40.json``): no win where
+the minimiser spends its time, so the default stays the scalar."""
 
 
 @dataclass(frozen=True)
@@ -68,9 +74,7 @@ class RelaxSettings:
     preconditioner : {None, "none", "rod-blocks"}
         The rigid-body quasi-Newton method's preconditioner (:data:`PRECONDITIONERS`;
         ``"rod-blocks"`` with :class:`~openmm_sc.relax.rod_preconditioner.RodPreconditioning`'s
-        defaults). None: the method's own, ``"rod-blocks"`` for ``"rigid-lbfgs"`` (at alpha = 40,
-        N = 2944 and p = 1e-4 it took 15,700 to 16,800 evaluations from three random starts where
-        the scalar scaling alone took 23,900 to 90,000; ``benchmarks/results/rod_preconditioner_alpha40.json``)
+        defaults). None: the method's own, :data:`RIGID_LBFGS_PRECONDITIONER` for ``"rigid-lbfgs"``
         and ``"none"`` for the others, which take no other (:attr:`effective_preconditioner`).
     """
 
@@ -113,7 +117,7 @@ class RelaxSettings:
         """The preconditioner that runs: :attr:`preconditioner`, or where it is None the method's own."""
         if self.preconditioner is not None:
             return self.preconditioner
-        return "rod-blocks" if self.method == "rigid-lbfgs" else "none"
+        return RIGID_LBFGS_PRECONDITIONER if self.method == "rigid-lbfgs" else "none"
 
     def replace(self, **changes):
         """These settings with ``changes`` (field names and values), checked again."""
