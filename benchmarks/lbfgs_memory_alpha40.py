@@ -16,9 +16,10 @@ import os
 os.environ.setdefault("OPENMM_CPU_THREADS", "1")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
+
+from resumable import minimisation_row, run_cases  # noqa: E402
 
 from openmm_sc.model.packing import RodSimulation, random_rods  # noqa: E402
 from openmm_sc.relax.criteria import ConvergenceCriteria  # noqa: E402
@@ -28,16 +29,13 @@ MACHINE = "2-core AMD EPYC development machine"
 N, ALPHA, PHI = 2944, 40.0, 0.0923
 
 
-def run(seed, memory, pressure):
-    """One enthalpy minimisation from the random start; its counts, CPU time and end state."""
-    sim = RodSimulation(random_rods(N, ALPHA, PHI, seed=seed, allow_small_box=True), platform="CPU")
+def run(case):
+    """One enthalpy minimisation from the random start; the case, its counts, CPU time and end state."""
+    sim = RodSimulation(random_rods(N, ALPHA, PHI, seed=case["seed"], allow_small_box=True), platform="CPU")
     start = time.process_time()
-    result = minimize_rigid_lbfgs(sim.context, ConvergenceCriteria("both"), pressure=pressure, memory=memory)
-    cpu = time.process_time() - start
-    return {"seed": seed, "memory": memory, "pressure": pressure, "converged": result.converged,
-            "stop_reason": result.stop_reason, "iterations": result.steps, "evaluations": result.evaluations,
-            "cpu_time": cpu, "cpu_time_per_evaluation_ms": 1e3 * cpu / result.evaluations,
-            "p": sim.pressure(), "phi": sim.phi, "contacts": len(sim.contacts().rod_i)}
+    result = minimize_rigid_lbfgs(sim.context, ConvergenceCriteria("both"), pressure=case["pressure"],
+                                  memory=case["memory"])
+    return {**case, **minimisation_row(sim, result, time.process_time() - start)}
 
 
 def main():
@@ -47,20 +45,13 @@ def main():
     parser.add_argument("--memories", type=int, nargs="+", default=[20, 10])
     parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "lbfgs_memory_alpha40.json"))
     args = parser.parse_args()
-    out = Path(args.out)
-    record = json.loads(out.read_text()) if out.exists() else {
-        "benchmark": "L-BFGS memory near jamming: enthalpy minimisations to criterion both with m pairs, same starts",
-        "machine": MACHINE, "platform": "CPU", "threads": 1, "n": N, "alpha": ALPHA, "phi_start": PHI, "runs": []}
-    done = {(row["seed"], row["memory"], row["pressure"]) for row in record["runs"]}
-    for seed in args.seeds:
-        for memory in args.memories:
-            if (seed, memory, args.pressure) in done:
-                continue
-            row = run(seed, memory, args.pressure)
-            record["runs"].append(row)
-            out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_text(json.dumps(record, indent=2))
-            print(json.dumps(row), flush=True)
+    header = {"benchmark": "L-BFGS memory near jamming: enthalpy minimisations to criterion both with m pairs, "
+                           "same starts",
+              "machine": MACHINE, "platform": "CPU", "threads": 1, "n": N, "alpha": ALPHA, "phi_start": PHI,
+              "runs": []}
+    cases = [{"seed": seed, "memory": memory, "pressure": args.pressure} for seed in args.seeds
+             for memory in args.memories]
+    run_cases(args.out, header, cases, lambda row: (row["seed"], row["memory"], row["pressure"]), run)
 
 
 if __name__ == "__main__":

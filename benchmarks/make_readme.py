@@ -34,7 +34,7 @@ SCRIPTS = (  # (result file prefix, the script that writes it), longest prefix f
     ("reproduction_cost", "reproduction_cost.py"), ("small_figures", "../examples/small_figures.py"),
     ("stability", "bench_stability.py"),
     ("rigid_objective", "bench_rigid_objective.py"), ("pressure_continuation", "pressure_continuation_alpha40.py"),
-    ("lbfgs_memory", "lbfgs_memory_alpha40.py"),
+    ("lbfgs_memory", "lbfgs_memory_alpha40.py"), ("rod_preconditioner", "rod_preconditioner_alpha40.py"),
     ("render", "bench_render.py"), ("memory_order", "bench_memory_order.py"),
 )
 

@@ -17,9 +17,10 @@ import os
 os.environ.setdefault("OPENMM_CPU_THREADS", "1")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
+
+from resumable import run_cases  # noqa: E402
 
 from openmm_sc.protocols.compression import CompressionSettings, random_packing  # noqa: E402
 from openmm_sc.relax.criteria import ConvergenceCriteria  # noqa: E402
@@ -59,22 +60,14 @@ def main():
     parser.add_argument("--routes", nargs="+", default=["enthalpy", "ladder-1e-4"], choices=sorted(ROUTES))
     parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "pressure_continuation_alpha40.json"))
     args = parser.parse_args()
-    out = Path(args.out)
-    record = json.loads(out.read_text()) if out.exists() else {
+    header = {
         "benchmark": "pressure continuation near jamming: one enthalpy stage vs ladders, same random starts",
         "machine": MACHINE, "platform": "CPU", "threads": 1, "n": N, "alpha": ALPHA, "phi_start": PHI,
         "target_pressure": PRESSURE, "criterion": "both", "routes": {k: list(v[1] or ()) for k, v in ROUTES.items()},
         "runs": []}
-    done = {(row["seed"], row["route"]) for row in record["runs"]}
-    for seed in args.seeds:
-        for route in args.routes:
-            if (seed, route) in done:
-                continue
-            row = run(seed, route)
-            record["runs"].append(row)
-            out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_text(json.dumps(record, indent=2))
-            print(json.dumps(row), flush=True)
+    cases = [{"seed": seed, "route": route} for seed in args.seeds for route in args.routes]
+    run_cases(args.out, header, cases, lambda row: (row["seed"], row["route"]),
+              lambda case: run(case["seed"], case["route"]))
 
 
 if __name__ == "__main__":

@@ -19,11 +19,11 @@ import os
 os.environ.setdefault("OPENMM_CPU_THREADS", "1")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from machine import machine_name  # noqa: E402
+from resumable import minimisation_row, run_cases  # noqa: E402
 
 from openmm_sc.model.packing import RodSimulation, random_rods  # noqa: E402
 from openmm_sc.relax.criteria import ConvergenceCriteria  # noqa: E402
@@ -42,18 +42,19 @@ def preconditioning(mode):
     return RodPreconditioning(float(regularisation), int(refresh))
 
 
-def run(n, alpha, phi, seed, mode, pressure):
-    """One enthalpy minimisation from the random start; its counts, CPU time and end state."""
-    sim = RodSimulation(random_rods(n, alpha, phi, seed=seed, allow_small_box=True), platform="CPU")
+def run(case):
+    """One enthalpy minimisation from the case's random start; the case, its counts, CPU time and end state."""
+    sim = RodSimulation(random_rods(case["n"], case["alpha"], case["phi_start"], seed=case["seed"],
+                                    allow_small_box=True), platform="CPU")
     start = time.process_time()
-    result = minimize_rigid_lbfgs(sim.context, ConvergenceCriteria("both"), pressure=pressure,
-                                  preconditioner=preconditioning(mode))
-    cpu = time.process_time() - start
-    return {"n": n, "alpha": alpha, "phi_start": phi, "seed": seed, "mode": mode, "pressure": pressure,
-            "converged": result.converged,
-            "stop_reason": result.stop_reason, "iterations": result.steps, "evaluations": result.evaluations,
-            "cpu_time": cpu, "cpu_time_per_evaluation_ms": 1e3 * cpu / result.evaluations,
-            "p": sim.pressure(), "phi": sim.phi, "contacts": len(sim.contacts().rod_i)}
+    result = minimize_rigid_lbfgs(sim.context, ConvergenceCriteria("both"), pressure=case["pressure"],
+                                  preconditioner=preconditioning(case["mode"]))
+    return {**case, **minimisation_row(sim, result, time.process_time() - start)}
+
+
+def case_key(row):
+    """A case's state point, seed, mode and target pressure."""
+    return tuple(row[key] for key in ("n", "alpha", "phi_start", "seed", "mode", "pressure"))
 
 
 def main():
@@ -66,25 +67,11 @@ def main():
     parser.add_argument("--modes", nargs="+", default=["none", "0.1:1000"])
     parser.add_argument("--out", help="default: results/rod_preconditioner_alpha<alpha>.json")
     args = parser.parse_args()
-    out = Path(args.out or Path(__file__).parent / "results" / f"rod_preconditioner_alpha{args.alpha:g}.json")
-    record = json.loads(out.read_text()) if out.exists() else {
-        "benchmark": BENCHMARK,
-        "machine": machine_name(), "platform": "CPU", "threads": 1, "runs": []}
-    for row in record["runs"]:  # rows of the first runs, all of the default case, name no case
-        row.setdefault("n", N)
-        row.setdefault("alpha", ALPHA)
-        row.setdefault("phi_start", PHI)
-    done = {(row["n"], row["alpha"], row["phi_start"], row["seed"], row["mode"], row["pressure"])
-            for row in record["runs"]}
-    for seed in args.seeds:
-        for mode in args.modes:
-            if (args.n, args.alpha, args.phi, seed, mode, args.pressure) in done:
-                continue
-            row = run(args.n, args.alpha, args.phi, seed, mode, args.pressure)
-            record["runs"].append(row)
-            out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_text(json.dumps(record, indent=2))
-            print(json.dumps(row), flush=True)
+    out = args.out or Path(__file__).parent / "results" / f"rod_preconditioner_alpha{args.alpha:g}.json"
+    header = {"benchmark": BENCHMARK, "machine": machine_name(), "platform": "CPU", "threads": 1, "runs": []}
+    cases = [{"n": args.n, "alpha": args.alpha, "phi_start": args.phi, "seed": seed, "mode": mode,
+              "pressure": args.pressure} for seed in args.seeds for mode in args.modes]
+    run_cases(out, header, cases, case_key, run)
 
 
 if __name__ == "__main__":
