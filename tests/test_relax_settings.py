@@ -68,8 +68,8 @@ def test_stored_task_parameters_keep_their_flat_layout():
     point = StatePoint(2.0, 100, 1, pressure=1e-3)
     parameters = task_parameters(point, TaskSettings(relax=TaskSettings().relax.replace(preconditioner="none")))
     assert list(parameters) == STORED_KEYS
-    # The default preconditioner is none: a default task has no key for it; FIRE takes none.
-    assert "preconditioner" not in task_parameters(point, TaskSettings())
+    # The default rigid-lbfgs runs with the rod blocks, so a default task records them; FIRE takes none.
+    assert task_parameters(point, TaskSettings())["preconditioner"] == "rod-blocks"
     assert "preconditioner" not in task_parameters(point, TaskSettings(relax=TaskSettings().relax.replace(
         method="fire")))
     assert parameters["criterion"] == "both" and parameters["method"] == "rigid-lbfgs"
@@ -84,8 +84,8 @@ def test_stored_task_parameters_keep_their_flat_layout():
     assert "preconditioner" not in extra
     blocks = task_parameters(point, TaskSettings(relax=RelaxSettings(preconditioner="rod-blocks")))
     assert list(blocks)[:len(STORED_KEYS)] == STORED_KEYS and blocks["preconditioner"] == "rod-blocks"
-    assert RelaxSettings().effective_preconditioner == "none"
-    assert RelaxSettings(preconditioner="rod-blocks").effective_preconditioner == "rod-blocks"
+    assert RelaxSettings().effective_preconditioner == "rod-blocks"
+    assert RelaxSettings(preconditioner="none").effective_preconditioner == "none"
     assert RelaxSettings(method="lbfgs").effective_preconditioner == "none"
 
 

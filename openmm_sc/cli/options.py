@@ -63,8 +63,8 @@ MINIMIZER_OPTIONS = [
     (("--precision",), dict(choices=PRECISIONS, help="GPU precision")),
     (("--method",), dict(choices=MINIMIZER_METHODS, default="rigid-lbfgs", help="minimiser")),
     (("--preconditioner",), dict(choices=PRECONDITIONERS, default=None,
-                                 help="rigid-lbfgs: the per-rod contact-stiffness blocks (rod-blocks) or the scalar "
-                                      "L-BFGS scaling alone (none, the default); other methods take none")),
+                                 help="rigid-lbfgs: the per-rod contact-stiffness blocks (rod-blocks, the default) or "
+                                      "the scalar L-BFGS scaling alone (none); other methods take none")),
     (("--criterion",), dict(choices=CRITERIA, default="both",
                                    help="convergence criterion (both: the absolute residual and the one relative "
                                         "to the mean contact force)")),
