@@ -263,10 +263,11 @@ def test_a_broken_pipe_is_quiet(tmp_path):
 
 
 def test_a_real_sigint_is_one_line(tmp_path):
-    argv = ["pack", "--n", "3000", "--alpha", "3", "--phi", "0.62", "--max-steps", "10000000", "--no-progress",
-            "--out", tmp_path / "p.h5"]
+    # A packing near jamming (p = 1e-6), which takes well over 30 s; a quench at phi = 0.62 relaxed in 3 to 7 s.
+    argv = ["pack", "--n", "3000", "--alpha", "3", "--phi", "0.5", "--pressure", "1e-6", "--max-steps", "10000000",
+            "--no-progress", "--out", tmp_path / "p.h5"]
     process = _cli_process(argv, stdout=subprocess.DEVNULL)
-    time.sleep(3.0)  # imports and the random start take about a second; the minimisation takes minutes
+    time.sleep(3.0)  # imports and the random start take about a second
     process.send_signal(signal.SIGINT)
     err = process.stderr.read()
     assert process.wait(timeout=60) == 130, err
