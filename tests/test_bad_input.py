@@ -266,11 +266,17 @@ def test_a_real_sigint_is_one_line(tmp_path):
     # A packing near jamming (p = 1e-6), which takes well over 30 s; a quench at phi = 0.62 relaxed in 3 to 7 s.
     argv = ["pack", "--n", "3000", "--alpha", "3", "--phi", "0.5", "--pressure", "1e-6", "--max-steps", "10000000",
             "--no-progress", "--out", tmp_path / "p.h5"]
-    process = _cli_process(argv, stdout=subprocess.DEVNULL)
+    # SIGINT as a terminal delivers it, even where this run inherited it ignored (a background job of a shell).
+    process = _cli_process(argv, stdout=subprocess.DEVNULL,
+                           preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     time.sleep(3.0)  # imports and the random start take about a second
     process.send_signal(signal.SIGINT)
-    err = process.stderr.read()
-    assert process.wait(timeout=60) == 130, err
+    try:
+        _, err = process.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        raise
+    assert process.returncode == 130, err
     assert err.strip() == "openmm-sc pack: interrupted", err
     assert not (tmp_path / "p.h5").exists() and not list(tmp_path.glob("*.partial"))
 
