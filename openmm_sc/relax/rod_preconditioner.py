@@ -38,6 +38,13 @@ SPIN_STIFFNESS = 1.0
 """``mu`` of the spin direction, in units of the mean block trace / 6 (any positive value: it is projected out)."""
 
 
+def _loaded_contacts(contacts):
+    """The contacts that carry a force (``|f| > 0``, ``delta > 0``): their mask, unit normals and every ``|f|``."""
+    magnitude = np.linalg.norm(contacts.force, axis=1) if len(contacts) else np.zeros(0)
+    keep = (magnitude > 0) & (contacts.overlap > 0)
+    return keep, contacts.force[keep] / magnitude[keep, None], magnitude
+
+
 def contact_gradients(contacts, axes, rotation_scale, log_volume=0.0):
     """Each contact's gradient of its backbone distance ``D`` in its two rods' coordinates ``(q, c a w)``.
 
@@ -66,9 +73,7 @@ def contact_gradients(contacts, axes, rotation_scale, log_volume=0.0):
     magnitudes, stiffnesses : numpy.ndarray, shape (2M,)
         ``|f|`` (kJ/mol/nm) and ``k = |f| / delta`` (kJ/mol/nm^2) of each row's contact.
     """
-    magnitude = np.linalg.norm(contacts.force, axis=1) if len(contacts) else np.zeros(0)
-    keep = (magnitude > 0) & (contacts.overlap > 0)
-    normal = contacts.force[keep] / magnitude[keep, None]
+    keep, normal, magnitude = _loaded_contacts(contacts)
     scale = np.exp(log_volume / 3)
     rods, gradients = [], []
     for rod, s, sign in ((contacts.rod_i[keep], contacts.s_i[keep], 1.0),
@@ -109,9 +114,7 @@ def volume_curvature(contacts, volume_scale, pressure, volume):
     """
     curvature = pressure * volume
     if len(contacts):
-        magnitude = np.linalg.norm(contacts.force, axis=1)
-        keep = (magnitude > 0) & (contacts.overlap > 0)
-        normal = contacts.force[keep] / magnitude[keep, None]
+        keep, normal, magnitude = _loaded_contacts(contacts)
         stretch = np.einsum("ij,ij->i", normal, contacts.separation[keep])
         curvature += float(np.sum(magnitude[keep] / contacts.overlap[keep] * stretch ** 2)) / 9
     return curvature / volume_scale ** 2
